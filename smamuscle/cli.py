@@ -1,0 +1,187 @@
+"""The ``smamuscle`` command line: thin parsing around scenarios, simulate and montecarlo.
+
+Bad arguments exit with code 2 and a one-line message; outputs are written
+atomically, so a failed command leaves no half-written file behind.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+class UsageError(Exception):
+    """A problem with the command's input; reported in one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {value}")
+    return value
+
+
+def _output(suffix: str):
+    def check(text: str) -> Path:
+        path = Path(text)
+        if suffix and path.suffix.lower() != suffix:
+            raise argparse.ArgumentTypeError(f"{text!r} should end in {suffix}")
+        if not path.parent.is_dir():
+            raise argparse.ArgumentTypeError(f"directory {str(path.parent)!r} does not exist; create it first")
+        return path
+    return check
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="smamuscle", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    commands.add_parser("list", help="list the registered scenarios")
+
+    run = commands.add_parser("run", help="simulate one run and print a summary")
+    run.add_argument("scenario", help="registered name (see `smamuscle list`) or path to a scenario .py")
+    run.add_argument("--seed", type=_seed, default=0)
+    run.add_argument("--run-index", type=_seed, default=0, help="which run of the seed's campaign")
+    run.add_argument("--steps", type=_positive_int, help="horizon in control steps")
+    run.add_argument("--json", type=_output(".json"), help="write the trace summary as JSON")
+    run.add_argument("--plot", type=_output(".png"), help="write a PNG of force and counts")
+
+    mc = commands.add_parser("montecarlo", help="run many seeded runs; print settling statistics")
+    mc.add_argument("scenario")
+    mc.add_argument("--runs", type=_positive_int, required=True)
+    mc.add_argument("--seed", type=_seed, default=0)
+    mc.add_argument("--steps", type=_positive_int, help="horizon in control steps")
+    mc.add_argument("--batch-size", type=_positive_int, default=10_000)
+    mc.add_argument("--json", type=_output(".json"))
+    mc.add_argument("--plot", type=_output(".png"), help="write the settling histogram")
+
+    bench = commands.add_parser("bench", help="print the benchmark table")
+    bench.add_argument("--runs", type=_positive_int, default=10_000, help="runs per paper policy")
+    return parser
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except UsageError as problem:
+        print(f"smamuscle: error: {problem}", file=sys.stderr)
+        return 2
+
+
+def _scenario(name: str):
+    from .scenario import load
+    try:
+        return load(name)
+    except (ValueError, OSError) as problem:
+        raise UsageError(str(problem)) from None
+
+
+def cmd_list(args) -> int:
+    from .scenario import REGISTRY
+    for name in sorted(REGISTRY):
+        print(f"{name:24s} {REGISTRY[name]().description}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from .simulate import simulate
+    scenario = _scenario(args.scenario)
+    trace = simulate(scenario, seed=args.seed, runs=[args.run_index], n_steps=args.steps)
+    settling, over = int(trace.settling_step()[0]), float(trace.overshoot()[0])
+    print(f"{scenario.name}: seed {args.seed}, run {args.run_index}, {trace.n_steps} steps")
+    print(f"  settling step {settling if settling >= 0 else 'unsettled'}, "
+          f"overshoot {100 * over:.1f} %, final y {trace.y[-1, 0]:.4g} (y_ref {trace.y_ref[-1]:.4g})")
+    if args.json:
+        _write_json(args.json, {"scenario": scenario.name, "seed": args.seed, "run": args.run_index,
+                                "settling_step": settling, "overshoot": over,
+                                "y": trace.y[:, 0].tolist(), "y_ref": trace.y_ref.tolist(),
+                                "metadata": trace.metadata})
+    if args.plot:
+        from .figures import plot_trace
+        _atomic(args.plot, lambda tmp: plot_trace(trace, tmp))
+    return 0
+
+
+def cmd_montecarlo(args) -> int:
+    from .montecarlo import montecarlo
+    scenario = _scenario(args.scenario)
+    summary = montecarlo(scenario, args.runs, seed=args.seed, batch_size=args.batch_size,
+                         n_steps=args.steps, progress=args.runs > args.batch_size)
+    s = summary["settling_step"]
+    print(f"{scenario.name}: {args.runs} runs, seed {args.seed}, horizon {summary['n_steps']} steps, "
+          f"{summary['wall_time_s']:.2f} s")
+    print(f"  settling step: median {s['median']}, mean {_fmt(s['mean'])}, p90 {s['p90']}, "
+          f"p99 {s['p99']}, max {s['max']}, unsettled {s['unsettled']}")
+    if args.json:
+        _write_json(args.json, summary)
+    if args.plot:
+        from .figures import plot_histograms
+        _atomic(args.plot, lambda tmp: plot_histograms({scenario.name: summary}, tmp))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_benchmarks
+    run_benchmarks(runs=args.runs)
+    return 0
+
+
+COMMANDS = {"list": cmd_list, "run": cmd_run, "montecarlo": cmd_montecarlo, "bench": cmd_bench}
+
+
+def _fmt(value):
+    return "n/a" if value is None else f"{value:.3f}"
+
+
+def _write_json(path: Path, payload: dict) -> None:
+    def write(tmp):
+        with open(tmp, "w") as f:
+            json.dump(payload, f, indent=1, default=_json_default)
+    _atomic(path, write)
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+
+
+def _atomic(path: Path, write) -> None:
+    """Write via a temporary file in the same directory, then rename into place."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,202 @@
+"""Estimators of the state distribution N from the summed output (paper Sec. II-III).
+
+Every estimator works on a leading batch axis of runs and is a pure step:
+``state = estimator.step(state, y, broadcast_prev)``, where ``y`` is the measured
+force ``(n_runs,)`` and ``broadcast_prev`` the broadcast parameters of the previous
+period ``(n_runs, n_params)`` (``None`` at t = 0), from which the estimator's own
+model builds A(t-1). The measurement vector is ``z = [y, N_total]`` (eq 2): the
+known total count is a zero-variance measurement (end of Sec. II-C).
+
+Singular innovation covariance (PHYSICS.md, numerical pitfall). Because
+1ᵀA = 1ᵀ, Q·1 = 0 (eq 15) and the filter keeps P·1 = 0 once it holds, so the count
+row of S = H P Hᵀ + R is exactly zero and S is singular. We invert S with the
+Moore-Penrose pseudo-inverse (eigenvalues below ``PINV_RTOL`` times the largest are
+dropped, see :func:`symmetric_pinv`). This is exact, not a regularisation: the count
+innovation is identically zero when Σ N̂ = N_total, so the minimum-norm gain ignores
+a row that carries no information. After each update N̂ is projected onto
+{N ≥ 0, Σ N = N_total} (:func:`project_to_simplex`); P is left as computed.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .markov import AgentModel
+
+PINV_RTOL = 1e-9
+PROCESS_NOISE_CHOICES = ("estimated", "bound")
+
+
+@dataclass(frozen=True)
+class EstimatorState:
+    """Estimated counts ``(n_runs, m)`` and covariance ``(n_runs, m, m)`` (or None)."""
+
+    counts: np.ndarray
+    covariance: np.ndarray | None = None
+
+    def take(self, runs: np.ndarray) -> "EstimatorState":
+        return EstimatorState(self.counts[runs],
+                              None if self.covariance is None else self.covariance[runs])
+
+
+def symmetric_pinv(S: np.ndarray) -> np.ndarray:
+    """Pseudo-inverse of symmetric PSD matrices ``(..., k, k)`` via eigh.
+
+    Eigenvalues at or below ``PINV_RTOL * max(largest eigenvalue, 1)`` count as zero
+    (the floor of 1 output unit² keeps round-off of an all-zero S from being inverted).
+    """
+    w, V = np.linalg.eigh(S)
+    cut = PINV_RTOL * np.maximum(np.max(np.abs(w), axis=-1, keepdims=True), 1.0)
+    keep = np.abs(w) > cut
+    w_inv = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
+    return np.einsum("...ik,...k,...jk->...ij", V, w_inv, V)
+
+
+def project_to_simplex(x: np.ndarray, total: float) -> np.ndarray:
+    """Euclidean projection of each row of ``x`` onto {v >= 0, sum v = total}.
+
+    Sort-based algorithm (Held, Wolfe & Crowder 1974; Duchi et al. 2008).
+    """
+    m = x.shape[-1]
+    s = -np.sort(-x, axis=-1)
+    cumulative = np.cumsum(s, axis=-1) - total
+    ks = np.arange(1, m + 1)
+    active = s - cumulative / ks > 0
+    rho = m - 1 - np.argmax(active[..., ::-1], axis=-1)
+    theta = np.take_along_axis(cumulative, rho[..., None], axis=-1) / (rho[..., None] + 1)
+    return np.maximum(x - theta, 0.0)
+
+
+def process_noise(counts: np.ndarray, A: np.ndarray, choice: str, n_total: float) -> np.ndarray:
+    """Q(t) for the prediction: eq 20 (``"estimated"``, N̂ substituted for N in eq 15)
+    or the conservative bound (``"bound"``, PHYSICS.md erratum of eq 21:
+    Q_ij = N_total Σ_k A_ik (δ_ij − A_jk))."""
+    weights = counts if choice == "estimated" else np.full_like(counts, n_total)
+    weights = np.maximum(weights, 0.0)
+    diag = np.einsum("...ik,...k->...i", A, weights)
+    return diag[..., None] * np.eye(A.shape[-1]) - np.einsum("...ik,...k,...jk->...ij", A, weights, A)
+
+
+@dataclass(frozen=True)
+class PseudoInverse:
+    """Algebraic estimate N̂ = H⁺ [y, N_total] (eq 6), projected onto the simplex."""
+
+    model: AgentModel
+    n_total: int
+
+    def initial(self, n_runs: int) -> EstimatorState:
+        return EstimatorState(_all_relaxed(self.model, self.n_total, n_runs))
+
+    def step(self, state: EstimatorState, y: np.ndarray, broadcast_prev) -> EstimatorState:
+        z = np.stack([y, np.full_like(y, self.n_total)], axis=-1)
+        counts = (z[:, None, :] * np.linalg.pinv(self.model.H)).sum(axis=-1)
+        return EstimatorState(project_to_simplex(counts, self.n_total))
+
+
+@dataclass(frozen=True)
+class Kalman:
+    """The Kalman filter of eq 18-19 with F = A(t) and Q(t), batched over runs.
+
+    Parameters
+    ----------
+    model : AgentModel
+        The controller's agent model; its H is the measurement matrix.
+    n_total : int
+    process_noise : {"estimated", "bound"}
+        Q from eq 20 or from the corrected bound of eq 21.
+    unit_output_variance : array (m,)
+        r_j, the variance of one unit's force in state j; R_force = Σ_j N̂⁻_j r_j
+        (eq 17, with the prediction substituted for N).
+    sensor_variance : float
+        Variance of additive sensor noise on the force.
+    engine : {"numpy", "filterpy"}
+        "numpy" is the batched implementation; "filterpy" loops over runs with
+        ``filterpy.kalman.KalmanFilter`` (the reference oracle).
+    """
+
+    model: AgentModel
+    n_total: int
+    process_noise: str = "estimated"
+    unit_output_variance: tuple[float, ...] | None = None
+    sensor_variance: float = 0.0
+    engine: str = "numpy"
+
+    def __post_init__(self):
+        if self.process_noise not in PROCESS_NOISE_CHOICES:
+            raise ValueError(f"process_noise must be one of {PROCESS_NOISE_CHOICES}, "
+                             f"got {self.process_noise!r}")
+        if self.engine not in ("numpy", "filterpy"):
+            raise ValueError(f"engine must be 'numpy' or 'filterpy', got {self.engine!r}")
+        r = self.unit_output_variance
+        if r is not None and (len(r) != self.model.n_states or min(r) < 0):
+            raise ValueError(f"unit_output_variance needs {self.model.n_states} values >= 0")
+        if self.sensor_variance < 0:
+            raise ValueError("sensor_variance must be >= 0")
+
+    def initial(self, n_runs: int) -> EstimatorState:
+        m = self.model.n_states
+        return EstimatorState(_all_relaxed(self.model, self.n_total, n_runs), np.zeros((n_runs, m, m)))
+
+    def measurement_covariance(self, predicted_counts: np.ndarray) -> np.ndarray:
+        """R(t) (n_runs, 2, 2): eq 17 for the force row, zero for the count row."""
+        r = np.zeros(self.model.n_states) if self.unit_output_variance is None \
+            else np.asarray(self.unit_output_variance)
+        R = np.zeros(predicted_counts.shape[:-1] + (2, 2))
+        R[..., 0, 0] = (np.maximum(predicted_counts, 0.0) * r).sum(axis=-1) + self.sensor_variance
+        return R
+
+    def step(self, state: EstimatorState, y: np.ndarray, broadcast_prev) -> EstimatorState:
+        x, P = state.counts, state.covariance
+        A_prev = None if broadcast_prev is None else self.model.transition_matrix(broadcast_prev)
+        if A_prev is not None:
+            Q = process_noise(x, A_prev, self.process_noise, self.n_total)
+        z = np.stack([y, np.full_like(y, self.n_total, dtype=float)], axis=-1)
+        if self.engine == "filterpy":
+            x, P = _filterpy_steps(x, P, z, A_prev, None if A_prev is None else Q, self)
+        else:
+            if A_prev is not None:  # eq 18
+                x = np.einsum("rij,rj->ri", A_prev, x)
+                P = A_prev @ P @ A_prev.transpose(0, 2, 1) + Q
+            x, P = _update(x, P, z, self.model.H, self.measurement_covariance(x))
+        return EstimatorState(project_to_simplex(x, self.n_total), P)
+
+
+def _update(x, P, z, H, R):
+    """Eq 19 with the Joseph form, exactly as filterpy's KalmanFilter.update."""
+    PHT = P @ H.T
+    S = H @ PHT + R
+    gain = PHT @ symmetric_pinv(S)
+    x = x + np.einsum("rij,rj->ri", gain, z - (x[:, None, :] * H).sum(axis=-1))
+    I_KH = np.eye(x.shape[-1]) - gain @ H
+    P = I_KH @ P @ I_KH.transpose(0, 2, 1) + gain @ R @ gain.transpose(0, 2, 1)
+    return x, P
+
+
+def _filterpy_steps(x, P, z, A_prev, Q, kalman: Kalman):
+    """The same step as a plain per-run loop around filterpy.kalman.KalmanFilter."""
+    from filterpy.kalman import KalmanFilter  # lazy: importing filterpy costs ~1 s
+
+    m, H = kalman.model.n_states, kalman.model.H
+    kf = KalmanFilter(dim_x=m, dim_z=2)
+    kf.inv = symmetric_pinv
+    x_out, P_out = np.empty_like(x), np.empty_like(P)
+    for r in range(x.shape[0]):
+        kf.x, kf.P = x[r][:, None].copy(), P[r].copy()
+        if A_prev is not None:
+            kf.predict(F=A_prev[r], Q=Q[r])
+        R = kalman.measurement_covariance(kf.x[:, 0])
+        kf.update(z[r][:, None], R=R, H=H)
+        x_out[r], P_out[r] = kf.x[:, 0], kf.P
+    return x_out, P_out
+
+
+def _all_relaxed(model: AgentModel, n_total: int, n_runs: int) -> np.ndarray:
+    counts = np.zeros((n_runs, model.n_states))
+    counts[:, 0] = n_total
+    return counts
+
+
+def with_engine(estimator, engine: str):
+    """The same estimator on another engine (Kalman only)."""
+    return replace(estimator, engine=engine) if isinstance(estimator, Kalman) else estimator

@@ -1,0 +1,146 @@
+"""THE closed loop, written once for every plant, estimator and policy.
+
+Each control step t, in the paper's order (Sec. I-II):
+
+1. measure y(t) from the plant;
+2. update the estimate N̂(t|t) (predicting with the previous broadcast first);
+3. choose the broadcast u(t) by the policy from N̂(t|t) and y_ref(t);
+4. broadcast it and advance the plant one control period.
+
+All arrays lead with the run axis. Observers see each step and never change it.
+A Monte Carlo may *retire* a run as soon as it has settled (three in-band
+measurements, :mod:`smamuscle.metrics`): the plant, estimator state and observers
+then continue with the remaining runs only. Runs never share random streams, so
+retiring one leaves the others bit-identical.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import metadata as importlib_metadata
+
+import numpy as np
+
+from . import metrics
+from .plant import Plant, run_seeds
+from .trace import Trace
+
+
+@dataclass(frozen=True)
+class Step:
+    """What observers see at step t; arrays cover the ``active`` runs only."""
+
+    t: int
+    active: np.ndarray          # (n_active,) positions into the run list
+    y: np.ndarray               # (n_active,)
+    y_ref: float
+    counts: np.ndarray          # (n_active, m_plant)
+    estimate: object            # EstimatorState of the active runs
+    broadcast: np.ndarray       # (n_active, n_params)
+    plant: Plant
+
+
+def closed_loop(plant: Plant, estimator, policy, y_ref: np.ndarray, seeds,
+                observers=(), retire_settled: bool = False) -> np.ndarray:
+    """Run the loop for ``len(y_ref)`` steps over one run per seed.
+
+    Returns the settling step of every run (-1 if unsettled), tracked online.
+    """
+    _check_compatible(plant, estimator, policy)
+    n_runs = len(seeds)
+    plant.reset(seeds)
+    state = estimator.initial(n_runs)
+    active = np.arange(n_runs)
+    streak = np.zeros(n_runs, dtype=int)
+    settled_at = np.full(n_runs, metrics.UNSETTLED)
+    previous = None
+    for t, reference in enumerate(y_ref):
+        y = plant.measure()
+        state = estimator.step(state, y, previous)
+        broadcast = policy.choose(state.counts, np.full(len(active), reference))
+        step = Step(t, active, y, float(reference), plant.counts(), state, broadcast, plant)
+        for observer in observers:
+            observer(step)
+        inside = metrics.within_band(y[None], np.array([reference]))[0]
+        streak = np.where(inside, streak + 1, 0)
+        newly = (streak >= metrics.WINDOW) & (settled_at[active] == metrics.UNSETTLED)
+        settled_at[active[newly]] = t - metrics.WINDOW + 1
+        if retire_settled and newly.any():
+            keep = np.flatnonzero(~newly)
+            active, streak, broadcast = active[keep], streak[keep], broadcast[keep]
+            state = state.take(keep)
+            plant.keep(keep)
+            if active.size == 0:
+                break
+        plant.advance(broadcast)
+        previous = broadcast
+    return settled_at
+
+
+class TraceRecorder:
+    """Observer that fills a :class:`Trace` (NaN where a run was retired)."""
+
+    def __init__(self, n_steps: int, n_runs: int, keep_covariances: bool = True):
+        self.n_steps, self.n_runs, self.keep_covariances = n_steps, n_runs, keep_covariances
+        self._arrays = None
+
+    def __call__(self, step: Step):
+        if self._arrays is None:
+            self._allocate(step)
+        a, t, i = self._arrays, step.t, step.active
+        a["y"][t, i] = step.y
+        a["counts"][t, i] = step.counts
+        a["estimates"][t, i] = step.estimate.counts
+        a["broadcast"][t, i] = step.broadcast
+        if "covariances" in a:
+            a["covariances"][t, i] = step.estimate.covariance
+
+    def _allocate(self, step: Step):
+        def empty(*shape):
+            return np.full((self.n_steps, self.n_runs) + shape, np.nan)
+        self._arrays = {"y": empty(), "counts": empty(step.counts.shape[-1]),
+                        "estimates": empty(step.estimate.counts.shape[-1]),
+                        "broadcast": empty(step.broadcast.shape[-1])}
+        if self.keep_covariances and step.estimate.covariance is not None:
+            self._arrays["covariances"] = empty(*step.estimate.covariance.shape[-2:])
+
+    def trace(self, y_ref: np.ndarray, metadata: dict) -> Trace:
+        a = self._arrays
+        return Trace(a["y"], np.asarray(y_ref, dtype=float), a["counts"], a["estimates"],
+                     a.get("covariances"), a["broadcast"], metadata)
+
+
+def simulate(scenario, seed: int = 0, runs=(0,), observers=(), n_steps: int | None = None) -> Trace:
+    """Simulate the given run indices of ``scenario`` and return the full :class:`Trace`."""
+    runs = [int(k) for k in runs]
+    y_ref = scenario.reference_values(n_steps)
+    recorder = TraceRecorder(len(y_ref), len(runs))
+    plant = scenario.make_plant()
+    closed_loop(plant, scenario.make_estimator(), scenario.make_policy(), y_ref,
+                run_seeds(seed, runs), observers=(recorder, *observers))
+    metadata = run_metadata(scenario, seed, runs)
+    metadata.update(plant_states=list(plant.agent_model.state_names),
+                    broadcast_parameters=list(plant.agent_model.parameter_names))
+    return recorder.trace(y_ref, metadata)
+
+
+def run_metadata(scenario, seed: int, runs) -> dict:
+    return {"scenario": scenario.name, "seed": int(seed), "runs": [int(k) for k in runs],
+            "parameters": scenario.describe(), "versions": versions()}
+
+
+def versions() -> dict:
+    found = {}
+    for package in ("smamuscle", "numpy", "filterpy", "mujoco", "rerun-sdk"):
+        try:
+            found[package] = importlib_metadata.version(package)
+        except importlib_metadata.PackageNotFoundError:
+            found[package] = None
+    return found
+
+
+def _check_compatible(plant, estimator, policy):
+    names = plant.agent_model.parameter_names
+    for model in (estimator.model, policy.model):
+        if model.parameter_names != names:
+            raise ValueError(f"controller model {model.name!r} broadcasts {model.parameter_names} "
+                             f"but the plant's units listen to {names}")

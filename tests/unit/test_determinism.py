@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+
+from smamuscle import scenario
+from smamuscle.montecarlo import montecarlo
+from smamuscle.simulate import simulate
+
+FIELDS = ("y", "counts", "estimates", "broadcast")
+
+
+@pytest.mark.parametrize("name", ["paper-two-state", "paper-kalman"])
+def test_same_seed_gives_bit_identical_traces(name):
+    sc = scenario.load(name)
+    a, b = simulate(sc, seed=7, runs=range(5)), simulate(sc, seed=7, runs=range(5))
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    c = simulate(sc, seed=8, runs=range(5))
+    assert not np.array_equal(a.y, c.y)
+
+
+@pytest.mark.parametrize("name", ["paper-two-state", "paper-kalman"])
+def test_run_k_is_the_same_alone_or_in_any_batch(name):
+    sc = scenario.load(name)
+    batch = simulate(sc, seed=3, runs=range(12))
+    for k in (0, 5, 11):
+        alone = simulate(sc, seed=3, runs=[k])
+        for f in FIELDS:
+            np.testing.assert_array_equal(getattr(alone, f)[:, 0], getattr(batch, f)[:, k])
+
+
+def test_montecarlo_is_independent_of_batch_size():
+    sc = scenario.load("paper-kalman")
+    whole = montecarlo(sc, 60, seed=11, batch_size=60)["settling_steps"]
+    for batch_size in (1, 7, 25):
+        assert montecarlo(sc, 60, seed=11, batch_size=batch_size)["settling_steps"] == whole
+    traces = simulate(sc, seed=11, runs=range(60))
+    assert traces.settling_step().tolist() == whole
+
+
+def test_aggregate_mode_is_batch_invariant_too():
+    from dataclasses import replace
+    from smamuscle.plant import MarkovPlant
+    base = scenario.load("paper-two-state")
+    model = base.make_plant().agent_model
+    sc = replace(base, make_plant=lambda: MarkovPlant(model, 50, "aggregate"))
+    batch = simulate(sc, seed=2, runs=range(6))
+    alone = simulate(sc, seed=2, runs=[4])
+    np.testing.assert_array_equal(alone.y[:, 0], batch.y[:, 4])
