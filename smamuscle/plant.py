@@ -53,6 +53,9 @@ class Plant(Protocol):
     def keep(self, runs: np.ndarray) -> None:
         """Continue with the given subset of runs only (retired runs are dropped)."""
 
+    def unit_states(self) -> np.ndarray | None:
+        """FSM state index of every unit ``(n_runs, n_units)``, or None (aggregate mode)."""
+
 
 @dataclass
 class MarkovPlant:
@@ -103,6 +106,9 @@ class MarkovPlant:
 
     def counts(self):
         return self._counts.copy()
+
+    def unit_states(self):
+        return self._states.copy() if self.mode == "per-agent" else None
 
     def keep(self, runs):
         self._counts = self._counts[runs]
