@@ -34,6 +34,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
 def _seed(text: str) -> int:
     try:
         value = int(text)
@@ -77,6 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--json", type=_output(".json"))
     mc.add_argument("--plot", type=_output(".png"), help="write the settling histogram")
 
+    cal = commands.add_parser("calibrate", help="identify d, K and the force row from the SMA physics")
+    cal.add_argument("--scene", choices=("isometric", "isotonic", "spring"), default="isometric")
+    cal.add_argument("--control-period", type=_positive_float, help="control period in seconds")
+    cal.add_argument("--json", type=_output(".json"))
+
     bench = commands.add_parser("bench", help="print the benchmark table")
     bench.add_argument("--runs", type=_positive_int, default=10_000, help="runs per paper policy")
     return parser
@@ -100,9 +115,9 @@ def _scenario(name: str):
 
 
 def cmd_list(args) -> int:
-    from .scenario import REGISTRY
-    for name in sorted(REGISTRY):
-        print(f"{name:24s} {REGISTRY[name]().description}")
+    from .scenario import registry
+    for name, factory in sorted(registry().items()):
+        print(f"{name:24s} {factory().description}")
     return 0
 
 
@@ -143,13 +158,43 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
+def cmd_calibrate(args) -> int:
+    from .calibrate import calibrate
+    from .markov import two_state
+    from .physics_plant import PhysicsPlant
+    from .physics_scenarios import N_UNITS, PLANT_DEFAULTS
+    settings = dict(PLANT_DEFAULTS)
+    if args.control_period:
+        settings["control_period_s"] = args.control_period
+
+    def make(model):
+        return PhysicsPlant(model, N_UNITS, args.scene, **settings)
+    try:
+        make(two_state())
+    except ValueError as problem:
+        raise UsageError(str(problem)) from None
+    try:
+        result = calibrate(make)
+    except RuntimeError as problem:
+        print(f"smamuscle: calibration failed: {problem}", file=sys.stderr)
+        return 1
+    row = ", ".join(f"{f:.3f}" for f in result.force_row)
+    print(f"scene {args.scene}, control period {result.control_period_s} s: "
+          f"d_heating {result.delay_states_heating}, d_cooling {result.delay_states_cooling}, K {result.K}")
+    print(f"  force row [{row}] (paper: {list(result.paper_force_row)}), unit force {result.unit_force_N:.3f} N")
+    if args.json:
+        _write_json(args.json, result.as_dict())
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import run_benchmarks
     run_benchmarks(runs=args.runs)
     return 0
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "montecarlo": cmd_montecarlo, "bench": cmd_bench}
+COMMANDS = {"list": cmd_list, "run": cmd_run, "montecarlo": cmd_montecarlo,
+            "calibrate": cmd_calibrate, "bench": cmd_bench}
 
 
 def _fmt(value):

@@ -83,9 +83,15 @@ def register(name: str, factory: Callable[[], Scenario]) -> None:
     REGISTRY[name] = factory
 
 
+def registry() -> dict[str, Callable[[], Scenario]]:
+    """Every registered scenario (the physics ones register on first use)."""
+    from . import physics_scenarios  # noqa: F401  (registers sma-*)
+    return REGISTRY
+
+
 def load(name_or_path: str) -> Scenario:
     """A registered scenario by name, or the ``SCENARIO`` of a scenario script."""
-    if name_or_path in REGISTRY:
+    if name_or_path in registry():
         return REGISTRY[name_or_path]()
     path = Path(name_or_path)
     if path.suffix == ".py" and path.is_file():

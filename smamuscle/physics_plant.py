@@ -1,0 +1,182 @@
+"""The SMA physics plant: every unit's FSM switches a heater; MuJoCo carries the load.
+
+Per control period (:meth:`PhysicsPlant.advance`):
+
+1. the broadcast is applied: every unit draws its next FSM state (the same per-agent
+   streams as :class:`~smamuscle.plant.MarkovPlant`); the heater is on in the
+   contracting states, at the wire's rated current;
+2. ``n_sub = control_period_s / physics_step_s`` physics steps run, each
+   SMA step (thermal + phase + constitutive, :mod:`smamuscle.sma`, strain from the
+   MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
+   runs at once in a :class:`mujoco.batch.Batch`;
+3. the load-cell force is read, optionally delayed and with additive Gaussian noise.
+
+The controller sees nothing but that force.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from . import ensemble, mjcf, sma
+from .markov import AgentModel
+from .plant import SENSOR_NOISE, VARIABILITY, MarkovPlant, subsystem_seeds
+from .wire import WireParams
+
+PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
+                   "martensite_start_K", "martensite_finish_K")
+
+
+@dataclass(frozen=True)
+class Variability:
+    """Per-unit manufacturing spread, drawn from each run's seed (see
+    :meth:`WireParams.with_variability` for the justification of the defaults)."""
+
+    diameter_cv: float = 0.015
+    length_cv: float = 0.005
+    temperature_sd_K: float = 2.0
+
+    @classmethod
+    def none(cls) -> "Variability":
+        return cls(0.0, 0.0, 0.0)
+
+
+@dataclass
+class PhysicsPlant:
+    """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see module docstring."""
+
+    agent_model: AgentModel
+    n_units: int = 50
+    scene: str = "isometric"
+    wire: WireParams = field(default_factory=WireParams)
+    control_period_s: float = 0.25
+    physics_step_s: float = 0.001
+    variability: Variability = field(default_factory=Variability)
+    sensor_noise_sd_N: float = 0.0
+    sensor_latency_periods: int = 0
+    heater_current_A: float = 0.25
+    hold_temperature_C: float = 90.0
+    n_threads: int = 2
+
+    def __post_init__(self):
+        ratio = self.control_period_s / self.physics_step_s
+        self.n_sub = int(round(ratio))
+        if self.n_sub < 1 or abs(ratio - self.n_sub) > 1e-9 * ratio:
+            raise ValueError(f"control_period_s = {self.control_period_s} s is not an integer multiple "
+                             f"of the physics step {self.physics_step_s} s; choose e.g. "
+                             f"{max(self.n_sub, 1) * self.physics_step_s:g} s")
+        if self.sensor_noise_sd_N < 0 or self.sensor_latency_periods < 0:
+            raise ValueError("sensor_noise_sd_N and sensor_latency_periods must be >= 0")
+        self.model = mjcf.build_model(self.scene, self.n_units, float(np.mean(self.wire.length_m)),
+                                      timestep_s=self.physics_step_s)
+        self.index = mjcf.BundleIndex.from_model(self.model)
+        self._heater = self.agent_model.heater_mask
+        self._hold_K = self.hold_temperature_C + 273.15
+        self._units = MarkovPlant(self.agent_model, self.n_units)
+
+    # --- the Plant protocol -------------------------------------------------------
+
+    def reset(self, seeds):
+        n_runs = len(seeds)
+        self._units.reset(seeds)
+        self.params = self._draw_wires(seeds)
+        self.sma_state = sma.initial_state(self.params, (n_runs, self.n_units))
+        self._noise_keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2)
+        self.batch = mujoco.batch.Batch(self.model, n_runs, self.n_threads)
+        self._ctrl, self._length = self.batch.bind("ctrl"), self.batch.bind("ten_length")
+        self._sensors, self._xpos = self.batch.bind("sensordata"), self.batch.bind("site_xpos")
+        self.batch.reset()
+        strain = self.params.pre_strain + 0.0 * self.params.length_m   # at the rest length
+        self.tension_N = np.broadcast_to(sma.tension_N(self.params, strain, self.sma_state.temperature_K,
+                                                       self.sma_state.martensite_fraction),
+                                         (n_runs, self.n_units)).copy()
+        self._ctrl[:, self.index.actuator_ids] = self.tension_N
+        self.batch.forward()
+        self._active = np.arange(n_runs)
+        self.time_s = 0.0
+        self._period = 0
+        self._history = [self._load_cell()] * (self.sensor_latency_periods + 1)
+
+    def advance(self, broadcast_params):
+        self._units.advance(broadcast_params)
+        heater_on = self._heater[self._units.unit_states()]
+        rest = self.index.rest_length_m
+        for _ in range(self.n_sub):
+            # the driver's resistance feedback holds a heated wire at hold_temperature_C
+            current = self.heater_current_A * (heater_on & (self.sma_state.temperature_K < self._hold_K))
+            lengths = self._length[self._active][:, self.index.tendon_ids]
+            strain = self.params.pre_strain + (lengths - rest) / self.params.length_m
+            self.sma_state, self.tension_N = sma.step(self.params, self.sma_state, current,
+                                                      strain, self.physics_step_s)
+            self._ctrl[np.ix_(self._active, self.index.actuator_ids)] = self.tension_N
+            self.batch.step(ids=self._active)
+        self.time_s += self.control_period_s
+        self._period += 1
+        self._check_health()
+        self._history = self._history[1:] + [self._load_cell()]
+
+    def measure(self):
+        y = self._history[0]
+        if self.sensor_noise_sd_N > 0:
+            u = ensemble.uniforms(self._noise_keys, self._period)
+            y = y + self.sensor_noise_sd_N * np.sqrt(-2 * np.log1p(-u[:, 0])) * np.cos(2 * np.pi * u[:, 1])
+        return y
+
+    def counts(self):
+        return self._units.counts()
+
+    def unit_states(self):
+        return self._units.unit_states()
+
+    def keep(self, runs):
+        self._units.keep(runs)
+        self._active = self._active[runs]
+        self._noise_keys = self._noise_keys[runs]
+        self.params = self.params.replace(**{f: np.asarray(getattr(self.params, f))[runs]
+                                             for f in PER_UNIT_FIELDS if np.ndim(getattr(self.params, f))})
+        self.sma_state = sma.SMAState(*(np.asarray(a)[runs] for a in (
+            self.sma_state.temperature_K, self.sma_state.martensite_fraction, self.sma_state.band_progress)))
+        self.tension_N = self.tension_N[runs]
+        self._history = [h[runs] for h in self._history]
+
+    # --- what observers may read --------------------------------------------------
+
+    def unit_signals(self) -> dict:
+        """Per-unit physics ``(n_runs, n_units)``: temperature, martensite fraction, tension."""
+        return {"temperature_C": np.asarray(self.sma_state.temperature_K) - 273.15,
+                "martensite_fraction": np.asarray(self.sma_state.martensite_fraction),
+                "tension_N": np.asarray(self.tension_N)}
+
+    def bundle_geometry(self) -> dict:
+        """Wire end points ``(n_runs, n_units, 3)`` (m) and the hook position ``(n_runs, 3)``."""
+        xpos = self._xpos[self._active]
+        return {"wire_start": xpos[:, self.index.anchor_site_ids],
+                "wire_end": xpos[:, self.index.hook_site_ids],
+                "hook_position": self.batch.bind("xpos")[self._active, self.index.hook_body_id]}
+
+    # --- internals ----------------------------------------------------------------
+
+    def _load_cell(self) -> np.ndarray:
+        return self._sensors[self._active, self.index.load_cell_adr].copy()
+
+    def _draw_wires(self, seeds) -> WireParams:
+        v = self.variability
+        per_run = [self.wire.with_variability(np.random.default_rng(s), (self.n_units,),
+                                              diameter_cv=v.diameter_cv, length_cv=v.length_cv,
+                                              temperature_sd_K=v.temperature_sd_K)
+                   for s in subsystem_seeds(seeds, VARIABILITY)]
+        return self.wire.replace(**{f: np.stack([getattr(p, f) for p in per_run]) for f in PER_UNIT_FIELDS})
+
+    def _check_health(self):
+        warned = np.flatnonzero(self.batch.warning[self._active].any(axis=-1))
+        if warned.size:
+            raise RuntimeError(f"MuJoCo warning in run position {warned[0]} by t = {self.time_s:.3f} s "
+                               f"(warning counters {self.batch.warning[self._active[warned[0]]].tolist()})")
+        bad = ~(np.isfinite(self.tension_N) & np.isfinite(self.sma_state.temperature_K))
+        if bad.any():
+            run, unit = np.argwhere(bad)[0]
+            raise RuntimeError(f"non-finite SMA state at t = {self.time_s:.3f} s in run position {run}, "
+                               f"unit {unit}")

@@ -1,0 +1,508 @@
+"""Rerun recordings of the closed loop (the only module that imports ``rerun``).
+
+:class:`Recorder` is an observer of :func:`smamuscle.simulate.closed_loop`, like
+``TraceRecorder``: it reads each :class:`~smamuscle.simulate.Step` and never changes
+the loop. It buffers one run's rows and sends them with ``send_columns`` every
+``flush_every`` steps (one ``log`` per unit per step would cost more than the physics).
+Two timelines: ``step`` (sequence) and ``sim_time`` (duration t × control period);
+the wall-clock ``log_time``/``log_tick`` timelines are off, so files are reproducible.
+
+Entity paths (under an optional prefix such as ``examples/run_0``)::
+
+    force/{measured,reference,estimate,predicted}   y, y_ref, H[0]·N̂, c·A(u)·N̂
+    counts/{true,estimated}                          BarChart per step
+    state/true/<plant state>, state/estimated/<model state>  ([N̂, N̂−2σ, N̂+2σ])
+    broadcast/<parameter>
+    units/{temperature_C,martensite_fraction,tension_N}      plant.unit_signals()
+    units/fsm/unit_<i>                               StateChange, plant.unit_states()
+    bundle/{anchor,hook,wires}                       plant.bundle_static()/bundle_geometry()
+    log                                              TextLog (INFO summary, ERROR on failure)
+
+``c`` is the policy's ``output_row`` (H[0] one-step, H*[0] K-step, eq 26-28); the
+predicted force is logged at the step whose broadcast it judges.
+"""
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from urllib.parse import quote
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .simulate import simulate, versions
+
+APP_ID = "smamuscle"
+SIGNALS = ("temperature_C", "martensite_fraction", "tension_N")
+GEOMETRY = ("wire_start", "wire_end", "hook_position", "hook_quat")
+PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2,
+           0x7F7F7F, 0xBCBD22, 0x17BECF)
+SERVE_PORTS = (9876, 9090)  # gRPC, web viewer; both bound to 127.0.0.1
+
+
+def _rgba(i: int, alpha: int = 255) -> int:
+    return (PALETTE[i % len(PALETTE)] << 8) | alpha
+
+
+class Recorder:
+    """Closed-loop observer that records run position ``run_position`` to ``stream``.
+
+    Parameters
+    ----------
+    stream : rr.RecordingStream
+        Explicit stream (no global); see :func:`open_stream`.
+    scenario, seed
+        For the timelines (``details["control_period_s"]``, default 1 s) and properties.
+    run_position : int
+        Position of the recorded run in the simulated batch (``Step.active`` values).
+    policy : LookAhead, optional
+        The controller's policy (model H and output row); default ``scenario.make_policy()``.
+    run_index : int, optional
+        The run's campaign index, for the properties (default ``run_position``).
+    prefix : str
+        Entity-path prefix, e.g. ``"examples/run_0"``.
+    properties, blueprint : bool
+        Send recording properties now / the default blueprint at the first step.
+    """
+
+    def __init__(self, stream, scenario, seed: int, run_position: int = 0, *, policy=None,
+                 run_index: int | None = None, prefix: str = "", flush_every: int = 500,
+                 properties: bool = True, blueprint: bool = True):
+        self.stream, self.scenario, self.seed = stream, scenario, int(seed)
+        self.position = int(run_position)
+        self.run_index = self.position if run_index is None else int(run_index)
+        self.policy = scenario.make_policy() if policy is None else policy
+        self.prefix = prefix.strip("/")
+        self.period_s = float(scenario.details.get("control_period_s", 1.0))
+        self.flush_every = int(flush_every)
+        self.last_step = -1
+        self._want_blueprint, self._started, self._rows, self._last_states = blueprint, False, [], None
+        if properties:
+            send_properties(stream, scenario, seed, [self.run_index])
+
+    @property
+    def started(self) -> bool:
+        """True once the first step has been seen (names and layout are known)."""
+        return self._started
+
+    def path(self, *parts: str) -> str:
+        return "/".join(p for p in (self.prefix, *parts) if p)
+
+    def __call__(self, step) -> None:
+        hit = np.flatnonzero(step.active == self.position)
+        if hit.size == 0:  # retired run
+            return
+        i = int(hit[0])
+        if not self._started:
+            self._start(step.plant)
+        row = {"t": step.t, "y": float(step.y[i]), "y_ref": float(step.y_ref),
+               "counts": np.array(step.counts[i], dtype=float),
+               "estimate": np.array(step.estimate.counts[i], dtype=float),
+               "broadcast": np.array(step.broadcast[i], dtype=float)}
+        if step.estimate.covariance is not None:
+            row["variance"] = np.diagonal(step.estimate.covariance[i]).copy()
+        if self._has_states:
+            states = step.plant.unit_states()
+            if states is not None:
+                row["states"] = np.array(states[i])
+        if self._has_signals:
+            signals = step.plant.unit_signals()
+            row.update({k: np.array(signals[k][i], dtype=float) for k in SIGNALS})
+        if self._has_geometry:
+            geometry = step.plant.bundle_geometry()
+            row.update({k: np.array(geometry[k][i], dtype=float) for k in GEOMETRY})
+        self._rows.append(row)
+        self.last_step = step.t
+        if len(self._rows) >= self.flush_every:
+            self.flush()
+
+    def _start(self, plant) -> None:
+        """Names, static styles and the blueprint, once the plant is known."""
+        self._started = True
+        units = plant.agent_model
+        self.plant_states, self.parameters = list(units.state_names), list(units.parameter_names)
+        self.model_states = list(self.policy.model.state_names)
+        self._heater = np.asarray(units.heater_mask)
+        self._has_states = callable(getattr(plant, "unit_states", None))
+        self._has_signals = callable(getattr(plant, "unit_signals", None))
+        self._has_geometry = callable(getattr(plant, "bundle_geometry", None))
+        self.n_units = int(getattr(plant, "n_units", 0))
+        log = self.stream.log
+        for k, (name, label) in enumerate((("measured", "measured y"), ("reference", "y_ref"),
+                                           ("estimate", "H·N̂"), ("predicted", "c·A(u)·N̂"))):
+            log(self.path("force", name), rr.SeriesLines(names=[label], colors=[_rgba(k)]), static=True)
+        for k, name in enumerate(self.parameters):
+            log(self.path("broadcast", name), rr.SeriesLines(names=[name], colors=[_rgba(k)]), static=True)
+        for k, name in enumerate(self.model_states):
+            log(self.path("state", "estimated", name), rr.SeriesLines(
+                names=[f"{name} estimate", "−2σ", "+2σ"], widths=[2.0, 1.0, 1.0],
+                colors=np.array([_rgba(k), _rgba(k, 90), _rgba(k, 90)], dtype=np.uint32)), static=True)
+        for name in self.plant_states:
+            log(self.path("state", "true", name),
+                rr.SeriesLines(names=[f"{name} true"], colors=[0x333333FF]), static=True)
+        for name, k in (("true", 7), ("estimated", 0)):
+            log(self.path("counts", name), [rr.components.ColorBatch(_rgba(k)).described(
+                rr.BarChart.descriptor_color())], static=True)
+        if self._has_signals:
+            names = [f"unit {u}" for u in range(self.n_units)]
+            for key in SIGNALS:
+                log(self.path("units", key), rr.SeriesLines(names=names), static=True)
+        if self._has_states:
+            colors = [0xD62728FF if hot else 0x1F77B4FF for hot in self._heater]
+            config = rr.StateConfiguration(values=self.plant_states, labels=self.plant_states,
+                                           colors=colors)
+            for u in range(self.n_units):
+                log(self._unit_path(u), config, static=True)
+        if self._has_geometry:
+            self._log_bundle_static(plant)
+        if self._want_blueprint:
+            self.stream.send_blueprint(self.blueprint(), make_active=False, make_default=True)
+
+    def _unit_path(self, u: int) -> str:
+        return self.path("units", "fsm", f"unit_{u:0{len(str(max(self.n_units - 1, 1)))}d}")
+
+    def _log_bundle_static(self, plant) -> None:
+        static = dict(plant.bundle_static()) if callable(getattr(plant, "bundle_static", None)) else {}
+        self._temperature_range = tuple(static.get("temperature_range_C", (20.0, 90.0)))
+        if "anchor_box_half_size" in static:
+            self.stream.log(self.path("bundle", "anchor"), rr.Boxes3D(
+                centers=[static.get("anchor_position", (0.0, 0.0, 0.0))],
+                half_sizes=[static["anchor_box_half_size"]], colors=[0x888888FF]), static=True)
+        if "hook_box_half_size" in static:
+            self.stream.log(self.path("bundle", "hook"), rr.Boxes3D(
+                half_sizes=[static["hook_box_half_size"]], colors=[0xBBBB44FF]), static=True)
+
+    def flush(self) -> None:
+        """Send the buffered rows (one ``send_columns`` per entity)."""
+        rows, self._rows = self._rows, []
+        if not rows:
+            return
+        t = np.array([r["t"] for r in rows])
+        index = self._index(t)
+        stack = {k: np.stack([r[k] for r in rows]) for k in rows[0] if k != "t"}
+        est, u = stack["estimate"], stack["broadcast"]
+        model = self.policy.model
+        predicted = np.einsum("j,njk,nk->n", self.policy.output_row, model.transition_matrix(u), est)
+        for name, values in (("measured", stack["y"]), ("reference", stack["y_ref"]),
+                             ("estimate", est @ model.H[0]), ("predicted", predicted)):
+            self._send(("force", name), index, rr.Scalars.columns(scalars=values))
+        for k, name in enumerate(self.parameters):
+            self._send(("broadcast", name), index, rr.Scalars.columns(scalars=u[:, k]))
+        for k, name in enumerate(self.plant_states):
+            self._send(("state", "true", name), index, rr.Scalars.columns(scalars=stack["counts"][:, k]))
+        sigma = 2.0 * np.sqrt(np.maximum(stack["variance"], 0.0)) if "variance" in stack else None
+        for k, name in enumerate(self.model_states):
+            values = est[:, k] if sigma is None else np.column_stack(
+                [est[:, k], est[:, k] - sigma[:, k], est[:, k] + sigma[:, k]])
+            self._send(("state", "estimated", name), index, rr.Scalars.columns(scalars=values))
+        for name, values in (("true", stack["counts"]), ("estimated", est)):
+            self._send(("counts", name), index, [_bar_column(values)])
+        for key in SIGNALS:
+            if key in stack:
+                self._send(("units", key), index, rr.Scalars.columns(scalars=stack[key]))
+        if "states" in stack:
+            self._send_state_changes(t, stack["states"])
+        if "wire_start" in stack:
+            self._send_bundle(index, stack)
+
+    def _send(self, parts, index, columns) -> None:
+        self.stream.send_columns(self.path(*parts), indexes=index, columns=columns)
+
+    def _index(self, t: np.ndarray):
+        return [rr.TimeColumn("step", sequence=t),
+                rr.TimeColumn("sim_time", duration=t * self.period_s)]
+
+    def _send_state_changes(self, t: np.ndarray, states: np.ndarray) -> None:
+        previous = np.full(states.shape[1], -1) if self._last_states is None else self._last_states
+        changed = states != np.vstack([previous[None], states[:-1]])
+        names = np.array(self.plant_states)
+        for u in np.flatnonzero(changed.any(axis=0)):
+            rows = np.flatnonzero(changed[:, u])
+            self.stream.send_columns(self._unit_path(int(u)), indexes=self._index(t[rows]),
+                                     columns=rr.StateChange.columns(state=names[states[rows, u]]))
+        self._last_states = states[-1].copy()
+
+    def _send_bundle(self, index, stack) -> None:
+        n, n_wires = stack["wire_start"].shape[:2]
+        strips = np.stack([stack["wire_start"], stack["wire_end"]], axis=-2).reshape(-1, 2, 3)
+        if "temperature_C" in stack:
+            low, high = self._temperature_range
+            heat = np.clip((stack["temperature_C"] - low) / (high - low), 0.0, 1.0)
+        elif "states" in stack:
+            heat = self._heater[stack["states"]].astype(float)
+        else:
+            heat = np.zeros((n, n_wires))
+        cold, hot = np.array([31, 119, 180]), np.array([214, 39, 40])
+        rgb = (cold + heat.reshape(-1, 1) * (hot - cold)).astype(np.uint8)
+        colors = np.column_stack([rgb, np.full(len(rgb), 255, np.uint8)])
+        self._send(("bundle", "wires"), index,
+                   rr.LineStrips3D.columns(strips=strips, colors=colors).partition([n_wires] * n))
+        quat_xyzw = stack["hook_quat"][:, [1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
+        self._send(("bundle", "hook"), index, rr.Transform3D.columns(
+            translation=stack["hook_position"], quaternion=quat_xyzw))
+
+    def log_text(self, text: str, level=rr.TextLogLevel.INFO, t: int | None = None) -> None:
+        """A TextLog entry at step ``t`` (default: the step after the last recorded one)."""
+        t = self.last_step + 1 if t is None else t
+        self.stream.set_time("step", sequence=t)
+        self.stream.set_time("sim_time", duration=t * self.period_s)
+        self.stream.log(self.path("log"), rr.TextLog(text, level=level))
+        self.stream.reset_time()
+
+    def finish(self, trace=None) -> None:
+        """Send what is buffered and log a one-line summary."""
+        self.flush()
+        if trace is not None:
+            settled = int(trace.settling_step()[0])
+            self.log_text(f"{self.scenario.name} seed {self.seed} run {self.run_index}: "
+                          f"{trace.n_steps} steps, settling step "
+                          f"{settled if settled >= 0 else 'unsettled'}", t=max(self.last_step, 0))
+
+    def fail(self, error: BaseException) -> None:
+        """Keep everything simulated so far and log ``error`` (level ERROR)."""
+        try:
+            self.flush()
+        finally:
+            text = "".join(traceback.format_exception(error)).rstrip()
+            self.log_text(f"simulation failed after step {self.last_step}: {text}",
+                          level=rr.TextLogLevel.ERROR)
+
+    def blueprint(self) -> rrb.Blueprint:
+        return rrb.Blueprint(self.layout(), rrb.TimePanel(timeline="step"), collapse_panels=False)
+
+    def layout(self):
+        """The default layout of one run (a container, reusable inside other blueprints)."""
+        p = self.path
+        closed_loop = rrb.Vertical(
+            rrb.TimeSeriesView(origin=p("force"), name="force"),
+            rrb.Horizontal(rrb.BarChartView(origin=p("counts", "true"), name="true counts"),
+                           rrb.BarChartView(origin=p("counts", "estimated"), name="estimated counts")),
+            rrb.TimeSeriesView(origin=p("broadcast"), name="broadcast"),
+            rrb.TextLogView(origin=p("log"), name="log"),
+            row_shares=[3, 2, 2, 1], name="closed loop")
+        estimates = rrb.Grid(*[rrb.TimeSeriesView(
+            origin=p("state"), contents=[f"$origin/estimated/{s}", f"$origin/true/{s}"], name=s)
+            for s in self.model_states], name="estimates ±2σ")
+        tabs = [estimates]
+        if self._has_states:
+            tabs.append(rrb.StateTimelineView(origin=p("units", "fsm"), name="unit states"))
+        if self._has_signals:
+            tabs.append(rrb.Vertical(*[rrb.TimeSeriesView(origin=p("units", k), name=k)
+                                       for k in SIGNALS], name="unit signals"))
+        if self._has_geometry:
+            tabs.append(rrb.Spatial3DView(origin=p("bundle"), name="bundle"))
+        return rrb.Horizontal(closed_loop, rrb.Tabs(*tabs), column_shares=[1, 1],
+                              name=self.prefix or "run")
+
+
+def _bar_column(values: np.ndarray) -> rr.ComponentColumn:
+    """One BarChart ``values`` tensor per row, built as a single Arrow array.
+
+    ``TensorDataBatch`` refuses batches and one ``log`` per step costs ~0.5 ms, so the
+    rows are assembled directly in Rerun's TensorData layout and checked against it.
+    """
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    n, m = values.shape
+    reference = rr.components.TensorDataBatch(values[0]).as_arrow_array()
+    shape_type, names_type, buffer_type = (field.type for field in reference.type)
+    offsets = np.arange(n + 1, dtype=np.int32)
+    children = [pa.ListArray.from_arrays(pa.array(offsets * m), pa.array(values.ravel()), type=f.type)
+                if f.name == "F64" else pa.array([], type=f.type) for f in buffer_type]
+    code = buffer_type.type_codes[[f.name for f in buffer_type].index("F64")]
+    buffer = pa.Array.from_buffers(buffer_type, n, [None, pa.py_buffer(np.full(n, code, np.int8)),
+                                                    pa.py_buffer(offsets[:-1].copy())], children=children)
+    shape = pa.ListArray.from_arrays(pa.array(offsets), pa.array(np.full(n, m, np.uint64)), type=shape_type)
+    array = pa.StructArray.from_arrays([shape, pa.nulls(n, names_type), buffer], fields=list(reference.type))
+    if not array.slice(0, 1).equals(reference):
+        raise RuntimeError("Rerun's TensorData layout changed; update record._bar_column")
+    return rr.ComponentColumn(rr.BarChart.descriptor_values(), _ArrowBatch(array))
+
+
+class _ArrowBatch:
+    """A ready Arrow array as a ``ComponentBatchLike``."""
+
+    def __init__(self, array: pa.Array):
+        self.array = array
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+    def component_descriptor(self):
+        return rr.BarChart.descriptor_values()
+
+
+def _property_values(mapping: dict) -> rr.AnyValues:
+    """Scalars and strings as they are; anything else as JSON text."""
+    def plain(v):
+        return v if isinstance(v, (bool, int, float, str)) else json.dumps(v, default=str)
+    return rr.AnyValues(**{str(k): plain(v) for k, v in mapping.items()})
+
+
+def send_properties(stream, scenario, seed: int, runs, **extra) -> None:
+    """Recording name and the ``scenario``, ``parameters`` and ``versions`` properties."""
+    runs = [int(k) for k in runs]
+    stream.send_recording_name(f"{scenario.name} seed {seed} runs {runs}")
+    stream.send_property("scenario", _property_values(
+        {"name": scenario.name, "seed": int(seed), "runs": runs, **extra}))
+    stream.send_property("parameters", _property_values(scenario.describe()))
+    stream.send_property("versions", _property_values({k: str(v) for k, v in versions().items()}))
+
+
+class Stream:
+    """A recording stream with its sinks: file, spawned viewer and/or local web viewer."""
+
+    def __init__(self, recording_id: str, path=None, spawn: bool = False, serve: bool = False,
+                 serve_ports: tuple[int, int] = SERVE_PORTS):
+        if not (path or spawn or serve):
+            raise ValueError("give a path, spawn=True or serve=True: a recording needs somewhere to go")
+        self.rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
+        self.rec.set_log_time_enabled(False)
+        self.rec.set_log_tick_enabled(False)
+        self.server, self.web_url, sinks = None, None, []
+        if path:
+            sinks.append(rr.FileSink(str(path)))
+        if spawn:
+            rr.spawn(port=9877, connect=False, executable_path=_rerun_executable(), recording=self.rec)
+            sinks.append(rr.GrpcSink("rerun+http://127.0.0.1:9877/proxy"))
+        if serve:
+            grpc, web = serve_ports
+            self.server = subprocess.Popen(
+                [_rerun_executable(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc),
+                 "--web-viewer-port", str(web)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            _wait_for_port(grpc, self.server)
+            url = f"rerun+http://127.0.0.1:{grpc}/proxy"
+            self.web_url = f"http://127.0.0.1:{web}/?url={quote(url, safe='')}"
+            sinks.append(rr.GrpcSink(url))
+        self.rec.set_sinks(*sinks)
+
+    def close(self, wait: bool = True) -> None:
+        """Flush everything; with a web viewer, keep serving until Ctrl-C if ``wait``."""
+        self.rec.flush()
+        try:
+            if self.server is not None:
+                print(f"smamuscle: Rerun web viewer at {self.web_url}", file=sys.stderr)
+                if wait:
+                    print("smamuscle: press Ctrl-C to stop serving", file=sys.stderr)
+                    self.server.wait()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.rec.disconnect()
+            if self.server is not None and self.server.poll() is None:
+                self.server.terminate()
+                self.server.wait(timeout=10)
+
+
+def _rerun_executable() -> str:
+    """The Rerun CLI binary shipped with rerun-sdk (not the Python wrapper script)."""
+    import rerun_cli
+    binary = Path(rerun_cli.__file__).parent / "rerun"
+    return str(binary if binary.exists() else Path(sys.executable).parent / "rerun")
+
+
+def _wait_for_port(port: int, process, timeout_s: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"rerun server exited with code {process.returncode}; is port {port} free?")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise RuntimeError(f"rerun server did not listen on 127.0.0.1:{port} within {timeout_s} s")
+
+
+def record_run(scenario, seed: int = 0, run_index: int = 0, path=None, spawn: bool = False,
+               serve: bool = False, n_steps: int | None = None, *, wait: bool = True,
+               serve_ports: tuple[int, int] = SERVE_PORTS):
+    """Simulate run ``run_index`` of ``scenario`` while recording it; returns the Trace.
+
+    If the simulation raises, everything simulated so far is still sent and flushed
+    (the file stays loadable), the error is logged as an ERROR TextLog, and the error
+    is re-raised. With ``serve`` the web viewer keeps serving until Ctrl-C (``wait``).
+    """
+    stream = Stream(f"{scenario.name}/seed-{seed}/run-{run_index}", path, spawn, serve, serve_ports)
+    recorder = Recorder(stream.rec, scenario, seed, 0, run_index=run_index)
+    try:
+        trace = simulate(scenario, seed, runs=[run_index], observers=(recorder,), n_steps=n_steps)
+        recorder.finish(trace)
+        return trace
+    except BaseException as error:
+        recorder.fail(error)
+        raise
+    finally:
+        stream.close(wait=wait)
+
+
+def record_montecarlo(summaries, scenario, seed: int, path, example_runs: int = 3,
+                      n_steps: int | None = None) -> list:
+    """Settling histograms of Monte Carlo summaries plus ``example_runs`` recorded runs.
+
+    ``summaries`` is one :func:`smamuscle.montecarlo.montecarlo` summary or a dict
+    name -> summary. Example run k is ``simulate(scenario, seed, [k])`` under
+    ``examples/run_k/``. Returns the example Traces.
+    """
+    if "histogram" in summaries:
+        summaries = {summaries.get("scenario", scenario.name): summaries}
+    stream = Stream(f"{scenario.name}/seed-{seed}/montecarlo", path)
+    send_properties(stream.rec, scenario, seed, range(example_runs), montecarlo=json.dumps(
+        {name: {"runs": s["runs"], "settling_step": s["settling_step"]} for name, s in summaries.items()}))
+    for name, summary in summaries.items():
+        if len(summary["histogram"]):
+            stream.rec.log(f"montecarlo/{name}/settling_histogram",
+                           rr.BarChart(np.asarray(summary["histogram"], dtype=float)), static=True)
+        stats = "\n".join(f"- {k}: {v}" for k, v in summary["settling_step"].items())
+        stream.rec.log(f"montecarlo/{name}/statistics", rr.TextDocument(
+            f"## {name}\n{summary['runs']} runs, seed {summary.get('seed', seed)}, horizon "
+            f"{summary.get('n_steps')} steps\n\nsettling step:\n{stats}",
+            media_type=rr.MediaType.MARKDOWN), static=True)
+    traces, recorders = [], []
+    try:
+        for k in range(example_runs):
+            recorders.append(Recorder(stream.rec, scenario, seed, 0, run_index=k, prefix=f"examples/run_{k}",
+                                      properties=False, blueprint=False))
+            traces.append(simulate(scenario, seed, runs=[k], observers=(recorders[-1],), n_steps=n_steps))
+            recorders[-1].finish(traces[-1])
+    except BaseException as error:
+        if recorders:
+            recorders[-1].fail(error)
+        raise
+    finally:
+        views = [rrb.Vertical(rrb.BarChartView(origin=f"montecarlo/{name}/settling_histogram", name=name),
+                              rrb.TextDocumentView(origin=f"montecarlo/{name}/statistics"), row_shares=[3, 1])
+                 for name in summaries]
+        started = [r.layout() for r in recorders if r.started]
+        if started:
+            views.append(rrb.Tabs(*started, name="example runs"))
+        stream.rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(*views), rrb.TimePanel(timeline="step")),
+                                  make_active=False, make_default=True)
+        stream.close()
+    return traces
+
+
+def bench_row(scenario_name: str = "paper-kalman", n_steps: int = 1000, repeats: int = 3):
+    """Wall time of one recorded run (to a temporary .rrd) vs the same run unrecorded."""
+    from . import scenario as scenarios
+    scenario = scenarios.load(scenario_name)
+
+    def timed(fn):
+        started = time.perf_counter()
+        fn()
+        return time.perf_counter() - started
+
+    plain, recorded = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):  # interleaved, best of each
+            plain.append(timed(lambda: simulate(scenario, 0, n_steps=n_steps)))
+            recorded.append(timed(lambda: record_run(scenario, 0, 0, Path(tmp) / "bench.rrd", n_steps=n_steps)))
+    t_rec, t_plain = min(recorded), min(plain)
+    return (f"recording overhead, {scenario_name}, {n_steps} steps", f"{t_rec:.2f} s",
+            f"{t_plain:.2f} s (no recording)", f"{100 * (t_rec / t_plain - 1):+.1f} %")

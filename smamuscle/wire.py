@@ -1,0 +1,208 @@
+"""Physical parameters of one SMA wire (motor unit): :class:`WireParams`.
+
+Defaults describe a real wire, Dynalloy Flexinol 0.100 mm (0.004 in) LT (70 °C alloy),
+from Dynalloy, *Technical Characteristics of Flexinol Actuator Wires* (F1140):
+126 Ω/m, about 200 mA for a ~1 s contraction in still air, pull force 143 g (1.40 N,
+i.e. 172 MPa), off time 1.1 s (LT), density 6450 kg/m³, specific heat 837 J/(kg·K),
+latent heat 24.2 kJ/kg, resistivity 80 / 100 µΩ·cm (martensite / austenite),
+transformation temperatures A_s 68, A_f 78, M_s 52, M_f 42 °C. Model constants
+(E_A, E_M, Θ, C_A, C_M, ε_L) are those of Liang & Rogers (1990), Brinson (1993) and
+Elahinia & Ahmadian (2005); see PHYSICS.md §2 and :mod:`smamuscle.sma`.
+
+All temperatures are in kelvin, all quantities SI. Fields that vary from unit to unit
+(``diameter_m``, ``length_m`` and the four transformation temperatures) may be arrays
+broadcastable to the state shape ``(n_runs, n_units)``; see
+:meth:`WireParams.with_variability`.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+ZERO_CELSIUS_K = 273.15
+
+_ARRAY_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
+                 "martensite_start_K", "martensite_finish_K")
+
+
+@dataclass(frozen=True)
+class FlexinolDatasheet:
+    """Datasheet numbers of Flexinol 0.100 mm LT (Dynalloy F1140), for reality checks."""
+
+    diameter_m: float = 100e-6
+    resistance_ohm_per_m: float = 126.0
+    pull_force_N: float = 1.40          # 143 g at the recommended 172 MPa
+    current_A: float = 0.200            # "approximate current for 1 second contraction"
+    contraction_time_s: float = 1.0
+    off_time_s: float = 1.1             # LT (70 °C) alloy; 0.9 s for HT
+
+
+FLEXINOL_100_LT = FlexinolDatasheet()
+
+
+@dataclass(frozen=True, eq=False)
+class WireParams:
+    """Parameters of one Flexinol wire and its installation (frozen, validated).
+
+    ``eq=False``: parameters compare (and hash) by identity, since fields may be arrays.
+
+    Thermal (PHYSICS.md §2, lumped per unit length)
+        density_kg_m3, specific_heat_J_kgK, latent_heat_J_kg : Dynalloy F1140.
+        resistivity_martensite_ohm_m, resistivity_austenite_ohm_m : 80 / 100 µΩ·cm
+            (F1140); the austenite value gives 127 Ω/m at 0.100 mm, the datasheet's 126 Ω/m.
+        convection_W_m2K : h. Still air around a thin wire: natural convection plus
+            radiation gives Nu ≈ 0.4–0.5 with k_air ≈ 0.026 W/(m·K), i.e. h ≈ 100–150 for
+            d = 0.1 mm, in the 20–210 range quoted by the model papers. 150 is chosen so
+            that the datasheet's ~1 s contraction and ~1.1 s off time are both met
+            (thermal τ = ρ c d / (4 h) = 0.90 s); see tests/physics/test_sma_model.py.
+        ambient_temperature_K : 20 °C, the datasheet's room temperature.
+        rated_current_A : 0.200 A, "current for ~1 s contraction" (F1140).
+    Phase (Liang & Rogers 1990 cosine kinetics; Clausius–Clapeyron shift)
+        austenite_start_K ... martensite_finish_K : the datasheet LT temperatures,
+            which Dynalloy quotes under load, taken here as valid at
+            ``transformation_stress_Pa`` = 172 MPa (the datasheet's working stress). At a
+            stress σ a temperature X becomes X + (σ − transformation_stress_Pa) / C, so
+            the datasheet values are not shifted twice; at zero stress A_s is 68 °C −
+            172/10.3 K = 51.3 °C (see :meth:`zero_stress_temperatures_K`).
+        clausius_austenite_Pa_K, clausius_martensite_Pa_K : C_A, C_M = 10.3 MPa/K
+            (Elahinia & Ahmadian 2005, for Flexinol; literature range 6–14).
+    Constitutive (Liang & Rogers 1990; Brinson 1993)
+        modulus_austenite_Pa, modulus_martensite_Pa : E_A = 75 GPa, E_M = 28 GPa
+            (Elahinia & Ahmadian 2005).
+        thermoelastic_Pa_K : Θ = 0.55 MPa/K (Liang & Rogers 1990; Brinson 1993).
+        max_recoverable_strain : ε_L = 0.04 (0.067 at most; 3–5 % for long life, F1140).
+        recoverable_strain : transformation strain stored in the cold, installed
+            martensite, i.e. Brinson's ε_L ξ_S0 (ξ_S0 = detwinned fraction at
+            installation); recovered on heating. A wire held at fixed length can only
+            pull E_A × (this + pre_strain), the *strain-limited* isometric force. The
+            default 0.16 % makes that 0.42 % × 75 GPa... see ``pre_strain``.
+        pre_strain : elastic strain of the cold wire at the scene's rest length,
+            relative to its stress-free (cold, installed) length; the cold preload
+            E_M × pre_strain. Default 0.05 % (14 MPa, 0.11 N).
+    Geometry
+        diameter_m : 0.100 mm. length_m : 0.10 m (per-unit arrays allowed).
+    """
+
+    diameter_m: float | np.ndarray = 100e-6
+    length_m: float | np.ndarray = 0.10
+    density_kg_m3: float = 6450.0
+    specific_heat_J_kgK: float = 837.0
+    latent_heat_J_kg: float = 24.2e3
+    resistivity_martensite_ohm_m: float = 80e-8
+    resistivity_austenite_ohm_m: float = 100e-8
+    convection_W_m2K: float = 150.0
+    ambient_temperature_K: float = ZERO_CELSIUS_K + 20.0
+    rated_current_A: float = 0.200
+    austenite_start_K: float | np.ndarray = ZERO_CELSIUS_K + 68.0
+    austenite_finish_K: float | np.ndarray = ZERO_CELSIUS_K + 78.0
+    martensite_start_K: float | np.ndarray = ZERO_CELSIUS_K + 52.0
+    martensite_finish_K: float | np.ndarray = ZERO_CELSIUS_K + 42.0
+    transformation_stress_Pa: float = 172e6
+    clausius_austenite_Pa_K: float = 10.3e6
+    clausius_martensite_Pa_K: float = 10.3e6
+    modulus_austenite_Pa: float = 75e9
+    modulus_martensite_Pa: float = 28e9
+    thermoelastic_Pa_K: float = 0.55e6
+    max_recoverable_strain: float = 0.04
+    recoverable_strain: float = 0.0016
+    pre_strain: float = 0.0005
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in _ARRAY_FIELDS and np.ndim(value) > 0:
+                value = np.array(value, dtype=np.float64)      # private, read-only copy
+                value.flags.writeable = False
+            elif np.ndim(value) == 0:
+                value = float(value)
+            else:
+                raise ValueError(f"WireParams.{f.name} must be a scalar (only {', '.join(_ARRAY_FIELDS)}"
+                                 f" may vary per unit); got an array of shape {np.shape(value)}")
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"WireParams.{f.name} must be finite; got {value!r}")
+            object.__setattr__(self, f.name, value)
+        try:
+            np.broadcast_shapes(*(np.shape(getattr(self, n)) for n in _ARRAY_FIELDS))
+        except ValueError:
+            raise ValueError("WireParams per-unit fields must broadcast to one (n_runs, n_units) shape; "
+                             f"got shapes { {n: np.shape(getattr(self, n)) for n in _ARRAY_FIELDS} }") from None
+        positive = ("diameter_m", "length_m", "density_kg_m3", "specific_heat_J_kgK",
+                    "resistivity_martensite_ohm_m", "resistivity_austenite_ohm_m", "convection_W_m2K",
+                    "ambient_temperature_K", "clausius_austenite_Pa_K", "clausius_martensite_Pa_K",
+                    "modulus_austenite_Pa", "modulus_martensite_Pa", "max_recoverable_strain")
+        for name in positive:
+            if not np.all(np.asarray(getattr(self, name)) > 0):
+                raise ValueError(f"WireParams.{name} must be > 0 (SI units, kelvin); got {getattr(self, name)!r}")
+        for name in ("latent_heat_J_kg", "rated_current_A", "transformation_stress_Pa", "recoverable_strain"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"WireParams.{name} must be >= 0; got {getattr(self, name)!r}")
+        if self.recoverable_strain > self.max_recoverable_strain:
+            raise ValueError(f"WireParams.recoverable_strain ({self.recoverable_strain}) exceeds "
+                             f"max_recoverable_strain ({self.max_recoverable_strain}); NiTi recovers at most "
+                             "~0.067 (0.03-0.05 for long life): lower recoverable_strain")
+        a_s, a_f, m_s, m_f = (np.asarray(t) for t in self.zero_stress_temperatures_K())
+        if not (np.all(m_f < m_s) and np.all(m_s < a_s) and np.all(a_s < a_f)):
+            raise ValueError("WireParams transformation temperatures must satisfy M_f < M_s < A_s < A_f for "
+                             "every unit, also at zero stress (kelvin); check the values, C_A/C_M, or lower "
+                             "temperature_sd_K")
+        if np.any(a_s <= self.ambient_temperature_K - 50.0):
+            raise ValueError("WireParams: the zero-stress A_s is implausibly low; transformation temperatures "
+                             "are in kelvin (add 273.15 to °C values)")
+
+    # --- derived geometry -------------------------------------------------------------
+    @property
+    def area_m2(self) -> float | np.ndarray:
+        """Cross-section π d² / 4."""
+        return np.pi / 4.0 * self.diameter_m ** 2
+
+    @property
+    def thermal_time_constant_s(self) -> float | np.ndarray:
+        """τ = ρ c d / (4 h), the thermal time constant without latent heat (PHYSICS.md §2)."""
+        return self.density_kg_m3 * self.specific_heat_J_kgK * self.diameter_m / (4.0 * self.convection_W_m2K)
+
+    def zero_stress_temperatures_K(self) -> tuple:
+        """(A_s, A_f, M_s, M_f) at zero stress: datasheet values − transformation_stress_Pa / C."""
+        da = self.transformation_stress_Pa / self.clausius_austenite_Pa_K
+        dm = self.transformation_stress_Pa / self.clausius_martensite_Pa_K
+        return (self.austenite_start_K - da, self.austenite_finish_K - da,
+                self.martensite_start_K - dm, self.martensite_finish_K - dm)
+
+    def replace(self, **changes) -> "WireParams":
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def with_variability(self, rng: np.random.Generator, shape: tuple[int, ...], *,
+                         diameter_cv: float = 0.015, length_cv: float = 0.005,
+                         temperature_sd_K: float = 2.0) -> "WireParams":
+        """A copy whose per-unit fields are arrays of ``shape`` drawn from ``rng``.
+
+        Diameter and length are log-normal around the nominal value (median nominal,
+        always positive): ``x = x0 · exp(cv · z)``. The four transformation temperatures
+        of a unit move together by ``temperature_sd_K · z`` (composition and heat
+        treatment shift the whole hysteresis loop; band widths are kept).
+
+        Defaults: ``diameter_cv`` 1.5 % — drawn NiTi wire is specified to about ±2–3 %
+        of diameter (read as a ±2σ band); ``length_cv`` 0.5 % — cutting and crimping to
+        about ±0.5 mm on 100 mm; ``temperature_sd_K`` 2 K — transformation temperatures
+        scatter a few kelvin between lots (Dynalloy quotes them to ±~5 °C).
+
+        Draws, in this fixed order, three ``standard_normal(shape)`` arrays (diameter,
+        length, temperature) whatever the spreads, so a zero spread gives exactly the
+        nominal values and does not change which numbers later draws see.
+        """
+        if min(diameter_cv, length_cv, temperature_sd_K) < 0:
+            raise ValueError("with_variability: spreads must be >= 0 (coefficients of variation and a "
+                             "standard deviation in kelvin)")
+        shape = tuple(shape)
+        z_d, z_l, z_t = (rng.standard_normal(shape) for _ in range(3))
+        shift = temperature_sd_K * z_t
+        return self.replace(
+            diameter_m=self.diameter_m * np.exp(diameter_cv * z_d),
+            length_m=self.length_m * np.exp(length_cv * z_l),
+            austenite_start_K=self.austenite_start_K + shift,
+            austenite_finish_K=self.austenite_finish_K + shift,
+            martensite_start_K=self.martensite_start_K + shift,
+            martensite_finish_K=self.martensite_finish_K + shift,
+        )

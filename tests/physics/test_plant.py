@@ -1,0 +1,78 @@
+"""The SMA physics plant closed in the one loop: contracts, seeds, calibration, policies."""
+import numpy as np
+import pytest
+
+from smamuscle import markov, physics_scenarios, scenario
+from smamuscle.montecarlo import montecarlo
+from smamuscle.physics_plant import PhysicsPlant, Variability
+from smamuscle.plant import run_seeds
+from smamuscle.simulate import simulate
+
+SMALL = dict(physics_scenarios.PLANT_DEFAULTS, control_period_s=0.1)
+
+
+def _plant(**overrides):
+    settings = dict(SMALL, **overrides)
+    return PhysicsPlant(markov.refractory(), 8, "isometric", **settings)
+
+
+def test_control_period_must_be_a_multiple_of_the_physics_step():
+    with pytest.raises(ValueError, match="integer multiple"):
+        _plant(control_period_s=0.1005)
+
+
+def _drive(plant, seeds, periods=6):
+    plant.reset(seeds)
+    rng = np.random.default_rng(0)
+    ys = []
+    for _ in range(periods):
+        plant.advance(np.tile(rng.uniform(size=2), (len(seeds), 1)))
+        ys.append(plant.measure())
+    return np.array(ys)
+
+
+def test_same_seed_bit_identical_and_run_k_independent_of_batch():
+    a = _drive(_plant(), run_seeds(5, range(3)))
+    b = _drive(_plant(), run_seeds(5, range(3)))
+    np.testing.assert_array_equal(a, b)
+    alone = _drive(_plant(), run_seeds(5, [2]))
+    np.testing.assert_array_equal(alone[:, 0], a[:, 2])
+
+
+def test_load_cell_reads_the_sum_of_wire_tensions():
+    plant = _plant(variability=Variability.none())
+    plant.reset(run_seeds(1, range(2)))
+    for _ in range(5):
+        plant.advance(np.array([[0.5, 0.0], [0.3, 0.0]]))
+        np.testing.assert_allclose(plant.measure(), plant.unit_signals()["tension_N"].sum(axis=1), rtol=1e-9)
+
+
+def test_sensor_noise_and_latency():
+    quiet = _drive(_plant(), run_seeds(2, range(2)))
+    late = _drive(_plant(sensor_latency_periods=1), run_seeds(2, range(2)))
+    np.testing.assert_array_equal(late[1:], quiet[:-1])
+    noisy = _drive(_plant(sensor_noise_sd_N=0.05), run_seeds(2, range(2)), periods=6)
+    residual = (noisy - quiet).ravel()
+    assert 0 < np.abs(residual).max() < 6 * 0.05
+
+
+def test_default_calibration_has_the_papers_structure():
+    cal = physics_scenarios.calibration("isometric")
+    assert (cal.delay_states_heating, cal.delay_states_cooling, cal.K) == (2, 2, 3)
+    row = cal.force_row
+    assert row[3] == 1.0 and row[0] < 0.15           # contracted = 1 unit, relaxed near zero
+    assert row[0] < row[1] < row[2] < row[3]          # heating rises through C1, C2
+    assert row[3] > row[4] > row[5] > row[0]          # cooling falls through R1, R2
+    assert 0.5 < cal.unit_force_N < 4.0               # of the order of the 1.4 N datasheet pull
+
+
+def test_kalman_policy_beats_two_state_on_the_physics():
+    runs = 16
+    kalman = montecarlo(scenario.load("sma-kalman"), runs, seed=3)["settling_steps"]
+    two = montecarlo(scenario.load("sma-two-state"), runs, seed=3)["settling_steps"]
+    horizon = scenario.load("sma-two-state").n_steps
+    k = np.where(np.array(kalman) < 0, horizon, kalman)
+    t = np.where(np.array(two) < 0, horizon, two)
+    assert np.median(k) < np.median(t), (kalman, two)
+
+
