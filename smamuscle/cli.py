@@ -77,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=_positive_int, help="horizon in control steps")
     run.add_argument("--json", type=_output(".json"), help="write the trace summary as JSON")
     run.add_argument("--plot", type=_output(".png"), help="write a PNG of force and counts")
+    run.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording (open with `rerun FILE`)")
+    run.add_argument("--spawn", action="store_true", help="stream the run to a native Rerun viewer")
+    run.add_argument("--serve", action="store_true",
+                     help="serve the run to a web viewer on http://127.0.0.1:9090 (Ctrl-C to stop)")
 
     mc = commands.add_parser("montecarlo", help="run many seeded runs; print settling statistics")
     mc.add_argument("scenario")
@@ -86,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--batch-size", type=_positive_int, default=10_000)
     mc.add_argument("--json", type=_output(".json"))
     mc.add_argument("--plot", type=_output(".png"), help="write the settling histogram")
+    mc.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording: histogram + 3 example runs")
 
     cal = commands.add_parser("calibrate", help="identify d, K and the force row from the SMA physics")
     cal.add_argument("--scene", choices=("isometric", "isotonic", "spring"), default="isometric")
@@ -124,7 +129,12 @@ def cmd_list(args) -> int:
 def cmd_run(args) -> int:
     from .simulate import simulate
     scenario = _scenario(args.scenario)
-    trace = simulate(scenario, seed=args.seed, runs=[args.run_index], n_steps=args.steps)
+    if args.rrd or args.spawn or args.serve:
+        from .record import record_run  # written directly: a failed run keeps its partial recording
+        trace = record_run(scenario, seed=args.seed, run_index=args.run_index, path=args.rrd,
+                           spawn=args.spawn, serve=args.serve, n_steps=args.steps)
+    else:
+        trace = simulate(scenario, seed=args.seed, runs=[args.run_index], n_steps=args.steps)
     settling, over = int(trace.settling_step()[0]), float(trace.overshoot()[0])
     print(f"{scenario.name}: seed {args.seed}, run {args.run_index}, {trace.n_steps} steps")
     print(f"  settling step {settling if settling >= 0 else 'unsettled'}, "
@@ -134,6 +144,8 @@ def cmd_run(args) -> int:
                                 "settling_step": settling, "overshoot": over,
                                 "y": trace.y[:, 0].tolist(), "y_ref": trace.y_ref.tolist(),
                                 "metadata": trace.metadata})
+    if args.rrd:
+        print(f"  recording {args.rrd}: open it with `rerun {args.rrd}`")
     if args.plot:
         from .figures import plot_trace
         _atomic(args.plot, lambda tmp: plot_trace(trace, tmp))
@@ -155,6 +167,9 @@ def cmd_montecarlo(args) -> int:
     if args.plot:
         from .figures import plot_histograms
         _atomic(args.plot, lambda tmp: plot_histograms({scenario.name: summary}, tmp))
+    if args.rrd:
+        from .record import record_montecarlo
+        _atomic(args.rrd, lambda tmp: record_montecarlo(summary, scenario, args.seed, tmp, example_runs=3))
     return 0
 
 

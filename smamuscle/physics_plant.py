@@ -76,6 +76,11 @@ class PhysicsPlant:
         self._heater = self.agent_model.heater_mask
         self._hold_K = self.hold_temperature_C + 273.15
         self._units = MarkovPlant(self.agent_model, self.n_units)
+        self._tendon_columns = _as_slice(self.index.tendon_ids)
+        self._actuator_columns = _as_slice(self.index.actuator_ids)
+        self._anchor_sites, self._hook_sites = (
+            [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, mjcf.unit_prefix(k, self.n_units) + end)
+             for k in range(self.n_units)] for end in ("anchor", "hook"))
 
     # --- the Plant protocol -------------------------------------------------------
 
@@ -85,7 +90,7 @@ class PhysicsPlant:
         self.params = self._draw_wires(seeds)
         self.sma_state = sma.initial_state(self.params, (n_runs, self.n_units))
         self._noise_keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2)
-        self.batch = mujoco.batch.Batch(self.model, n_runs, self.n_threads)
+        self.batch = mujoco.batch.Batch(self.model, n_runs, self.n_threads, persistent=True)
         self._ctrl, self._length = self.batch.bind("ctrl"), self.batch.bind("ten_length")
         self._sensors, self._xpos = self.batch.bind("sensordata"), self.batch.bind("site_xpos")
         self.batch.reset()
@@ -93,7 +98,7 @@ class PhysicsPlant:
         self.tension_N = np.broadcast_to(sma.tension_N(self.params, strain, self.sma_state.temperature_K,
                                                        self.sma_state.martensite_fraction),
                                          (n_runs, self.n_units)).copy()
-        self._ctrl[:, self.index.actuator_ids] = self.tension_N
+        self._ctrl[:, self._actuator_columns] = self.tension_N
         self.batch.forward()
         self._active = np.arange(n_runs)
         self.time_s = 0.0
@@ -103,16 +108,18 @@ class PhysicsPlant:
     def advance(self, broadcast_params):
         self._units.advance(broadcast_params)
         heater_on = self._heater[self._units.unit_states()]
-        rest = self.index.rest_length_m
+        rows = slice(None) if self._active.size == self.batch.nsim else self._active
+        ids = None if self._active.size == self.batch.nsim else self._active
+        tendons, actuators = self._tendon_columns, self._actuator_columns
+        rest, length, pre = self.index.rest_length_m, self.params.length_m, self.params.pre_strain
         for _ in range(self.n_sub):
             # the driver's resistance feedback holds a heated wire at hold_temperature_C
             current = self.heater_current_A * (heater_on & (self.sma_state.temperature_K < self._hold_K))
-            lengths = self._length[self._active][:, self.index.tendon_ids]
-            strain = self.params.pre_strain + (lengths - rest) / self.params.length_m
+            strain = pre + (self._length[rows, tendons] - rest) / length
             self.sma_state, self.tension_N = sma.step(self.params, self.sma_state, current,
                                                       strain, self.physics_step_s)
-            self._ctrl[np.ix_(self._active, self.index.actuator_ids)] = self.tension_N
-            self.batch.step(ids=self._active)
+            self._ctrl[rows, actuators] = self.tension_N
+            self.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
         self.time_s += self.control_period_s
         self._period += 1
         self._check_health()
@@ -151,11 +158,22 @@ class PhysicsPlant:
                 "tension_N": np.asarray(self.tension_N)}
 
     def bundle_geometry(self) -> dict:
-        """Wire end points ``(n_runs, n_units, 3)`` (m) and the hook position ``(n_runs, 3)``."""
+        """Wire end points ``(n_runs, n_units, 3)`` (m) and the hook pose (``(n_runs, 3)``, wxyz)."""
         xpos = self._xpos[self._active]
-        return {"wire_start": xpos[:, self.index.anchor_site_ids],
-                "wire_end": xpos[:, self.index.hook_site_ids],
-                "hook_position": self.batch.bind("xpos")[self._active, self.index.hook_body_id]}
+        hook = self.index.hook_body_id
+        return {"wire_start": xpos[:, self._anchor_sites], "wire_end": xpos[:, self._hook_sites],
+                "hook_position": self.batch.bind("xpos")[self._active, hook],
+                "hook_quat": self.batch.bind("xquat")[self._active, hook]}
+
+    def bundle_static(self) -> dict:
+        """Geometry that never moves: the anchor plate, the hook's box, wire radius, colour range."""
+        m = self.model
+        plate, hook = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("plate_geom", "hook_geom"))
+        data = mujoco.MjData(m)
+        mujoco.mj_forward(m, data)
+        return {"anchor_position": data.geom_xpos[plate].copy(), "anchor_box_half_size": m.geom_size[plate].copy(),
+                "hook_box_half_size": m.geom_size[hook].copy(), "wire_radius_m": float(np.mean(self.wire.diameter_m)) / 2,
+                "temperature_range_C": (self.wire.ambient_temperature_K - 273.15, self.hold_temperature_C)}
 
     # --- internals ----------------------------------------------------------------
 
@@ -180,3 +198,10 @@ class PhysicsPlant:
             run, unit = np.argwhere(bad)[0]
             raise RuntimeError(f"non-finite SMA state at t = {self.time_s:.3f} s in run position {run}, "
                                f"unit {unit}")
+
+
+def _as_slice(ids: np.ndarray) -> slice:
+    """Contiguous ascending ids as a slice (a view instead of a fancy-index copy)."""
+    if not np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
+        raise ValueError("the muscle's tendons and actuators must be numbered contiguously")
+    return slice(int(ids[0]), int(ids[0]) + ids.size)

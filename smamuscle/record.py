@@ -23,6 +23,7 @@ predicted force is logged at the step whose broadcast it judges.
 """
 from __future__ import annotations
 
+import functools
 import json
 import socket
 import subprocess
@@ -46,10 +47,21 @@ GEOMETRY = ("wire_start", "wire_end", "hook_position", "hook_quat")
 PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2,
            0x7F7F7F, 0xBCBD22, 0x17BECF)
 SERVE_PORTS = (9876, 9090)  # gRPC, web viewer; both bound to 127.0.0.1
+_PANELS = (rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+           rrb.TimePanel(timeline="step", state="collapsed"))
 
 
 def _rgba(i: int, alpha: int = 255) -> int:
     return (PALETTE[i % len(PALETTE)] << 8) | alpha
+
+
+def _state_colors(heater_mask) -> np.ndarray:
+    """Heated states in shades of red, the others in shades of blue (RGBA uint32)."""
+    hot, cold = np.cumsum(heater_mask) - 1, np.cumsum(~np.asarray(heater_mask)) - 1
+    red = [0xF4A582FF, 0xD6604DFF, 0xB2182BFF, 0x67001FFF]
+    blue = [0x2166ACFF, 0x4393C3FF, 0x92C5DEFF, 0xD1E5F0FF]
+    return np.array([red[h % 4] if on else blue[c % 4]
+                     for on, h, c in zip(heater_mask, hot, cold)], dtype=np.uint32)
 
 
 class Recorder:
@@ -58,7 +70,7 @@ class Recorder:
     Parameters
     ----------
     stream : rr.RecordingStream
-        Explicit stream (no global); see :func:`open_stream`.
+        Explicit stream (no global), e.g. ``Stream(...).rec``.
     scenario, seed
         For the timelines (``details["control_period_s"]``, default 1 s) and properties.
     run_position : int
@@ -71,6 +83,9 @@ class Recorder:
         Entity-path prefix, e.g. ``"examples/run_0"``.
     properties, blueprint : bool
         Send recording properties now / the default blueprint at the first step.
+
+    Rows are buffered: call :meth:`finish` (or :meth:`fail`) after the loop, before
+    closing the stream; :func:`record_run` does this for you.
     """
 
     def __init__(self, stream, scenario, seed: int, run_position: int = 0, *, policy=None,
@@ -84,35 +99,33 @@ class Recorder:
         self.period_s = float(scenario.details.get("control_period_s", 1.0))
         self.flush_every = int(flush_every)
         self.last_step = -1
-        self._want_blueprint, self._started, self._rows, self._last_states = blueprint, False, [], None
+        self.started = False  # set at the first step, once the plant's names are known
+        self._want_blueprint, self._rows, self._last_states = blueprint, [], None
         if properties:
             send_properties(stream, scenario, seed, [self.run_index])
-
-    @property
-    def started(self) -> bool:
-        """True once the first step has been seen (names and layout are known)."""
-        return self._started
 
     def path(self, *parts: str) -> str:
         return "/".join(p for p in (self.prefix, *parts) if p)
 
     def __call__(self, step) -> None:
-        hit = np.flatnonzero(step.active == self.position)
-        if hit.size == 0:  # retired run
-            return
-        i = int(hit[0])
-        if not self._started:
+        active, i = step.active, self.position
+        if not (i < len(active) and active[i] == i):  # runs were retired: search
+            hit = np.flatnonzero(active == self.position)
+            if hit.size == 0:
+                return
+            i = int(hit[0])
+        if not self.started:
             self._start(step.plant)
+        estimate = step.estimate
         row = {"t": step.t, "y": float(step.y[i]), "y_ref": float(step.y_ref),
-               "counts": np.array(step.counts[i], dtype=float),
-               "estimate": np.array(step.estimate.counts[i], dtype=float),
-               "broadcast": np.array(step.broadcast[i], dtype=float)}
-        if step.estimate.covariance is not None:
-            row["variance"] = np.diagonal(step.estimate.covariance[i]).copy()
+               "counts": step.counts[i].copy(), "estimate": estimate.counts[i].copy(),
+               "broadcast": step.broadcast[i].copy()}
+        if estimate.covariance is not None:
+            row["variance"] = np.diagonal(estimate.covariance[i]).copy()
         if self._has_states:
             states = step.plant.unit_states()
             if states is not None:
-                row["states"] = np.array(states[i])
+                row["states"] = states[i].copy()
         if self._has_signals:
             signals = step.plant.unit_signals()
             row.update({k: np.array(signals[k][i], dtype=float) for k in SIGNALS})
@@ -126,15 +139,16 @@ class Recorder:
 
     def _start(self, plant) -> None:
         """Names, static styles and the blueprint, once the plant is known."""
-        self._started = True
+        self.started = True
         units = plant.agent_model
         self.plant_states, self.parameters = list(units.state_names), list(units.parameter_names)
         self.model_states = list(self.policy.model.state_names)
         self._heater = np.asarray(units.heater_mask)
-        self._has_states = callable(getattr(plant, "unit_states", None))
+        self._has_states = getattr(plant, "unit_states", lambda: None)() is not None
         self._has_signals = callable(getattr(plant, "unit_signals", None))
         self._has_geometry = callable(getattr(plant, "bundle_geometry", None))
         self.n_units = int(getattr(plant, "n_units", 0))
+        self._digits = len(str(max(self.n_units - 1, 1)))
         log = self.stream.log
         for k, (name, label) in enumerate((("measured", "measured y"), ("reference", "y_ref"),
                                            ("estimate", "H·N̂"), ("predicted", "c·A(u)·N̂"))):
@@ -156,9 +170,9 @@ class Recorder:
             for key in SIGNALS:
                 log(self.path("units", key), rr.SeriesLines(names=names), static=True)
         if self._has_states:
-            colors = [0xD62728FF if hot else 0x1F77B4FF for hot in self._heater]
-            config = rr.StateConfiguration(values=self.plant_states, labels=self.plant_states,
-                                           colors=colors)
+            config = list(rr.StateConfiguration(  # serialised once, logged per unit
+                values=self.plant_states, labels=self.plant_states,
+                colors=_state_colors(self._heater)).as_component_batches())
             for u in range(self.n_units):
                 log(self._unit_path(u), config, static=True)
         if self._has_geometry:
@@ -167,11 +181,15 @@ class Recorder:
             self.stream.send_blueprint(self.blueprint(), make_active=False, make_default=True)
 
     def _unit_path(self, u: int) -> str:
-        return self.path("units", "fsm", f"unit_{u:0{len(str(max(self.n_units - 1, 1)))}d}")
+        return self.path("units", "fsm", f"unit_{u:0{self._digits}d}")
 
     def _log_bundle_static(self, plant) -> None:
         static = dict(plant.bundle_static()) if callable(getattr(plant, "bundle_static", None)) else {}
         self._temperature_range = tuple(static.get("temperature_range_C", (20.0, 90.0)))
+        self.stream.log(self.path("bundle"), rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo z up
+        if "wire_radius_m" in static:
+            self.stream.log(self.path("bundle", "wires"), rr.LineStrips3D.from_fields(
+                radii=[float(static["wire_radius_m"])]), static=True)
         if "anchor_box_half_size" in static:
             self.stream.log(self.path("bundle", "anchor"), rr.Boxes3D(
                 centers=[static.get("anchor_position", (0.0, 0.0, 0.0))],
@@ -223,11 +241,12 @@ class Recorder:
     def _send_state_changes(self, t: np.ndarray, states: np.ndarray) -> None:
         previous = np.full(states.shape[1], -1) if self._last_states is None else self._last_states
         changed = states != np.vstack([previous[None], states[:-1]])
-        names = np.array(self.plant_states)
+        names, descriptor = pa.array(self.plant_states), rr.StateChange.descriptor_state()
         for u in np.flatnonzero(changed.any(axis=0)):
             rows = np.flatnonzero(changed[:, u])
+            column = rr.ComponentColumn(descriptor, _Arrow(names.take(states[rows, u]), descriptor))
             self.stream.send_columns(self._unit_path(int(u)), indexes=self._index(t[rows]),
-                                     columns=rr.StateChange.columns(state=names[states[rows, u]]))
+                                     columns=[column])
         self._last_states = states[-1].copy()
 
     def _send_bundle(self, index, stack) -> None:
@@ -257,14 +276,16 @@ class Recorder:
         self.stream.log(self.path("log"), rr.TextLog(text, level=level))
         self.stream.reset_time()
 
-    def finish(self, trace=None) -> None:
-        """Send what is buffered and log a one-line summary."""
+    def finish(self, trace=None) -> str:
+        """Send what is buffered and log (and return) a one-line summary of ``trace``."""
         self.flush()
-        if trace is not None:
-            settled = int(trace.settling_step()[0])
-            self.log_text(f"{self.scenario.name} seed {self.seed} run {self.run_index}: "
-                          f"{trace.n_steps} steps, settling step "
-                          f"{settled if settled >= 0 else 'unsettled'}", t=max(self.last_step, 0))
+        if trace is None:
+            return ""
+        settled = int(trace.settling_step()[0])
+        text = (f"{self.scenario.name} seed {self.seed} run {self.run_index}: {trace.n_steps} steps, "
+                f"settling step {settled if settled >= 0 else 'unsettled'}")
+        self.log_text(text, t=max(self.last_step, 0))
+        return text
 
     def fail(self, error: BaseException) -> None:
         """Keep everything simulated so far and log ``error`` (level ERROR)."""
@@ -276,7 +297,7 @@ class Recorder:
                           level=rr.TextLogLevel.ERROR)
 
     def blueprint(self) -> rrb.Blueprint:
-        return rrb.Blueprint(self.layout(), rrb.TimePanel(timeline="step"), collapse_panels=False)
+        return rrb.Blueprint(self.layout(), *_PANELS)
 
     def layout(self):
         """The default layout of one run (a container, reusable inside other blueprints)."""
@@ -323,20 +344,16 @@ def _bar_column(values: np.ndarray) -> rr.ComponentColumn:
     array = pa.StructArray.from_arrays([shape, pa.nulls(n, names_type), buffer], fields=list(reference.type))
     if not array.slice(0, 1).equals(reference):
         raise RuntimeError("Rerun's TensorData layout changed; update record._bar_column")
-    return rr.ComponentColumn(rr.BarChart.descriptor_values(), _ArrowBatch(array))
+    descriptor = rr.BarChart.descriptor_values()
+    return rr.ComponentColumn(descriptor, _Arrow(array, descriptor))
 
 
-class _ArrowBatch:
-    """A ready Arrow array as a ``ComponentBatchLike``."""
+class _Arrow:
+    """A ready Arrow array as a ``ComponentBatchLike`` (what ``ComponentColumn`` wraps)."""
 
-    def __init__(self, array: pa.Array):
-        self.array = array
-
-    def as_arrow_array(self) -> pa.Array:
-        return self.array
-
-    def component_descriptor(self):
-        return rr.BarChart.descriptor_values()
+    def __init__(self, array: pa.Array, descriptor):
+        self.as_arrow_array = lambda: array
+        self.component_descriptor = lambda: descriptor
 
 
 def _property_values(mapping: dict) -> rr.AnyValues:
@@ -353,7 +370,13 @@ def send_properties(stream, scenario, seed: int, runs, **extra) -> None:
     stream.send_property("scenario", _property_values(
         {"name": scenario.name, "seed": int(seed), "runs": runs, **extra}))
     stream.send_property("parameters", _property_values(scenario.describe()))
-    stream.send_property("versions", _property_values({k: str(v) for k, v in versions().items()}))
+    stream.send_property("versions", _property_values(_versions()))
+
+
+@functools.cache
+def _versions() -> dict:
+    """Package versions (reading package metadata costs ~10 ms; they do not change)."""
+    return {k: str(v) for k, v in versions().items()}
 
 
 class Stream:
@@ -383,12 +406,13 @@ class Stream:
             sinks.append(rr.GrpcSink(url))
         self.rec.set_sinks(*sinks)
 
-    def close(self, wait: bool = True) -> None:
+    def close(self, wait: bool = True, message: str = "") -> None:
         """Flush everything; with a web viewer, keep serving until Ctrl-C if ``wait``."""
-        self.rec.flush()
         try:
+            self.rec.flush()
             if self.server is not None:
-                print(f"smamuscle: Rerun web viewer at {self.web_url}", file=sys.stderr)
+                print(f"smamuscle: {message + '; ' if message else ''}Rerun web viewer at "
+                      f"{self.web_url}", file=sys.stderr)
                 if wait:
                     print("smamuscle: press Ctrl-C to stop serving", file=sys.stderr)
                     self.server.wait()
@@ -417,6 +441,7 @@ def _wait_for_port(port: int, process, timeout_s: float = 15.0) -> None:
             if s.connect_ex(("127.0.0.1", port)) == 0:
                 return
         time.sleep(0.05)
+    process.terminate()
     raise RuntimeError(f"rerun server did not listen on 127.0.0.1:{port} within {timeout_s} s")
 
 
@@ -430,16 +455,16 @@ def record_run(scenario, seed: int = 0, run_index: int = 0, path=None, spawn: bo
     is re-raised. With ``serve`` the web viewer keeps serving until Ctrl-C (``wait``).
     """
     stream = Stream(f"{scenario.name}/seed-{seed}/run-{run_index}", path, spawn, serve, serve_ports)
-    recorder = Recorder(stream.rec, scenario, seed, 0, run_index=run_index)
+    recorder, summary = Recorder(stream.rec, scenario, seed, 0, run_index=run_index), "simulation failed"
     try:
         trace = simulate(scenario, seed, runs=[run_index], observers=(recorder,), n_steps=n_steps)
-        recorder.finish(trace)
+        summary = recorder.finish(trace)
         return trace
     except BaseException as error:
         recorder.fail(error)
         raise
     finally:
-        stream.close(wait=wait)
+        stream.close(wait=wait, message=summary)
 
 
 def record_montecarlo(summaries, scenario, seed: int, path, example_runs: int = 3,
@@ -482,7 +507,7 @@ def record_montecarlo(summaries, scenario, seed: int, path, example_runs: int = 
         started = [r.layout() for r in recorders if r.started]
         if started:
             views.append(rrb.Tabs(*started, name="example runs"))
-        stream.rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(*views), rrb.TimePanel(timeline="step")),
+        stream.rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(*views), *_PANELS),
                                   make_active=False, make_default=True)
         stream.close()
     return traces
@@ -493,16 +518,14 @@ def bench_row(scenario_name: str = "paper-kalman", n_steps: int = 1000, repeats:
     from . import scenario as scenarios
     scenario = scenarios.load(scenario_name)
 
-    def timed(fn):
-        started = time.perf_counter()
-        fn()
-        return time.perf_counter() - started
-
     plain, recorded = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeats):  # interleaved, best of each
-            plain.append(timed(lambda: simulate(scenario, 0, n_steps=n_steps)))
-            recorded.append(timed(lambda: record_run(scenario, 0, 0, Path(tmp) / "bench.rrd", n_steps=n_steps)))
+            for times, run in ((plain, lambda: simulate(scenario, 0, n_steps=n_steps)),
+                               (recorded, lambda: record_run(scenario, 0, 0, Path(tmp) / "b.rrd", n_steps=n_steps))):
+                started = time.perf_counter()
+                run()
+                times.append(time.perf_counter() - started)
     t_rec, t_plain = min(recorded), min(plain)
     return (f"recording overhead, {scenario_name}, {n_steps} steps", f"{t_rec:.2f} s",
             f"{t_plain:.2f} s (no recording)", f"{100 * (t_rec / t_plain - 1):+.1f} %")

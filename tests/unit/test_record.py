@@ -1,0 +1,293 @@
+"""Rerun recordings: read back with rerun.chunk and compared with the Trace arrays."""
+import importlib.util
+import socket
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+from smamuscle import markov, record, scenario as scenarios  # noqa: E402
+from smamuscle.montecarlo import montecarlo  # noqa: E402
+from smamuscle.plant import MarkovPlant  # noqa: E402
+from smamuscle.simulate import simulate  # noqa: E402
+
+RERUN = str(Path(sys.executable).parent / "rerun")
+GOLDEN_DIR = Path(__file__).parents[1] / "golden"
+
+
+def read(path):
+    """{entity path: {"static": {column: values}, "rows": {column: values sorted by step}}}."""
+    found = {}
+    for chunk in RrdReader(path).stream().collect().stream():
+        entry = found.setdefault(chunk.entity_path, {"static": {}, "rows": {}})
+        data = chunk.to_record_batch().to_pydict()
+        data.pop("rerun.controls.RowId")
+        if chunk.is_static:
+            entry["static"].update(data)
+        else:
+            for key, values in data.items():
+                entry["rows"].setdefault(key, []).extend(values)
+    for entry in found.values():
+        rows = entry["rows"]
+        if "step" in rows:
+            order = np.argsort(rows["step"], kind="stable")
+            entry["rows"] = {k: [v[i] for i in order] for k, v in rows.items()}
+    return found
+
+
+def scalars(found, path):
+    return np.array(found[path]["rows"]["Scalars:scalars"], dtype=float)
+
+
+def bars(found, path):
+    return np.array([cell[0]["buffer"] for cell in found[path]["rows"]["BarChart:values"]])
+
+
+def rerun_cli(*args):
+    return subprocess.run([RERUN, *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def kalman():
+    return scenarios.load("paper-kalman")
+
+
+@pytest.fixture(scope="module")
+def recorded(kalman, tmp_path_factory):
+    path = tmp_path_factory.mktemp("rrd") / "run.rrd"
+    trace = record.record_run(kalman, seed=3, run_index=2, path=path, n_steps=30)
+    return path, trace, read(path)
+
+
+def test_logged_values_equal_the_trace(recorded, kalman):
+    path, trace, found = recorded
+    steps = np.arange(trace.n_steps)
+    assert found["/force/measured"]["rows"]["step"] == steps.tolist()
+    assert [d.total_seconds() for d in found["/force/measured"]["rows"]["sim_time"]] == steps.tolist()
+    np.testing.assert_array_equal(scalars(found, "/force/measured")[:, 0], trace.y[:, 0])
+    np.testing.assert_array_equal(scalars(found, "/force/reference")[:, 0], trace.y_ref)
+    np.testing.assert_array_equal(bars(found, "/counts/true"), trace.counts[:, 0])
+    np.testing.assert_array_equal(bars(found, "/counts/estimated"), trace.estimates[:, 0])
+    policy = kalman.make_policy()
+    for k, name in enumerate(trace.metadata["broadcast_parameters"]):
+        np.testing.assert_array_equal(scalars(found, f"/broadcast/{name}")[:, 0], trace.broadcast[:, 0, k])
+    for k, name in enumerate(trace.metadata["plant_states"]):
+        np.testing.assert_array_equal(scalars(found, f"/state/true/{name}")[:, 0], trace.counts[:, 0, k])
+    sigma = 2 * np.sqrt(np.maximum(np.diagonal(trace.covariances[:, 0], axis1=-2, axis2=-1), 0))
+    for k, name in enumerate(policy.model.state_names):
+        band = scalars(found, f"/state/estimated/{name}")
+        np.testing.assert_allclose(band, np.column_stack([trace.estimates[:, 0, k],
+                                                          trace.estimates[:, 0, k] - sigma[:, k],
+                                                          trace.estimates[:, 0, k] + sigma[:, k]]),
+                                   rtol=1e-12, atol=1e-12)
+    est = trace.estimates[:, 0]
+    np.testing.assert_allclose(scalars(found, "/force/estimate")[:, 0], est @ policy.model.H[0], atol=1e-12)
+    A = policy.model.transition_matrix(trace.broadcast[:, 0])
+    np.testing.assert_allclose(scalars(found, "/force/predicted")[:, 0],
+                               np.einsum("j,njk,nk->n", policy.output_row, A, est), atol=1e-12)
+
+
+def test_unit_state_changes_reproduce_the_true_counts(recorded):
+    _, trace, found = recorded
+    names = trace.metadata["plant_states"]
+    units = sorted(p for p in found if p.startswith("/units/fsm/"))
+    assert len(units) == 50
+    assert found[units[0]]["static"]["StateConfiguration:values"] == [names]
+    states = np.zeros((trace.n_steps, len(units)), dtype=int)
+    for u, path in enumerate(units):
+        rows = found[path]["rows"]
+        assert rows["step"][0] == 0  # first state logged at step 0, then only changes
+        for t, state in zip(rows["step"], rows["StateChange:state"]):
+            states[t:, u] = names.index(state[0])
+    counts = np.stack([(states == j).sum(axis=1) for j in range(len(names))], axis=1)
+    np.testing.assert_array_equal(counts, trace.counts[:, 0])
+
+
+def test_properties_blueprint_and_no_wall_clock(recorded):
+    path, trace, found = recorded
+    assert found["/__properties/scenario"]["static"]["name"] == [["paper-kalman"]]
+    assert found["/__properties/scenario"]["static"]["seed"] == [[3]]
+    assert found["/__properties/scenario"]["static"]["runs"] == [["[2]"]]
+    assert found["/__properties/versions"]["static"]["rerun-sdk"] == [["0.41.0"]]
+    assert "n_units" in found["/__properties/parameters"]["static"]
+    assert len(RrdReader(path).blueprints()) == 1
+    for entry in found.values():
+        assert "log_time" not in entry["rows"] and "log_tick" not in entry["rows"]
+    assert found["/log"]["rows"]["TextLog:level"] == [["INFO"]]
+    assert rr.get_global_data_recording() is None
+
+
+def test_rrd_verify_passes(recorded):
+    result = rerun_cli("rrd", "verify", str(recorded[0]))
+    assert result.returncode == 0, result.stderr
+
+
+def test_recorder_does_not_change_the_loop(kalman, tmp_path):
+    plain = simulate(kalman, seed=5, runs=[0, 1, 2], n_steps=25)
+    stream = record.Stream("test", path=tmp_path / "r.rrd")
+    recorder = record.Recorder(stream.rec, kalman, 5, run_position=1)
+    traced = simulate(kalman, seed=5, runs=[0, 1, 2], n_steps=25, observers=(recorder,))
+    recorder.finish(traced.run(1))
+    stream.close()
+    for name in ("y", "counts", "estimates", "covariances", "broadcast"):
+        np.testing.assert_array_equal(getattr(plain, name), getattr(traced, name))
+    np.testing.assert_array_equal(scalars(read(tmp_path / "r.rrd"), "/force/measured")[:, 0], plain.y[:, 1])
+
+
+def test_golden_recording_matches(tmp_path):
+    spec = importlib.util.spec_from_file_location("golden_regenerate", GOLDEN_DIR / "regenerate.py")
+    golden = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(golden)
+    fresh = tmp_path / "fresh.rrd"
+    golden.write(fresh)
+    stripped = []
+    for source in (golden.GOLDEN, fresh):  # versions change with upgrades; the data must not
+        out = tmp_path / f"{source.stem}.stripped.rrd"
+        result = rerun_cli("rrd", "filter", "--drop-entity", "/__properties/versions", str(source), "-o", str(out))
+        assert result.returncode == 0, result.stderr
+        stripped.append(str(out))
+    result = rerun_cli("rrd", "compare", *stripped)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+class FailingPlant(MarkovPlant):
+    """The paper plant, whose load cell breaks at control step 10."""
+
+    def measure(self):
+        if self._step == 10:
+            raise RuntimeError("load cell disconnected")
+        return super().measure()
+
+
+def test_failure_part_way_leaves_a_loadable_recording(kalman, tmp_path):
+    broken = replace(kalman, make_plant=lambda: FailingPlant(markov.refractory(), 50))
+    path = tmp_path / "broken.rrd"
+    with pytest.raises(RuntimeError, match="load cell disconnected"):
+        record.record_run(broken, seed=1, run_index=0, path=path, n_steps=40)
+    assert rerun_cli("rrd", "verify", str(path)).returncode == 0
+    found = read(path)
+    assert found["/force/measured"]["rows"]["step"] == list(range(10))
+    expected = simulate(kalman, seed=1, runs=[0], n_steps=10)
+    np.testing.assert_array_equal(scalars(found, "/force/measured")[:, 0], expected.y[:, 0])
+    log = found["/log"]["rows"]
+    assert log["TextLog:level"] == [["ERROR"]] and log["step"] == [10]
+    assert "load cell disconnected" in log["TextLog:text"][0][0]
+
+
+class InstrumentedPlant(MarkovPlant):
+    """A real Markov plant that also reports per-unit signals and a bundle geometry,
+    derived deterministically from its true FSM states (stand-in for the physics plant)."""
+
+    def unit_signals(self):
+        s = self.unit_states().astype(float)
+        return {"temperature_C": 20.0 + 10.0 * s, "martensite_fraction": 1.0 - s / 5.0,
+                "tension_N": np.asarray(self.agent_model.force_row)[self.unit_states()]}
+
+    def bundle_geometry(self):
+        s = self.unit_states().astype(float)
+        n_runs, n_units = s.shape
+        x = np.broadcast_to(np.arange(n_units) * 0.01, s.shape)
+        start = np.stack([x, np.zeros_like(s), np.zeros_like(s)], axis=-1)
+        end = np.stack([x, np.zeros_like(s), -0.1 + 0.001 * s], axis=-1)
+        hook = np.stack([np.zeros(n_runs), np.zeros(n_runs), end[..., 2].mean(axis=1)], axis=-1)
+        return {"wire_start": start, "wire_end": end, "hook_position": hook,
+                "hook_quat": np.tile([1.0, 0.0, 0.0, 0.0], (n_runs, 1))}
+
+    def bundle_static(self):
+        return {"anchor_box_half_size": np.array([0.3, 0.02, 0.01]),
+                "hook_box_half_size": np.array([0.3, 0.02, 0.005]), "temperature_range_C": (20.0, 70.0),
+                "wire_radius_m": 0.002}
+
+
+def test_unit_signals_and_bundle_when_the_plant_offers_them(kalman, tmp_path):
+    instrumented = replace(kalman, make_plant=lambda: InstrumentedPlant(markov.refractory(), 4),
+                           details={**kalman.details, "control_period_s": 0.5})
+    seen = []
+    path = tmp_path / "units.rrd"
+    stream = record.Stream("units", path=path)
+    recorder = record.Recorder(stream.rec, instrumented, 0, flush_every=7)  # several flushes
+    simulate(instrumented, 0, n_steps=20, observers=(
+        recorder, lambda step: seen.append((step.plant.unit_signals(), step.plant.bundle_geometry()))))
+    recorder.finish()
+    stream.close()
+    found = read(path)
+    assert [d.total_seconds() for d in found["/units/tension_N"]["rows"]["sim_time"]] == [0.5 * t for t in range(20)]
+    for key in record.SIGNALS:
+        np.testing.assert_allclose(scalars(found, f"/units/{key}"), [s[key][0] for s, _ in seen], rtol=1e-12)
+    assert len(found["/units/temperature_C"]["static"]["SeriesLines:names"][0]) == 4
+    strips = np.array(found["/bundle/wires"]["rows"]["LineStrips3D:strips"])  # (steps, units, 2, 3)
+    np.testing.assert_allclose(strips[:, :, 0], [g["wire_start"][0] for _, g in seen], atol=1e-7)
+    np.testing.assert_allclose(strips[:, :, 1], [g["wire_end"][0] for _, g in seen], atol=1e-7)
+    translation = np.array(found["/bundle/hook"]["rows"]["Transform3D:translation"])[:, 0]
+    np.testing.assert_allclose(translation, [g["hook_position"][0] for _, g in seen], atol=1e-7)
+    assert np.array(found["/bundle/hook"]["rows"]["Transform3D:quaternion"])[0, 0].tolist() == [0, 0, 0, 1]
+    assert "Boxes3D:half_sizes" in found["/bundle/anchor"]["static"]
+    assert "Boxes3D:half_sizes" in found["/bundle/hook"]["static"]
+    np.testing.assert_allclose(found["/bundle/wires"]["static"]["LineStrips3D:radii"], [[0.002]])
+    hot = np.array(found["/bundle/wires"]["rows"]["LineStrips3D:colors"])
+    temperature = np.array([s["temperature_C"][0] for s, _ in seen])
+    assert (hot[temperature >= 70] == 0xD62728FF).all() and (hot[temperature <= 20] == 0x1F77B4FF).all()
+
+
+def test_montecarlo_histograms_and_example_runs(tmp_path):
+    two_state = scenarios.load("paper-two-state")
+    summary = montecarlo(two_state, 40, seed=2, n_steps=60)
+    path = tmp_path / "mc.rrd"
+    traces = record.record_montecarlo(summary, two_state, 2, path, example_runs=2, n_steps=15)
+    found = read(path)
+    hist = found["/montecarlo/paper-two-state/settling_histogram"]["static"]["BarChart:values"][0][0]
+    assert hist["buffer"] == [float(v) for v in summary["histogram"]]
+    assert "/montecarlo/paper-two-state/statistics" in found
+    for k, trace in enumerate(traces):
+        np.testing.assert_array_equal(scalars(found, f"/examples/run_{k}/force/measured")[:, 0], trace.y[:, 0])
+        np.testing.assert_array_equal(trace.y, simulate(two_state, 2, runs=[k], n_steps=15).y)
+    assert "/examples/run_2/force/measured" not in found
+    assert len(RrdReader(path).blueprints()) == 1
+    assert rerun_cli("rrd", "verify", str(path)).returncode == 0
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_serve_binds_localhost_and_stops(kalman):
+    ports = (_free_port(), _free_port())
+    trace = record.record_run(kalman, 0, 0, serve=True, n_steps=5, wait=False, serve_ports=ports)
+    assert trace.n_steps == 5
+    with socket.socket() as s:  # the server was stopped
+        assert s.connect_ex(("127.0.0.1", ports[0])) != 0
+
+
+def test_needs_a_sink(kalman):
+    with pytest.raises(ValueError, match="somewhere to go"):
+        record.record_run(kalman, 0, 0)
+
+
+def test_bench_row_shape():
+    row = record.bench_row(n_steps=10, repeats=1)
+    assert len(row) == 4 and row[0].startswith("recording overhead, paper-kalman")
+    assert row[1].endswith(" s") and row[3].endswith(" %")
+
+
+def test_retired_runs_stop_being_recorded(kalman, tmp_path):
+    from smamuscle.plant import run_seeds
+    from smamuscle.simulate import closed_loop
+    full = simulate(kalman, seed=7, runs=[0, 1, 2], n_steps=30)
+    stream = record.Stream("retire", path=tmp_path / "retire.rrd")
+    recorder = record.Recorder(stream.rec, kalman, 7, run_position=2, run_index=2)
+    settled = closed_loop(kalman.make_plant(), kalman.make_estimator(), kalman.make_policy(),
+                          kalman.reference_values(30), run_seeds(7, [0, 1, 2]),
+                          observers=(recorder,), retire_settled=True)
+    recorder.finish()
+    stream.close()
+    y = scalars(read(tmp_path / "retire.rrd"), "/force/measured")[:, 0]
+    assert len(y) == settled[2] + 3  # the third in-band sample is the last one seen
+    np.testing.assert_array_equal(y, full.y[:len(y), 2])
