@@ -100,10 +100,25 @@ def _cache_dir() -> Path:
     return Path(os.environ.get("SMAMUSCLE_CACHE", Path.home() / ".cache" / "smamuscle"))
 
 
+def _physics_fingerprint() -> str:
+    """Hash of every source the calibration depends on, so an edit invalidates the cache."""
+    from . import mjcf
+    here = Path(__file__).parent
+    sources = [here / f for f in ("sma.py", "wire.py", "physics_plant.py", "mjcf.py", "calibrate.py",
+                                  "markov.py", "ensemble.py", "plant.py")]
+    sources += sorted(Path(str(mjcf.models_dir())).glob("*.xml"))
+    digest = hashlib.sha256()
+    for source in sources:
+        digest.update(source.read_bytes())
+    return digest.hexdigest()
+
+
 @functools.lru_cache(maxsize=None)
 def cached_calibration(key: str, plant_factory) -> Calibration:
-    """Calibrate once per parameter set: in memory, and on disk under SMAMUSCLE_CACHE."""
-    path = _cache_dir() / f"calibration-{hashlib.sha256(key.encode()).hexdigest()[:16]}.json"
+    """Calibrate once per parameter set and code version: in memory, and on disk
+    under ``$SMAMUSCLE_CACHE`` (default ``~/.cache/smamuscle``)."""
+    key = hashlib.sha256((key + _physics_fingerprint()).encode()).hexdigest()[:16]
+    path = _cache_dir() / f"calibration-{key}.json"
     try:
         return Calibration(**{k: tuple(v) if isinstance(v, list) else v
                               for k, v in json.loads(path.read_text()).items()})

@@ -16,7 +16,11 @@ the builder scales them (mass, inertia, damping, stiffness by ``n_units``; lengt
 
 The plant writes wire tensions to ``ctrl`` (newtons, >= 0, positive pulls the plates
 together) and reads wire lengths from ``ten_length``; :class:`BundleIndex` resolves
-every index once, so the plant's loop never looks a name up.
+every index once, so the plant's loop never looks a name up. Compute each step's
+tension from the CURRENT lengths (``mj_step1`` / ctrl / ``mj_step2``, or
+``mujoco.batch.Batch.step(stage=mjSTAGE_VEL)``): the lengths ``mj_step`` leaves behind
+are one step old, and that lag destabilises the load on stiff wires (models/README.md,
+"Time step and the plant's coupling").
 """
 from __future__ import annotations
 
@@ -86,6 +90,11 @@ def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float
         Physics step; default the scene file's (1 ms, see models/README.md).
     load_mass_kg : float, optional
         Moving mass of the isotonic/spring load; default 60 g per unit.
+
+    Returns
+    -------
+    mujoco.MjSpec
+        Uncompiled; :func:`build_model` compiles it and checks the wire lengths.
     """
     if scene not in SCENES:
         raise ValueError(f"unknown scene {scene!r}; valid scenes: {', '.join(SCENES)}")

@@ -31,8 +31,8 @@ def spring_step(model, data, index, rest_length, stiffness):
     mujoco.mj_step2(model, data)
 
 
-def settle(scene, n_units, rest_length, stiffness, seconds=2.0):
-    model = mjcf.build_model(scene, n_units)
+def settle(scene, n_units, rest_length, stiffness, seconds=2.0, timestep_s=None):
+    model = mjcf.build_model(scene, n_units, timestep_s=timestep_s)
     data = mujoco.MjData(model)
     index = mjcf.BundleIndex.from_model(model)
     for _ in range(round(seconds / model.opt.timestep)):
@@ -117,6 +117,14 @@ def test_isotonic_wires_hold_the_weight_at_rest(stiffness):
     np.testing.assert_allclose(data.ctrl.sum(), weight, rtol=1e-9)
     np.testing.assert_allclose(data.qpos[index.load_qpos_adr], -weight / (50 * stiffness),
                                rtol=1e-6)
+
+
+@pytest.mark.parametrize("timestep_s", [0.002, 0.004])
+def test_explicit_coupling_has_stability_margin(timestep_s):
+    """omega dt = 0.31 at the default 1 ms; the coupling still settles at 2-4x that."""
+    model, data, index = settle("isotonic", 50, 0.1, K_AUSTENITE, timestep_s=timestep_s)
+    np.testing.assert_allclose(data.sensordata[index.load_cell_adr],
+                               model.body_subtreemass[index.load_body_id] * GRAVITY, rtol=1e-9)
 
 
 @pytest.mark.parametrize("contraction", [0.0, 0.04])
