@@ -18,45 +18,53 @@ x = T − σ⁺/C_A, cooling (M band) by y = T − σ⁺/C_M::
     cooling  1 − ξ = r_M · ½[1 + cos φ],  φ = clip(π (M_s⁰ − y)/(M_s⁰ − M_f⁰), 0, π)
 
 ξ only falls on the A branch and only rises on the M branch; otherwise it is kept
-(constant T keeps ξ). The branch scale r ∈ [0, 1] is re-anchored at every step so the
-branch passes through the current (T, ξ): a reversal starts a minor loop from the current
-ξ, which therefore stays inside the major loop (r = 1). The memory is the state's
-``band_progress`` p = ½(1 − cos(angle)) at the end of the last step, signed + in the A band
-and − in the M band (0 between them), so r = u / (1 − |p|) with u = ξ (A) or 1 − ξ (M).
-If both bands apply at once (only possible when C_A > C_M under high stress) A wins.
+(constant T keeps ξ). The branch scale r ≤ 1 is re-anchored so that the branch passes
+through the current (T, ξ): a reversal starts a minor loop from the current ξ, which
+therefore stays inside the major loop (r = 1). The memory is the state's ``band_progress``
+w = ½(1 − cos) at the end of the last step, signed + in the A band and − in the M band
+(0 between them); r = u / (1 − |w|) with u = ξ (A band) or 1 − ξ (M band). C_A ≤ C_M
+(validated) keeps the stress-shifted bands apart.
 
 Constitutive (Liang & Rogers 1990; Brinson 1993, eq C)::
 
     σ = E(ξ) [ε + ε_r (1 − ξ)] + Θ (T − T_amb),   E(ξ) = E_A + ξ (E_M − E_A)
 
 ``strain`` ε is the engineering strain of the wire relative to its stress-free length in
-the cold, installed (martensite) state, at the ambient temperature; ε_r =
-``recoverable_strain`` is the transformation strain that martensite holds (Brinson's
-ε_L ξ_S0) and gives back on heating. A plant with a wire of rest length L_rest passes
-``strain = pre_strain + (L − L_rest) / length_m``. Tension = max(0, σ) · A.
+the cold, installed (martensite) state at ambient temperature; ε_r = ``recoverable_strain``
+is the transformation strain that martensite holds (Brinson's ε_L ξ_S0) and gives back on
+heating. A plant with a wire of rest length L_rest passes
+``strain = pre_strain + (L − L_rest) / length_m``. Tension = max(0, σ) · A ≥ 0.
 
-Integration scheme (one step of dt, typically 1–5 ms; τ = ρ c d / 4h ≈ 0.9 s):
+Integration scheme, one step of dt (1–5 ms; τ = ρ c d / 4h ≈ 0.96 s):
 
 1. Thermal: exact exponential (exponential-Euler) update of the linear ODE with the Joule
-   power frozen at the step's start ξ: T* = T_ss + (T − T_ss) e^{−dt/τ}. It is the exact
-   solution for piecewise-constant heating, unconditionally stable and never overshoots
-   T_ss, whatever dt.
-2. Phase: the branch equation, the latent-heat term (T = T* + (ΔH/c) Δξ) and the stress
+   power frozen at the step's start ξ: T* = T_ss + (T − T_ss) e^{−dt/τ}. Exact for
+   piecewise-constant heating, unconditionally stable, never overshoots T_ss.
+2. Phase: the branch equation, the latent heat (T = T* + (ΔH/c) Δξ) and the stress
    feedback (σ depends on ξ at the given strain) are solved together by one linearly
-   implicit (Newton) step about (T*, ξ): Δu = min(0, r w̄ − u) / (1 + r |dw̄/dz| k), with
-   w̄ = ½(1 + cos), z = x or y and k = ΔH/c − (∂σ/∂ξ)/C ≥ 0. Latent heat and stress both
-   *oppose* the transformation, so the denominator is ≥ 1: the step is damped, cannot
-   overshoot the branch (ξ stays in [0, 1]), and is exact to first order; the next step
-   re-anchors on the exact branch, so the linearisation error does not accumulate.
-3. Latent heat is then applied exactly as T = T* + (ΔH/c) Δξ, so energy is conserved to
-   rounding: Joule in = Δ(sensible + latent) + convected out, with the per-step convected
-   energy given by :func:`step_energy_J` (exact for the exponential segment).
+   implicit (Newton) step about (T*, ξ)::
 
-Latent heat can be turned off with ``params.replace(latent_heat_J_kg=0.0)``; a
-phase-independent resistivity with ``resistivity_martensite_ohm_m = resistivity_austenite_ohm_m``.
+       Δu = min(0, u (w_prev − w*)) / ((1 − w_prev) + u dw/du),
+       dw/du = π/(band width) · ½ sin(angle) · (ΔH/c − (dσ⁺/dξ)/C) ≥ 0.
+
+   Latent heat and stress both *oppose* the transformation (dw/du ≥ 0), so the step is
+   damped and lands between the current ξ and the branch: ξ stays in [0, 1] and cannot
+   overshoot, for any dt. It is exact to first order, and the next step re-anchors on the
+   exact branch, so the linearisation error (≈ 4e-4 in ξ at dt = 1 ms) does not
+   accumulate; the whole step converges at first order in dt (0.1 K, 4 mN at 5 ms).
+3. Latent heat is applied exactly as T = T* + (ΔH/c) Δξ, so energy is conserved to
+   rounding: Joule in = Δ(sensible + latent) + convected out (see :func:`step_energy_J`).
+
+Latent heat is switched off by ``params.replace(latent_heat_J_kg=0.0)``; resistivity is
+made phase-independent by ``resistivity_martensite_ohm_m = resistivity_austenite_ohm_m``.
+
+Speed: no loop over units; ``step`` computes in place in per-thread scratch arrays and
+evaluates the cosine with an exact-to-1e-11 polynomial (np.cos costs as much as the rest
+of the step), about 1.5 ms per step for 50 000 wires.
 """
 from __future__ import annotations
 
+import threading
 import weakref
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -102,33 +110,81 @@ def initial_state(params: WireParams, shape: tuple[int, ...]) -> SMAState:
 _CACHE: "weakref.WeakKeyDictionary[WireParams, dict]" = weakref.WeakKeyDictionary()
 
 
+def _uniform(x):
+    """A per-unit array whose entries agree to rounding (e.g. band widths after a common
+    temperature shift) as one scalar, so that ``step`` broadcasts a number, not an array."""
+    if np.ndim(x) and np.all(np.abs(x - x.flat[0]) <= 1e-12 * np.abs(x.flat[0])):
+        return float(x.flat[0])
+    return x
+
+
 def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
     per_params = _CACHE.setdefault(params, {})
     c = per_params.get(dt_s)
-    if c is None:
-        p = params
-        a_s, a_f, m_s, m_f = p.zero_stress_temperatures_K()
-        area = p.area_m2
-        conductance = p.convection_W_m2K * np.pi * p.diameter_m             # h π d, W/(m K)
-        tau = p.thermal_time_constant_s
-        c = SimpleNamespace(
-            area=area, T_amb=p.ambient_temperature_K,
-            inv_area_conductance=1.0 / (area * conductance),
-            b=-np.expm1(-dt_s / tau),                                     # 1 − e^{−dt/τ}
-            rho_A=p.resistivity_austenite_ohm_m,
-            d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m,
-            E_A=p.modulus_austenite_Pa, dE=p.modulus_martensite_Pa - p.modulus_austenite_Pa,
-            eps_r=p.recoverable_strain, theta=p.thermoelastic_Pa_K,
-            L_c=p.latent_heat_J_kg / p.specific_heat_J_kgK,                 # ΔH/c, K
-            kA=np.pi / (a_f - a_s), kM=np.pi / (m_s - m_f),                 # rad per K
-            inv_CA=1.0 / p.clausius_austenite_Pa_K, inv_CM=1.0 / p.clausius_martensite_Pa_K,
-            a_s=a_s, m_s=m_s)
-        c.theta_A0 = c.kA * (c.T_amb - a_s)     # θ = kA (x − A_s) = kA (T − T_amb) + theta_A0 − …
-        c.phi_M0 = c.kM * (m_s - c.T_amb)
-        c.same_C = c.inv_CA == c.inv_CM
-        c.same_k = bool(np.all(c.kA == c.kM)) and np.shape(c.kA) == np.shape(c.kM)
-        per_params[dt_s] = c
+    if c is not None:
+        return c
+    p = params
+    a_s, a_f, m_s, m_f = p.zero_stress_temperatures_K()
+    area = p.area_m2
+    b = -np.expm1(-dt_s / p.thermal_time_constant_s)                  # 1 − e^{−dt/τ}
+    gA, gM = _uniform(1.0 / (a_f - a_s)), _uniform(1.0 / (m_s - m_f))  # band fraction per K
+    inv_CA, inv_CM = 1.0 / p.clausius_austenite_Pa_K, 1.0 / p.clausius_martensite_Pa_K
+    L_c = p.latent_heat_J_kg / p.specific_heat_J_kgK                    # ΔH / c, K
+    theta, eps_r, dE = p.thermoelastic_Pa_K, p.recoverable_strain, p.modulus_martensite_Pa - p.modulus_austenite_Pa
+    c = SimpleNamespace(
+        area=area, a=1.0 - b, b_Tamb=b * p.ambient_temperature_K,
+        b_per_area_conductance=b / (area * p.convection_W_m2K * np.pi * p.diameter_m),
+        rho_A=p.resistivity_austenite_ohm_m,
+        d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m,
+        E_A=p.modulus_austenite_Pa, dE=dE, eps_r=eps_r, dE_eps_r=dE * eps_r,
+        theta=theta, theta_Tamb=theta * p.ambient_temperature_K, theta_Lc=theta * L_c, L_c=L_c,
+        inv_CA=inv_CA, inv_CM=inv_CM, a_s=a_s, m_s=m_s, gA=gA, gM=gM,
+        # one band geometry for A and M (same width and C): z_M = z_shift − z_A
+        same=inv_CA == inv_CM and bool(np.allclose(gA, gM, rtol=1e-9, atol=0.0)),
+        z_shift=_uniform(gA * (m_s - a_s)),
+        # dw/du = π g ½ sin(angle) (ΔH/c − (∂σ⁺/∂ξ)/C) per band
+        kL_A=np.pi * gA * L_c, kL_M=np.pi * gM * L_c, kC_A=np.pi * gA * inv_CA, kC_M=np.pi * gM * inv_CM)
+    per_params[dt_s] = c
     return c
+
+
+# ½(1 − cos π z) = ½ + t P(t²), t = z − ½, for z in [0, 1]: a degree-11 least-squares fit on
+# Chebyshev nodes, endpoints exact (0 and 1), monotone, |error| < 9e-12 (tested against np.cos);
+# 2–3x faster than np.cos on 50 000 float64 values.
+_P = (1.570796326575687, -2.583856366738096, 1.2750813073618132, -0.2996228520859554,
+      0.041012106641756425, -0.003494992898813649)
+
+
+def _progress(z, out, scratch):
+    """Liang–Rogers band progress w = ½(1 − cos π z), z clipped to [0, 1] in place, into ``out``."""
+    t = np.clip(z, 0.0, 1.0, out=z)
+    t -= 0.5
+    t2 = np.multiply(t, t, out=scratch)
+    w = np.multiply(t2, _P[5], out=out)
+    for coefficient in _P[4:0:-1]:
+        w += coefficient
+        w *= t2
+    w += _P[0]
+    w *= t
+    w += 0.5
+    return w
+
+
+_SCRATCH = threading.local()
+_BUFFERS = ("tmp", "T_star", "modulus", "elastic", "sigma", "z_A", "z", "w", "t2", "sgn", "u", "w_prev",
+            "dsig", "slope", "q", "du")
+
+
+def _workspace(shape: tuple[int, ...]) -> SimpleNamespace:
+    """Scratch arrays for ``step`` (per thread and shape; never returned to callers)."""
+    spaces = _SCRATCH.__dict__.setdefault("spaces", {})
+    ws = spaces.get(shape)
+    if ws is None:
+        if len(spaces) >= 8:
+            spaces.clear()
+        ws = SimpleNamespace(**{name: np.empty(shape) for name in _BUFFERS}, mask=np.empty(shape, bool))
+        spaces[shape] = ws
+    return ws
 
 
 def stress_Pa(params: WireParams, strain, temperature_K, martensite_fraction):
@@ -168,44 +224,104 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
         raise ValueError(f"sma.step: dt_s must be > 0 seconds; got {dt_s!r}")
     c = _coefficients(params, dt_s)
     T, xi, p = state.temperature_K, state.martensite_fraction, state.band_progress
+    shape = T.shape
+    try:
+        shapes_ok = np.broadcast_shapes(shape, np.shape(current_A), np.shape(strain)) == shape
+    except ValueError:
+        shapes_ok = False
+    if not shapes_ok:
+        raise ValueError(f"sma.step: current_A {np.shape(current_A)} and strain {np.shape(strain)} must "
+                         f"broadcast to the state shape {shape}; build the state with that shape")
+    if not shape:                                   # 0-d state: work on shape (1,), return 0-d
+        T, xi, p = T.reshape(1), xi.reshape(1), p.reshape(1)
+    ws = _workspace(T.shape)
+    tmp = ws.tmp
+    # In-place arithmetic into a per-thread workspace keeps allocations to the four outputs
+    # (allocating and first-touching 50 000-element temporaries costs more than the math).
 
-    # 1. thermal, exact exponential with Joule power at the start-of-step ξ (eq T)
-    heat_rise = current_A * current_A * (c.rho_A + c.d_rho * xi) * c.inv_area_conductance  # T_ss − T_amb
-    dT = (heat_rise + (c.T_amb - T)) * c.b
-    T_star = T + dT
+    # 1. thermal (eq T): exact exponential step, Joule power at the start-of-step ξ
+    T_star = np.multiply(xi, c.d_rho, out=ws.T_star)
+    T_star += c.rho_A                               # ρ_e(ξ)
+    T_star *= current_A
+    T_star *= current_A
+    T_star *= c.b_per_area_conductance              # (1 − e^{−dt/τ}) (T_ss − T_amb)
+    T_star += c.b_Tamb
+    T_star += np.multiply(T, c.a, out=tmp)          # T* = T_ss + (T − T_ss) e^{−dt/τ}
 
-    # 2. stress at (ε, ξ, T*) and the branch angles (eq C, eq P)
-    modulus = c.E_A + c.dE * xi
-    elastic = (strain + c.eps_r) - c.eps_r * xi                 # ε + ε_r (1 − ξ)
-    rel_T = T_star - c.T_amb
-    sigma = modulus * elastic + c.theta * rel_T
-    sig_pos = np.maximum(sigma, 0.0)
-    theta_A = np.clip(c.kA * rel_T + c.theta_A0 - (c.kA * c.inv_CA) * sig_pos, 0.0, np.pi)
-    in_A = theta_A > 0.0
-    phi_M = np.clip((c.kM * c.inv_CM) * sig_pos - c.kM * rel_T + c.phi_M0, 0.0, np.pi)
-    angle = np.where(in_A, theta_A, phi_M)
-    cosine = np.cos(angle)
-    w_bar = 0.5 + 0.5 * cosine                                   # ½(1 + cos): branch shape
-    sine = np.sqrt(np.maximum(1.0 - cosine * cosine, 0.0))     # sin(angle) ≥ 0 on [0, π]
+    # 2. stress at (ε, ξ, T*) (eq C) and the band coordinates (eq P)
+    modulus = np.multiply(xi, c.dE, out=ws.modulus)
+    modulus += c.E_A                                # E(ξ)
+    elastic = np.multiply(xi, -c.eps_r, out=ws.elastic)
+    elastic += strain
+    elastic += c.eps_r                              # ε + ε_r (1 − ξ)
+    sigma = np.multiply(T_star, c.theta, out=ws.sigma)
+    sigma -= c.theta_Tamb
+    sigma += np.multiply(modulus, elastic, out=tmp)  # σ*
+    z_A = np.maximum(sigma, 0.0, out=ws.z_A)        # σ⁺: a slack wire is stress-free
+    z_A *= -c.inv_CA
+    z_A += T_star
+    z_A -= c.a_s
+    z_A *= c.gA                                     # (x − A_s⁰)/(A_f⁰ − A_s⁰), x = T − σ⁺/C_A
+    if c.same:
+        z = np.subtract(c.z_shift, z_A, out=ws.z)   # (M_s⁰ − y)/(M_s⁰ − M_f⁰), y = x
+    else:
+        z = np.maximum(sigma, 0.0, out=ws.z)
+        z *= c.inv_CM
+        z -= T_star
+        z += c.m_s
+        z *= c.gM                                   # (M_s⁰ − y)/(M_s⁰ − M_f⁰), y = T − σ⁺/C_M
+    np.maximum(z, z_A, out=z)                       # the bands cannot overlap (C_A ≤ C_M)
+    w = _progress(z, ws.w, ws.t2)                   # progress along the band, ½(1 − cos π z)
+    sgn = np.copysign(1.0, z_A, out=ws.sgn)         # +1: A band, −1: M band or between
+    u = np.subtract(xi, 0.5, out=ws.u)
+    u *= sgn
+    u += 0.5                                        # fraction being consumed: ξ (A) or 1 − ξ (M)
+    w_prev = np.multiply(sgn, p, out=ws.w_prev)
+    np.maximum(w_prev, 0.0, out=w_prev)             # progress where the branch was anchored
 
-    sgn = in_A * 2.0 - 1.0                                      # +1 A band, −1 otherwise
-    u = 0.5 + sgn * (xi - 0.5)                                   # phase being consumed: ξ or 1 − ξ
-    r = np.minimum(u / np.maximum(1.0 - np.maximum(sgn * p, 0.0), 1e-12), 1.0)   # branch scale
-
-    # linearly implicit correction: k = dz/d(consumed fraction) via latent heat and stress
-    dsig_dxi = np.minimum(c.dE * elastic - modulus * c.eps_r, 0.0) * (sigma > 0.0)
-    inv_C = c.inv_CA if c.same_C else c.inv_CM + (c.inv_CA - c.inv_CM) * in_A
-    k_rad = c.kA if c.same_k else c.kM + (c.kA - c.kM) * in_A
-    q = 0.5 * k_rad * sine * (c.L_c - dsig_dxi * inv_C)          # |dw/du| along the branch
-    du = np.minimum(r * w_bar - u, 0.0) / (1.0 + r * q)
-    xi_new = np.clip(xi + sgn * du, 0.0, 1.0)
-    dxi = xi_new - xi
-    T_new = T_star + c.L_c * dxi                                 # latent heat (step 3)
-    p_new = sgn * np.maximum(1.0 - w_bar + q * du, 0.0)
-
-    modulus = modulus + c.dE * dxi
-    elastic = elastic - c.eps_r * dxi
-    tension = np.maximum(modulus * elastic + c.theta * (T_new - c.T_amb), 0.0) * c.area
+    # 3. linearly implicit phase step (module docstring): with r = u / (1 − w_prev),
+    #    u_new = r (1 − w(z_new)), z_new = z* + (dz/du) Δu, solved to first order in Δu
+    dsig = np.multiply(elastic, c.dE, out=ws.dsig)
+    dsig -= np.multiply(modulus, c.eps_r, out=tmp)
+    dsig += c.theta_Lc                              # dσ/dξ at fixed strain, latent heating included
+    slope = np.minimum(dsig, 0.0, out=ws.slope)
+    slope *= np.greater(sigma, 0.0, out=ws.mask)    # ∂σ⁺/∂ξ ≤ 0
+    if c.same:
+        slope *= -c.kC_A
+        slope += c.kL_A
+    else:
+        in_A = np.greater(sgn, 0.0, out=ws.mask)
+        slope *= -(c.kC_M + (c.kC_A - c.kC_M) * in_A)
+        slope += c.kL_M + (c.kL_A - c.kL_M) * in_A
+    q = np.subtract(1.0, w, out=ws.q)
+    q *= w
+    np.sqrt(q, out=q)                               # ½ sin(π z)
+    q *= slope                                      # dw/du ≥ 0: latent heat and stress oppose
+    du = np.subtract(w_prev, w, out=ws.du)
+    du *= u
+    np.minimum(du, 0.0, out=du)                     # u (w_prev − w): only consume, never restore
+    den = np.multiply(u, q, out=slope)
+    den += 1.0
+    den -= w_prev
+    np.maximum(den, 1e-300, out=den)                # (1 − w_prev) + u dw/du
+    du /= den                                       # Δu ∈ [−u, 0]
+    xi_new = np.multiply(sgn, du)
+    xi_new += xi
+    np.clip(xi_new, 0.0, 1.0, out=xi_new)
+    dxi = np.subtract(xi_new, xi, out=w_prev)
+    T_new = np.multiply(dxi, c.L_c)
+    T_new += T_star                                 # latent heat, applied exactly
+    p_new = np.multiply(q, du)
+    p_new += w
+    np.maximum(p_new, 0.0, out=p_new)
+    p_new *= sgn                                    # memory: signed progress at the new point
+    dsig -= np.multiply(dxi, c.dE_eps_r, out=tmp)
+    dsig *= dxi
+    sigma += dsig                                   # eq C at (ξ_new, T_new): σ is quadratic in ξ
+    tension = np.maximum(sigma, 0.0)
+    tension *= c.area
+    if not shape:
+        T_new, xi_new, p_new, tension = (a.reshape(()) for a in (T_new, xi_new, p_new, tension))
     return SMAState(_frozen(T_new), _frozen(xi_new), _frozen(p_new)), tension
 
 

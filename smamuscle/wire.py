@@ -147,6 +147,10 @@ class WireParams:
             raise ValueError("WireParams transformation temperatures must satisfy M_f < M_s < A_s < A_f for "
                              "every unit, also at zero stress (kelvin); check the values, C_A/C_M, or lower "
                              "temperature_sd_K")
+        if self.clausius_austenite_Pa_K > self.clausius_martensite_Pa_K:
+            raise ValueError("WireParams: C_A (clausius_austenite_Pa_K) must be <= C_M "
+                             "(clausius_martensite_Pa_K) so that the stress-shifted A and M bands cannot overlap; "
+                             "lower C_A or raise C_M")
         if np.any(a_s <= self.ambient_temperature_K - 50.0):
             raise ValueError("WireParams: the zero-stress A_s is implausibly low; transformation temperatures "
                              "are in kelvin (add 273.15 to °C values)")
