@@ -52,12 +52,12 @@ class PhysicsPlant:
     n_units: int = 50
     scene: str = "isometric"
     wire: WireParams = field(default_factory=WireParams)
-    control_period_s: float = 0.25
-    physics_step_s: float = 0.001
+    control_period_s: float = 1.2
+    physics_step_s: float = 0.002
     variability: Variability = field(default_factory=Variability)
     sensor_noise_sd_N: float = 0.0
     sensor_latency_periods: int = 0
-    heater_current_A: float = 0.25
+    heater_current_A: float = 0.17
     hold_temperature_C: float = 90.0
     n_threads: int = 2
 

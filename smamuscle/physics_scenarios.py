@@ -1,10 +1,12 @@
 """The paper's two policies closed around the SMA physics (isometric scene).
 
-Defaults: N = 50 Flexinol 0.100 mm HT (90 °C) wires, 0.22 A heating pulses with the
-driver's resistance feedback holding a heated wire at 110 °C, 0.7 s control period,
-1 ms physics step, per-unit manufacturing variability on (1.5 % diameter, 0.5 %
-length, 2 K transformation temperatures). The controller's model (d, K, force row,
-per-state variance r_j of eq 17) comes from :mod:`smamuscle.calibrate`, cached.
+Defaults: N = 50 Flexinol 0.100 mm LT (70 °C) wires (:class:`~smamuscle.wire.WireParams`),
+driven at 0.17 A with the driver's resistance feedback holding a heated wire at 90 °C
+(about 10 K above its stress-shifted A_f), 1.2 s control period, 2 ms physics step,
+per-unit manufacturing variability on (1.5 % diameter, 0.5 % length, 2 K transformation
+temperatures). With these, calibration finds the paper's structure, two delay states on
+each side. The controller's model (d, K, force row, per-state variance r_j of eq 17)
+comes from :mod:`smamuscle.calibrate`, cached.
 """
 from __future__ import annotations
 
@@ -14,15 +16,12 @@ from . import control, estimate, markov, reference
 from .calibrate import cached_calibration
 from .physics_plant import PhysicsPlant
 from .scenario import Scenario, register
-from .wire import ZERO_CELSIUS_K, WireParams
+from .wire import WireParams
 
-#: Flexinol HT (90 °C) transformation temperatures (Dynalloy F1140; PHYSICS.md §2).
-FLEXINOL_HT = WireParams(austenite_start_K=ZERO_CELSIUS_K + 88, austenite_finish_K=ZERO_CELSIUS_K + 98,
-                         martensite_start_K=ZERO_CELSIUS_K + 72, martensite_finish_K=ZERO_CELSIUS_K + 62)
 N_UNITS = 50
 Y_REF_UNITS = 30
-PLANT_DEFAULTS = dict(wire=FLEXINOL_HT, control_period_s=0.7, physics_step_s=0.001,
-                      heater_current_A=0.22, hold_temperature_C=110.0)
+PLANT_DEFAULTS = dict(wire=WireParams(), control_period_s=1.2, physics_step_s=0.002,
+                      heater_current_A=0.17, hold_temperature_C=90.0)
 
 
 def plant_factory(scene: str, n_units: int = N_UNITS):
