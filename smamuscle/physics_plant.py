@@ -4,7 +4,8 @@ Per control period (:meth:`PhysicsPlant.advance`):
 
 1. the broadcast is applied: every unit draws its next FSM state (the same per-agent
    streams as :class:`~smamuscle.plant.MarkovPlant`); the heater is on in the
-   contracting states, at the wire's rated current;
+   contracting states at ``heater_current_A``, and the driver's resistance feedback
+   holds a heated wire at ``hold_temperature_C``;
 2. ``n_sub = control_period_s / physics_step_s`` physics steps run, each
    SMA step (thermal + phase + constitutive, :mod:`smamuscle.sma`, strain from the
    MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
@@ -119,7 +120,10 @@ class PhysicsPlant:
             self.sma_state, self.tension_N = sma.step(self.params, self.sma_state, current,
                                                       strain, self.physics_step_s)
             self._ctrl[rows, actuators] = self.tension_N
-            self.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
+            try:
+                self.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
+            except mujoco.batch.SimulationError as failure:
+                raise RuntimeError(f"MuJoCo failed near t = {self.time_s:.3f} s: {failure}") from None
         self.time_s += self.control_period_s
         self._period += 1
         self._check_health()
@@ -189,10 +193,16 @@ class PhysicsPlant:
         return self.wire.replace(**{f: np.stack([getattr(p, f) for p in per_run]) for f in PER_UNIT_FIELDS})
 
     def _check_health(self):
-        warned = np.flatnonzero(self.batch.warning[self._active].any(axis=-1))
+        counts = self.batch.warning[self._active, :, 1]          # [lastinfo, number] per warning
+        warned = np.flatnonzero((counts > 0).any(axis=-1))
         if warned.size:
-            raise RuntimeError(f"MuJoCo warning in run position {warned[0]} by t = {self.time_s:.3f} s "
-                               f"(warning counters {self.batch.warning[self._active[warned[0]]].tolist()})")
+            run, kind = warned[0], int(np.flatnonzero(counts[warned[0]])[0])
+            where = ""
+            if kind == mujoco.mjtWarning.mjWARN_BADCTRL:   # lastinfo is the actuator
+                actuator = int(self.batch.warning[self._active[run], kind, 0])
+                where = f", unit {int(np.flatnonzero(self.index.actuator_ids == actuator)[0])}"
+            raise RuntimeError(f"MuJoCo warning {mujoco.mjtWarning(kind).name} by t = {self.time_s:.3f} s "
+                               f"in run position {run}{where}")
         bad = ~(np.isfinite(self.tension_N) & np.isfinite(self.sma_state.temperature_K))
         if bad.any():
             run, unit = np.argwhere(bad)[0]

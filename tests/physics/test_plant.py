@@ -76,3 +76,12 @@ def test_kalman_policy_beats_two_state_on_the_physics():
     assert np.median(k) < np.median(t), (kalman, two)
 
 
+
+
+def test_mujoco_warning_raises_naming_time_run_and_unit():
+    from smamuscle.wire import WireParams
+    absurd = WireParams(modulus_austenite_Pa=1e17, modulus_martensite_Pa=1e17)
+    plant = PhysicsPlant(markov.two_state(), 4, "isotonic", wire=absurd, control_period_s=0.1)
+    plant.reset(run_seeds(0, range(2)))
+    with pytest.raises(RuntimeError, match=r"mjWARN_BADCTRL by t = 0\.100 s in run position 0, unit 0"):
+        plant.advance(np.ones((2, 2)) * [1.0, 0.0])
