@@ -1,0 +1,28 @@
+"""Golden traces: one seeded run per scene must reproduce the stored signals.
+
+The files are rewritten only by tests/physics/golden/regenerate.py.
+"""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "golden"))
+from golden_runs import SCENES, differences, path, run  # noqa: E402
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_golden_trace(scene):
+    with np.load(path(scene)) as stored:
+        expected = dict(stored)
+    problems = differences(expected, run(scene))
+    assert not problems, f"{scene} drifted from its golden trace " \
+                         "(if intended, run tests/physics/golden/regenerate.py):\n" + "\n".join(problems)
+
+
+def test_diff_is_readable():
+    expected = run("isometric")
+    changed = dict(expected, tension_N=expected["tension_N"] + 1e-3)
+    lines = differences(expected, changed)
+    assert len(lines) == 1 and lines[0].startswith("tension_N:") and "worst at period" in lines[0]
