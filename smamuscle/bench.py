@@ -60,7 +60,13 @@ def physics_rows(runs: int, physics_runs: int = 1000):
            f"real-time factor {simulated / one:.1f}x")
 
 
-ROWS = [paper_rows, physics_rows]
+def recording_rows(runs: int):
+    """What recording a sma-kalman run to a .rrd file adds to its wall time."""
+    from .record import bench_row
+    yield bench_row("sma-kalman", n_steps=scenarios.load("sma-kalman").n_steps)
+
+
+ROWS = [paper_rows, physics_rows, recording_rows]
 
 
 def run_benchmarks(runs: int = 10_000) -> None:

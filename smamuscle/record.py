@@ -236,7 +236,11 @@ class Recorder:
 
     def _index(self, t: np.ndarray):
         return [rr.TimeColumn("step", sequence=t),
-                rr.TimeColumn("sim_time", duration=t * self.period_s)]
+                rr.TimeColumn("sim_time", duration=self._sim_time(t))]
+
+    def _sim_time(self, t):
+        """t control periods as whole nanoseconds (so 3 × 1.2 s is 3.6 s, not 3.599999999)."""
+        return np.rint(np.asarray(t) * self.period_s * 1e9).astype(np.int64).astype("timedelta64[ns]")
 
     def _send_state_changes(self, t: np.ndarray, states: np.ndarray) -> None:
         previous = np.full(states.shape[1], -1) if self._last_states is None else self._last_states
@@ -272,7 +276,7 @@ class Recorder:
         """A TextLog entry at step ``t`` (default: the step after the last recorded one)."""
         t = self.last_step + 1 if t is None else t
         self.stream.set_time("step", sequence=t)
-        self.stream.set_time("sim_time", duration=t * self.period_s)
+        self.stream.set_time("sim_time", duration=self._sim_time(t))
         self.stream.log(self.path("log"), rr.TextLog(text, level=level))
         self.stream.reset_time()
 

@@ -1,0 +1,60 @@
+"""A real sma-kalman recording, read back: force, counts, per-unit physics and the 3D bundle."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smamuscle import record, scenario
+from smamuscle.simulate import simulate
+
+sys.path.insert(0, str(Path(__file__).parents[1]))
+from rrd_helpers import bars, read, scalars  # noqa: E402
+
+N_STEPS = 6
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    sc = scenario.load("sma-kalman")
+    path = tmp_path_factory.mktemp("rrd") / "sma.rrd"
+    seen = []
+    stream = record.Stream("sma-kalman", path=path)
+    recorder = record.Recorder(stream.rec, sc, 0)
+    trace = simulate(sc, seed=0, n_steps=N_STEPS, observers=(
+        recorder, lambda step: seen.append((step.plant.unit_signals(), step.plant.bundle_geometry()))))
+    recorder.finish(trace)
+    stream.close()
+    return path, trace, seen, read(path)
+
+
+def test_force_counts_and_broadcast_equal_the_trace(recorded):
+    _, trace, _, found = recorded
+    np.testing.assert_array_equal(scalars(found, "/force/measured")[:, 0], trace.y[:, 0])
+    np.testing.assert_array_equal(scalars(found, "/force/reference")[:, 0], trace.y_ref)
+    np.testing.assert_array_equal(bars(found, "/counts/true"), trace.counts[:, 0])
+    np.testing.assert_array_equal(bars(found, "/counts/estimated"), trace.estimates[:, 0])
+    for k, name in enumerate(trace.metadata["broadcast_parameters"]):
+        np.testing.assert_array_equal(scalars(found, f"/broadcast/{name}")[:, 0], trace.broadcast[:, 0, k])
+    period = scenario.load("sma-kalman").details["control_period_s"]
+    seconds = [d.total_seconds() for d in found["/force/measured"]["rows"]["sim_time"]]
+    np.testing.assert_allclose(seconds, period * np.arange(N_STEPS))
+
+
+def test_per_unit_physics_and_bundle(recorded):
+    _, trace, seen, found = recorded
+    for key in ("temperature_C", "martensite_fraction", "tension_N"):
+        np.testing.assert_allclose(scalars(found, f"/units/{key}"), [s[key][0] for s, _ in seen], rtol=1e-12)
+    assert len([p for p in found if p.startswith("/units/fsm/")]) == 50
+    strips = np.array(found["/bundle/wires"]["rows"]["LineStrips3D:strips"])
+    np.testing.assert_allclose(strips[:, :, 1], [g["wire_end"][0] for _, g in seen], atol=1e-7)
+    np.testing.assert_allclose(np.array(found["/bundle/hook"]["rows"]["Transform3D:translation"])[:, 0],
+                               [g["hook_position"][0] for _, g in seen], atol=1e-7)
+    assert "Boxes3D:half_sizes" in found["/bundle/anchor"]["static"]
+
+
+def test_rerun_verifies_the_file(recorded):
+    rerun = Path(sys.executable).parent / "rerun"
+    result = subprocess.run([str(rerun), "rrd", "verify", str(recorded[0])], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
