@@ -78,8 +78,9 @@ def test_kalman_policy_beats_two_state_on_the_physics():
 
 
 
-def test_mujoco_warning_raises_naming_time_run_and_unit():
+def test_mujoco_warning_raises_naming_time_run_and_unit(tmp_path, monkeypatch):
     from smamuscle.wire import WireParams
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     absurd = WireParams(modulus_austenite_Pa=1e17, modulus_martensite_Pa=1e17)
     plant = PhysicsPlant(markov.two_state(), 4, "isotonic", wire=absurd, control_period_s=0.1)
     plant.reset(run_seeds(0, range(2)))
