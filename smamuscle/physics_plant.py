@@ -112,11 +112,17 @@ class PhysicsPlant:
         rows = slice(None) if self._active.size == self.batch.nsim else self._active
         ids = None if self._active.size == self.batch.nsim else self._active
         tendons, actuators = self._tendon_columns, self._actuator_columns
-        rest, length, pre = self.index.rest_length_m, self.params.length_m, self.params.pre_strain
+        # strain = pre_strain + (L − L_rest) / length = L / length + offset
+        inv_length = 1.0 / np.broadcast_to(self.params.length_m, heater_on.shape)
+        offset = self.params.pre_strain - self.index.rest_length_m * inv_length
+        heating_A = self.heater_current_A * heater_on
+        below, current, strain = (np.empty(heater_on.shape, dtype) for dtype in (bool, float, float))
         for _ in range(self.n_sub):
             # the driver's resistance feedback holds a heated wire at hold_temperature_C
-            current = self.heater_current_A * (heater_on & (self.sma_state.temperature_K < self._hold_K))
-            strain = pre + (self._length[rows, tendons] - rest) / length
+            np.less(self.sma_state.temperature_K, self._hold_K, out=below)
+            np.multiply(heating_A, below, out=current)
+            np.multiply(self._length[rows, tendons], inv_length, out=strain)
+            strain += offset
             self.sma_state, self.tension_N = sma.step(self.params, self.sma_state, current,
                                                       strain, self.physics_step_s)
             self._ctrl[rows, actuators] = self.tension_N
