@@ -14,11 +14,11 @@ os.environ.setdefault("WGPU_BACKEND", "vulkan")
 
 from rerun.experimental import ViewerClient  # noqa: E402
 
-from smamuscle.record import _rerun_executable  # noqa: E402
+from smamuscle.record import rerun_executable  # noqa: E402
 
 if __name__ == "__main__":
     rrd, png = (os.path.abspath(p) for p in sys.argv[1:3])
-    viewer = ViewerClient.spawn(headless=True, port=19881, executable_path=_rerun_executable(),
+    viewer = ViewerClient.spawn(headless=True, port=19881, executable_path=rerun_executable(),
                                 hide_welcome_screen=True)
     try:
         viewer.open(rrd)

@@ -397,12 +397,12 @@ class Stream:
         if path:
             sinks.append(rr.FileSink(str(path)))
         if spawn:
-            rr.spawn(port=9877, connect=False, executable_path=_rerun_executable(), recording=self.rec)
+            rr.spawn(port=9877, connect=False, executable_path=rerun_executable(), recording=self.rec)
             sinks.append(rr.GrpcSink("rerun+http://127.0.0.1:9877/proxy"))
         if serve:
             grpc, web = serve_ports
             self.server = subprocess.Popen(
-                [_rerun_executable(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc),
+                [rerun_executable(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc),
                  "--web-viewer-port", str(web)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             _wait_for_port(grpc, self.server)
             url = f"rerun+http://127.0.0.1:{grpc}/proxy"
@@ -429,7 +429,7 @@ class Stream:
                 self.server.wait(timeout=10)
 
 
-def _rerun_executable() -> str:
+def rerun_executable() -> str:
     """The Rerun CLI binary shipped with rerun-sdk (not the Python wrapper script)."""
     import rerun_cli
     binary = Path(rerun_cli.__file__).parent / "rerun"
