@@ -1,7 +1,9 @@
 """The ``smamuscle`` command line: thin parsing around scenarios, simulate and montecarlo.
 
-Bad arguments exit with code 2 and a one-line message; outputs are written
-atomically, so a failed command leaves no half-written file behind.
+Bad arguments exit with code 2 and a one-line message. JSON and PNG outputs are
+written atomically, so a failed command leaves no half-written file behind; a
+``--rrd`` recording is written as the run goes, so a run that fails part-way keeps
+a valid recording of what it simulated.
 """
 from __future__ import annotations
 
@@ -44,14 +46,19 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {value}")
-    return value
+def _non_negative(what: str):
+    def check(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a non-negative integer {what}, got {text!r}") from None
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"{what} must be >= 0, got {value}")
+        return value
+    return check
+
+
+_seed = _non_negative("seed")
 
 
 def _output(suffix: str):
@@ -61,6 +68,10 @@ def _output(suffix: str):
             raise argparse.ArgumentTypeError(f"{text!r} should end in {suffix}")
         if not path.parent.is_dir():
             raise argparse.ArgumentTypeError(f"directory {str(path.parent)!r} does not exist; create it first")
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} is a directory; give a file name")
+        if not os.access(path.parent, os.W_OK):
+            raise argparse.ArgumentTypeError(f"directory {str(path.parent)!r} is not writable; choose another")
         return path
     return check
 
@@ -73,7 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="simulate one run and print a summary")
     run.add_argument("scenario", help="registered name (see `smamuscle list`) or path to a scenario .py")
     run.add_argument("--seed", type=_seed, default=0)
-    run.add_argument("--run-index", type=_seed, default=0, help="which run of the seed's campaign")
+    run.add_argument("--run-index", type=_non_negative("run index"), default=0,
+                     help="which run of the seed's campaign")
     run.add_argument("--steps", type=_positive_int, help="horizon in control steps")
     run.add_argument("--json", type=_output(".json"), help="write the trace summary as JSON")
     run.add_argument("--plot", type=_output(".png"), help="write a PNG of force and counts")
@@ -117,6 +129,8 @@ def _scenario(name: str):
         return load(name)
     except (ValueError, OSError) as problem:
         raise UsageError(str(problem)) from None
+    except Exception as problem:  # a scenario script that fails to import
+        raise UsageError(f"scenario script {name} failed: {type(problem).__name__}: {problem}") from None
 
 
 def cmd_list(args) -> int:

@@ -90,10 +90,13 @@ def step_counts(counts: np.ndarray, A: np.ndarray, rng: np.random.Generator) -> 
     return moved.sum(axis=-2)
 
 
-def moments_one_step(counts: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean A N (eq 13) and covariance Q_ij = sum_k N_k A_ik (delta_ij - A_jk) (eq 15)."""
+def transition_covariance(counts: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """Q_ij = Σ_k N_k A_ik (δ_ij − A_jk), the covariance of N(t+1) given N(t) (eq 15)."""
     counts = np.asarray(counts, dtype=float)
-    mean = np.einsum("...ik,...k->...i", A, counts)
-    Q = np.einsum("...k,...ik->...i", counts, A)[..., None] * np.eye(A.shape[-1]) \
-        - np.einsum("...k,...ik,...jk->...ij", counts, A, A)
-    return mean, Q
+    diag = np.einsum("...ik,...k->...i", A, counts)
+    return diag[..., None] * np.eye(A.shape[-1]) - np.einsum("...ik,...k,...jk->...ij", A, counts, A)
+
+
+def moments_one_step(counts: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean A N (eq 13) and covariance Q (eq 15) of the next counts."""
+    return np.einsum("...ik,...k->...i", A, np.asarray(counts, dtype=float)), transition_covariance(counts, A)

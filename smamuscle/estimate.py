@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .ensemble import transition_covariance
 from .markov import AgentModel
 
 PINV_RTOL = 1e-9
@@ -40,14 +41,15 @@ class EstimatorState:
                               None if self.covariance is None else self.covariance[runs])
 
 
-def symmetric_pinv(S: np.ndarray) -> np.ndarray:
+def symmetric_pinv(S: np.ndarray, scale: float = 1.0) -> np.ndarray:
     """Pseudo-inverse of symmetric PSD matrices ``(..., k, k)`` via eigh.
 
-    Eigenvalues at or below ``PINV_RTOL * max(largest eigenvalue, 1)`` count as zero
-    (the floor of 1 output unit² keeps round-off of an all-zero S from being inverted).
+    Eigenvalues at or below ``PINV_RTOL * max(largest eigenvalue, scale)`` count as
+    zero; ``scale`` (the squared range of the outputs) keeps the round-off of an
+    all-zero S from being inverted, whatever the output's units.
     """
     w, V = np.linalg.eigh(S)
-    cut = PINV_RTOL * np.maximum(np.max(np.abs(w), axis=-1, keepdims=True), 1.0)
+    cut = PINV_RTOL * np.maximum(np.max(np.abs(w), axis=-1, keepdims=True), scale)
     keep = np.abs(w) > cut
     w_inv = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
     return np.einsum("...ik,...k,...jk->...ij", V, w_inv, V)
@@ -72,10 +74,8 @@ def process_noise(counts: np.ndarray, A: np.ndarray, choice: str, n_total: float
     """Q(t) for the prediction: eq 20 (``"estimated"``, N̂ substituted for N in eq 15)
     or the conservative bound (``"bound"``, PHYSICS.md erratum of eq 21:
     Q_ij = N_total Σ_k A_ik (δ_ij − A_jk))."""
-    weights = counts if choice == "estimated" else np.full_like(counts, n_total)
-    weights = np.maximum(weights, 0.0)
-    diag = np.einsum("...ik,...k->...i", A, weights)
-    return diag[..., None] * np.eye(A.shape[-1]) - np.einsum("...ik,...k,...jk->...ij", A, weights, A)
+    weights = np.maximum(counts, 0.0) if choice == "estimated" else np.full_like(counts, n_total)
+    return transition_covariance(weights, A)
 
 
 @dataclass(frozen=True)
@@ -138,6 +138,10 @@ class Kalman:
         m = self.model.n_states
         return EstimatorState(_all_relaxed(self.model, self.n_total, n_runs), np.zeros((n_runs, m, m)))
 
+    def pinv(self, S: np.ndarray) -> np.ndarray:
+        """The innovation covariance's pseudo-inverse, scaled to this model's output range."""
+        return symmetric_pinv(S, scale=(self.n_total * max(np.max(np.abs(self.model.force_row)), 1e-300)) ** 2)
+
     def measurement_covariance(self, predicted_counts: np.ndarray) -> np.ndarray:
         """R(t) (n_runs, 2, 2): eq 17 for the force row, zero for the count row."""
         r = np.zeros(self.model.n_states) if self.unit_output_variance is None \
@@ -158,15 +162,15 @@ class Kalman:
             if A_prev is not None:  # eq 18
                 x = np.einsum("rij,rj->ri", A_prev, x)
                 P = A_prev @ P @ A_prev.transpose(0, 2, 1) + Q
-            x, P = _update(x, P, z, self.model.H, self.measurement_covariance(x))
+            x, P = _update(x, P, z, self.model.H, self.measurement_covariance(x), self.pinv)
         return EstimatorState(project_to_simplex(x, self.n_total), P)
 
 
-def _update(x, P, z, H, R):
+def _update(x, P, z, H, R, pinv):
     """Eq 19 with the Joseph form, exactly as filterpy's KalmanFilter.update."""
     PHT = P @ H.T
     S = H @ PHT + R
-    gain = PHT @ symmetric_pinv(S)
+    gain = PHT @ pinv(S)
     x = x + np.einsum("rij,rj->ri", gain, z - (x[:, None, :] * H).sum(axis=-1))
     I_KH = np.eye(x.shape[-1]) - gain @ H
     P = I_KH @ P @ I_KH.transpose(0, 2, 1) + gain @ R @ gain.transpose(0, 2, 1)
@@ -179,7 +183,7 @@ def _filterpy_steps(x, P, z, A_prev, Q, kalman: Kalman):
 
     m, H = kalman.model.n_states, kalman.model.H
     kf = KalmanFilter(dim_x=m, dim_z=2)
-    kf.inv = symmetric_pinv
+    kf.inv = kalman.pinv
     x_out, P_out = np.empty_like(x), np.empty_like(P)
     for r in range(x.shape[0]):
         kf.x, kf.P = x[r][:, None].copy(), P[r].copy()

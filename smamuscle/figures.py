@@ -43,8 +43,9 @@ def plot_histograms(summaries: dict, path) -> None:
     for name, summary in summaries.items():
         counts = np.asarray(summary["histogram"])
         s = summary["settling_step"]
-        ax.step(np.arange(counts.size), counts, where="mid",
-                label=f"{name}: median {s['median']:g}, p90 {s['p90']:g}, max {s['max']}")
+        label = (f"{name}: no run settled" if s["median"] is None else
+                 f"{name}: median {s['median']:g}, p90 {s['p90']:g}, max {s['max']}")
+        ax.step(np.arange(counts.size), counts, where="mid", label=label)
     ax.set_xlabel("settling step (3 consecutive samples within 2 % of y_ref)")
     ax.set_ylabel("runs")
     ax.set_title(f"{next(iter(summaries.values()))['runs']} runs per policy")

@@ -14,14 +14,26 @@ UNSETTLED = -1
 ROUND_OFF = 1e-9  # absolute slack so that y exactly on the band edge counts as inside
 
 
-def within_band(y: np.ndarray, y_ref: np.ndarray, tolerance: float = TOLERANCE) -> np.ndarray:
-    y_ref = np.asarray(y_ref, dtype=float).reshape((-1,) + (1,) * (np.ndim(y) - 1))
-    return np.abs(y - y_ref) <= tolerance * np.abs(y_ref) + ROUND_OFF
+def _along_time(y_ref, ndim: int) -> np.ndarray:
+    """y_ref ``(n_steps,)`` shaped to broadcast over the run axes of an ``ndim`` array."""
+    return np.asarray(y_ref, dtype=float).reshape((-1,) + (1,) * (ndim - 1))
+
+
+def error(y, y_ref) -> np.ndarray:
+    """y − y_ref, shape of ``y``."""
+    y = np.asarray(y, dtype=float)
+    return y - _along_time(y_ref, y.ndim)
+
+
+def within_band(y, y_ref, tolerance: float = TOLERANCE) -> np.ndarray:
+    y = np.asarray(y, dtype=float)
+    ref = _along_time(y_ref, y.ndim)
+    return np.abs(y - ref) <= tolerance * np.abs(ref) + ROUND_OFF
 
 
 def settling_step(y, y_ref, tolerance: float = TOLERANCE, window: int = WINDOW) -> np.ndarray:
     """First t with ``window`` consecutive in-band samples from t on; -1 if none. Shape (n_runs,)."""
-    inside = within_band(np.asarray(y, dtype=float), y_ref, tolerance)
+    inside = within_band(y, y_ref, tolerance)
     n = inside.shape[0] - window + 1
     if n <= 0:
         return np.full(inside.shape[1:], UNSETTLED)
@@ -31,23 +43,25 @@ def settling_step(y, y_ref, tolerance: float = TOLERANCE, window: int = WINDOW) 
     return np.where(run.any(axis=0), run.argmax(axis=0), UNSETTLED)
 
 
+def relative_overshoot(peak_excess, y_ref) -> np.ndarray:
+    """(peak of y − y_ref)⁺ / max_t |y_ref|; in output units when y_ref is zero throughout."""
+    scale = np.max(np.abs(y_ref))
+    return np.maximum(peak_excess, 0.0) / (scale if scale > 0 else 1.0)
+
+
 def overshoot(y, y_ref) -> np.ndarray:
     """max_t (y − y_ref)⁺ / max_t |y_ref|, as a fraction of the reference."""
-    y, y_ref = np.asarray(y, dtype=float), np.asarray(y_ref, dtype=float)
-    excess = np.max(y - y_ref.reshape((-1,) + (1,) * (y.ndim - 1)), axis=0)
-    return np.maximum(excess, 0.0) / np.max(np.abs(y_ref))
+    return relative_overshoot(np.max(error(y, y_ref), axis=0), y_ref)
 
 
 def integrated_absolute_error(y, y_ref) -> np.ndarray:
     """Σ_t |y − y_ref| (output units × control steps)."""
-    y, y_ref = np.asarray(y, dtype=float), np.asarray(y_ref, dtype=float)
-    return np.abs(y - y_ref.reshape((-1,) + (1,) * (y.ndim - 1))).sum(axis=0)
+    return np.abs(error(y, y_ref)).sum(axis=0)
 
 
 def rms_error(y, y_ref) -> np.ndarray:
     """sqrt(mean_t (y − y_ref)²), for tracking references."""
-    y, y_ref = np.asarray(y, dtype=float), np.asarray(y_ref, dtype=float)
-    return np.sqrt(np.mean((y - y_ref.reshape((-1,) + (1,) * (y.ndim - 1))) ** 2, axis=0))
+    return np.sqrt(np.mean(error(y, y_ref) ** 2, axis=0))
 
 
 def settling_statistics(steps: np.ndarray) -> dict:

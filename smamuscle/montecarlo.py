@@ -3,7 +3,8 @@
 Run k of a campaign with seed S is the same run as ``simulate(scenario, S, [k])``,
 whatever the batch size: runs are simulated in batches of ``batch_size`` and each
 run retires as soon as it has settled, so only what the statistics need is kept
-(settling step and peak output per run, not every covariance of every run).
+(settling step and peak excess over y_ref per run, not every covariance of every
+run). The overshoot reported is therefore the overshoot *before settling*.
 """
 from __future__ import annotations
 
@@ -17,15 +18,15 @@ from .plant import run_seeds
 from .simulate import closed_loop, run_metadata
 
 
-class _PeakOutput:
-    """Observer: the running maximum of y for each run (for the overshoot)."""
+class _PeakExcess:
+    """Observer: the running maximum of y − y_ref of each run, until it retires."""
 
     def __init__(self, peak: np.ndarray, offset: int):
         self.peak, self.offset = peak, offset
 
     def __call__(self, step):
         rows = self.offset + step.active
-        self.peak[rows] = np.maximum(self.peak[rows], step.y)
+        self.peak[rows] = np.maximum(self.peak[rows], step.y - step.y_ref)
 
 
 def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
@@ -44,20 +45,21 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
         runs = np.arange(first, min(first + batch_size, n_runs))
         settled[runs] = closed_loop(
             scenario.make_plant(), scenario.make_estimator(), scenario.make_policy(), y_ref,
-            run_seeds(seed, runs), observers=(_PeakOutput(peak, first),), retire_settled=True)
+            run_seeds(seed, runs), observers=(_PeakExcess(peak, first),), retire_settled=True)
         if progress:
             print(f"  {runs[-1] + 1}/{n_runs} runs, {time.perf_counter() - started:.1f} s",
                   file=sys.stderr)
     stats = metrics.settling_statistics(settled)
     histogram = stats.pop("histogram")
-    overshoot = np.maximum(peak - np.max(np.abs(y_ref)), 0.0) / np.max(np.abs(y_ref))
+    overshoot = metrics.relative_overshoot(peak, y_ref)
     return {
         **run_metadata(scenario, seed, []),
         "runs": int(n_runs),
         "n_steps": int(n_steps),
         "settling_step": stats,
         "histogram": histogram,
-        "overshoot": {"mean": float(np.mean(overshoot)), "p90": float(np.percentile(overshoot, 90))},
+        "overshoot_before_settling": {"mean": float(np.mean(overshoot)),
+                                      "p90": float(np.percentile(overshoot, 90))},
         "settling_steps": settled.tolist(),
         "wall_time_s": time.perf_counter() - started,
     }

@@ -34,6 +34,18 @@ class Scenario:
     montecarlo_steps: int | None = None
     details: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        for name in ("make_plant", "make_estimator", "make_policy"):
+            if not callable(getattr(self, name)):
+                raise ValueError(f"Scenario {self.name!r}: {name} must be a callable factory")
+        for name in ("n_steps", "montecarlo_steps"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, (int, np.integer)) or value < 1):
+                raise ValueError(f"Scenario {self.name!r}: {name} must be an integer >= 1, got {value!r}")
+        if not callable(getattr(self.reference, "values", None)):
+            raise ValueError(f"Scenario {self.name!r}: reference needs a values(n_steps) method "
+                             "(use smamuscle.reference.Constant, Steps, Ramp or Sine)")
+
     def reference_values(self, n_steps: int | None = None) -> np.ndarray:
         return self.reference.values(self.n_steps if n_steps is None else n_steps)
 
