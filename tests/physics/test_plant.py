@@ -67,15 +67,17 @@ def test_default_calibration_has_the_papers_structure():
 
 
 def test_kalman_policy_beats_two_state_on_the_physics():
-    runs = 16
-    kalman = montecarlo(scenario.load("sma-kalman"), runs, seed=3)["settling_steps"]
-    two = montecarlo(scenario.load("sma-two-state"), runs, seed=3)["settling_steps"]
+    """Seeded; unsettled runs count as the horizon (which only favours the two-state policy)."""
+    runs, z = 24, 3.0
     horizon = scenario.load("sma-two-state").n_steps
-    k = np.where(np.array(kalman) < 0, horizon, kalman)
-    t = np.where(np.array(two) < 0, horizon, two)
-    assert np.median(k) < np.median(t), (kalman, two)
-
-
+    steps = {}
+    for name in ("sma-kalman", "sma-two-state"):
+        found = np.array(montecarlo(scenario.load(name), runs, seed=3)["settling_steps"])
+        steps[name] = np.where(found < 0, horizon, found)
+    k, t = steps["sma-kalman"], steps["sma-two-state"]
+    se = np.sqrt(k.var(ddof=1) / runs + t.var(ddof=1) / runs)
+    assert t.mean() - k.mean() > z * se, (k, t)
+    assert np.median(k) < np.median(t)
 
 
 def test_mujoco_warning_raises_naming_time_run_and_unit(tmp_path, monkeypatch):

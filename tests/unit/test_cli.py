@@ -53,6 +53,9 @@ def test_scenario_script_path(tmp_path, capsys):
     (["run", "paper-kalman", "--seed", "-3"], "seed must be >= 0"),
     (["run", "paper-kalman", "--json", "/no/such/dir/x.json"], "does not exist"),
     (["montecarlo", "paper-kalman"], "--runs"),
+    (["run", "paper-kalman", "--run-index", "-1"], "run index must be >= 0"),
+    (["run", "paper-kalman", "--rrd", "x.json"], "should end in .rrd"),
+    (["run", "paper-kalman", "--steps", "0"], "must be >= 1"),
 ])
 def test_bad_arguments_exit_2_with_one_line(argv, needle, tmp_path):
     result = subprocess.run([sys.executable, "-m", "smamuscle.cli", *argv],
@@ -62,3 +65,30 @@ def test_bad_arguments_exit_2_with_one_line(argv, needle, tmp_path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], result.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("body,needle", [
+    ("raise RuntimeError('boom')\n", "failed: RuntimeError: boom"),
+    ("def broken(:\n", "failed: SyntaxError"),
+    ("SCENARIO = 3\n", "defines no SCENARIO"),
+    ("from dataclasses import replace\nfrom smamuscle import scenario\n"
+     "SCENARIO = replace(scenario.load('paper-kalman'), n_steps=0)\n", "n_steps must be an integer >= 1"),
+])
+def test_broken_scenario_scripts_exit_2(tmp_path, body, needle):
+    script = tmp_path / "broken.py"
+    script.write_text(body)
+    result = subprocess.run([sys.executable, "-m", "smamuscle.cli", "run", str(script)],
+                            capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert needle in result.stderr.strip(), result.stderr
+
+
+def test_output_that_is_a_directory_is_rejected(tmp_path):
+    (tmp_path / "out.json").mkdir()
+    assert main(["run", "paper-kalman", "--json", str(tmp_path / "out.json")]) == 2
+
+
+def test_histogram_plot_with_no_settled_run(tmp_path):
+    png = tmp_path / "none.png"
+    assert main(["montecarlo", "paper-two-state", "--runs", "3", "--steps", "2", "--plot", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"

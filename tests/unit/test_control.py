@@ -30,8 +30,7 @@ def test_expected_output_equals_reference_when_reachable(rng, horizon, delays):
     assert interior.sum() > 50
     np.testing.assert_allclose(expected[interior], y_ref[interior], rtol=1e-10, atol=1e-9)
     # clipped ones went as far as they could towards y_ref
-    zero = model.transition_matrix(np.zeros(2)) if len(model.parameter_names) == 2 else None
-    baseline = np.einsum("i,ij,rj->r", policy.output_row, zero, counts)
+    baseline = np.einsum("i,ij,rj->r", policy.output_row, model.A0, counts)
     moved = expected - baseline
     assert np.all(moved * (y_ref - baseline) >= -1e-9)
 

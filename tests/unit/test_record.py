@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-rr = pytest.importorskip("rerun")
-from rerun.chunk import RrdReader  # noqa: E402
+import rerun as rr
+from rerun.chunk import RrdReader
 
 from smamuscle import markov, record, scenario as scenarios  # noqa: E402
 from smamuscle.montecarlo import montecarlo  # noqa: E402
