@@ -35,7 +35,7 @@ is the transformation strain that martensite holds (Brinson's ε_L ξ_S0) and gi
 heating. A plant with a wire of rest length L_rest passes
 ``strain = pre_strain + (L − L_rest) / length_m``. Tension = max(0, σ) · A ≥ 0.
 
-Integration scheme, one step of dt (1–5 ms; τ = ρ c d / 4h ≈ 0.96 s):
+Integration scheme, one step of dt (1–5 ms; τ = ρ c d / 4h ≈ 0.90 s):
 
 1. Thermal: exact exponential (exponential-Euler) update of the linear ODE with the Joule
    power frozen at the step's start ξ: T* = T_ss + (T − T_ss) e^{−dt/τ}. Exact for

@@ -76,8 +76,10 @@ class WireParams:
         recoverable_strain : transformation strain stored in the cold, installed
             martensite, i.e. Brinson's ε_L ξ_S0 (ξ_S0 = detwinned fraction at
             installation); recovered on heating. A wire held at fixed length can only
-            pull E_A × (this + pre_strain), the *strain-limited* isometric force. The
-            default 0.16 % makes that 0.42 % × 75 GPa... see ``pre_strain``.
+            pull about E_A × (this + pre_strain), the *strain-limited* isometric force:
+            the default 0.16 % (+ 0.05 % pre-strain) gives 0.21 % × 75 GPa ≈ 160 MPa,
+            about 1.3 N on 0.1 mm, of the datasheet's 1.40 N pull. Rigs where a bias load
+            stretches the cold wire (isotonic, spring) hold up to ε_L.
         pre_strain : elastic strain of the cold wire at the scene's rest length,
             relative to its stress-free (cold, installed) length; the cold preload
             E_M × pre_strain. Default 0.05 % (14 MPa, 0.11 N).
