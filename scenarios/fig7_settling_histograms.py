@@ -9,13 +9,14 @@ import json
 from pathlib import Path
 
 from smamuscle import scenario
+from smamuscle.cli import positive_int, seed_number
 from smamuscle.figures import plot_histograms
 from smamuscle.montecarlo import montecarlo
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=10_000)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--runs", type=positive_int, default=10_000)
+    parser.add_argument("--seed", type=seed_number, default=0)
     parser.add_argument("--out", type=Path, default=Path("out"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,7 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -58,7 +58,7 @@ def _non_negative(what: str):
     return check
 
 
-_seed = _non_negative("seed")
+seed_number = _non_negative("seed")
 
 
 def _output(suffix: str):
@@ -83,10 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="simulate one run and print a summary")
     run.add_argument("scenario", help="registered name (see `smamuscle list`) or path to a scenario .py")
-    run.add_argument("--seed", type=_seed, default=0)
+    run.add_argument("--seed", type=seed_number, default=0)
     run.add_argument("--run-index", type=_non_negative("run index"), default=0,
                      help="which run of the seed's campaign")
-    run.add_argument("--steps", type=_positive_int, help="horizon in control steps")
+    run.add_argument("--steps", type=positive_int, help="horizon in control steps")
     run.add_argument("--json", type=_output(".json"), help="write the trace summary as JSON")
     run.add_argument("--plot", type=_output(".png"), help="write a PNG of force and counts")
     run.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording (open with `rerun FILE`)")
@@ -96,10 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     mc = commands.add_parser("montecarlo", help="run many seeded runs; print settling statistics")
     mc.add_argument("scenario")
-    mc.add_argument("--runs", type=_positive_int, required=True)
-    mc.add_argument("--seed", type=_seed, default=0)
-    mc.add_argument("--steps", type=_positive_int, help="horizon in control steps")
-    mc.add_argument("--batch-size", type=_positive_int, default=10_000)
+    mc.add_argument("--runs", type=positive_int, required=True)
+    mc.add_argument("--seed", type=seed_number, default=0)
+    mc.add_argument("--steps", type=positive_int, help="horizon in control steps")
+    mc.add_argument("--batch-size", type=positive_int, default=10_000)
     mc.add_argument("--json", type=_output(".json"))
     mc.add_argument("--plot", type=_output(".png"), help="write the settling histogram")
     mc.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording: histogram + 3 example runs")
@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--json", type=_output(".json"))
 
     bench = commands.add_parser("bench", help="print the benchmark table")
-    bench.add_argument("--runs", type=_positive_int, default=10_000, help="runs per paper policy")
+    bench.add_argument("--runs", type=positive_int, default=10_000, help="runs per paper policy")
     return parser
 
 
