@@ -62,7 +62,7 @@ def physics_rows(runs: int, physics_runs: int = 1000):
 
 def recording_rows(runs: int):
     """What recording a sma-kalman run to a .rrd file adds to its wall time."""
-    from .record import bench_row
+    from .recording import bench_row
     yield bench_row("sma-kalman", n_steps=scenarios.load("sma-kalman").n_steps)
 
 

@@ -144,7 +144,7 @@ def cmd_run(args) -> int:
     from .simulate import simulate
     scenario = _scenario(args.scenario)
     if args.rrd or args.spawn or args.serve:
-        from .record import record_run  # written directly: a failed run keeps its partial recording
+        from .recording import record_run  # written directly: a failed run keeps its partial recording
         trace = record_run(scenario, seed=args.seed, run_index=args.run_index, path=args.rrd,
                            spawn=args.spawn, serve=args.serve, n_steps=args.steps)
     else:
@@ -182,7 +182,7 @@ def cmd_montecarlo(args) -> int:
         from .figures import plot_histograms
         _atomic(args.plot, lambda tmp: plot_histograms({scenario.name: summary}, tmp))
     if args.rrd:
-        from .record import record_montecarlo
+        from .recording import record_montecarlo
         _atomic(args.rrd, lambda tmp: record_montecarlo(summary, scenario, args.seed, tmp, example_runs=3))
     return 0
 

@@ -19,8 +19,8 @@ GOLDEN_SCENARIO, GOLDEN_SEED, GOLDEN_RUN, GOLDEN_STEPS = "paper-kalman", 0, 0, 4
 
 def write(path: Path) -> None:
     """Record the golden run to ``path``."""
-    from smamuscle import record, scenario
-    record.record_run(scenario.load(GOLDEN_SCENARIO), GOLDEN_SEED, GOLDEN_RUN, path=path,
+    from smamuscle import recording, scenario
+    recording.record_run(scenario.load(GOLDEN_SCENARIO), GOLDEN_SEED, GOLDEN_RUN, path=path,
                       n_steps=GOLDEN_STEPS)
 
 

@@ -6,7 +6,6 @@ from smamuscle import markov, physics_scenarios, scenario
 from smamuscle.montecarlo import montecarlo
 from smamuscle.physics_plant import PhysicsPlant, Variability
 from smamuscle.plant import run_seeds
-from smamuscle.simulate import simulate
 
 SMALL = dict(physics_scenarios.PLANT_DEFAULTS, control_period_s=0.1)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smamuscle import record, scenario
+from smamuscle import record, recording, scenario
 from smamuscle.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).parents[1]))
@@ -20,7 +20,7 @@ def recorded(tmp_path_factory):
     sc = scenario.load("sma-kalman")
     path = tmp_path_factory.mktemp("rrd") / "sma.rrd"
     seen = []
-    stream = record.Stream("sma-kalman", path=path)
+    stream = recording.Stream("sma-kalman", path=path)
     recorder = record.Recorder(stream.rec, sc, 0)
     trace = simulate(sc, seed=0, n_steps=N_STEPS, observers=(
         recorder, lambda step: seen.append((step.plant.unit_signals(), step.plant.bundle_geometry()))))

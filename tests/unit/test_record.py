@@ -12,7 +12,7 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from smamuscle import markov, record, scenario as scenarios  # noqa: E402
+from smamuscle import markov, record, recording, scenario as scenarios  # noqa: E402
 from smamuscle.montecarlo import montecarlo  # noqa: E402
 from smamuscle.plant import MarkovPlant  # noqa: E402
 from smamuscle.simulate import simulate  # noqa: E402
@@ -36,7 +36,7 @@ def kalman():
 @pytest.fixture(scope="module")
 def recorded(kalman, tmp_path_factory):
     path = tmp_path_factory.mktemp("rrd") / "run.rrd"
-    trace = record.record_run(kalman, seed=3, run_index=2, path=path, n_steps=30)
+    trace = recording.record_run(kalman, seed=3, run_index=2, path=path, n_steps=30)
     return path, trace, read(path)
 
 
@@ -105,7 +105,7 @@ def test_rrd_verify_passes(recorded):
 
 def test_recorder_does_not_change_the_loop(kalman, tmp_path):
     plain = simulate(kalman, seed=5, runs=[0, 1, 2], n_steps=25)
-    stream = record.Stream("test", path=tmp_path / "r.rrd")
+    stream = recording.Stream("test", path=tmp_path / "r.rrd")
     recorder = record.Recorder(stream.rec, kalman, 5, run_position=1)
     traced = simulate(kalman, seed=5, runs=[0, 1, 2], n_steps=25, observers=(recorder,))
     recorder.finish(traced.run(1))
@@ -144,7 +144,7 @@ def test_failure_part_way_leaves_a_loadable_recording(kalman, tmp_path):
     broken = replace(kalman, make_plant=lambda: FailingPlant(markov.refractory(), 50))
     path = tmp_path / "broken.rrd"
     with pytest.raises(RuntimeError, match="load cell disconnected"):
-        record.record_run(broken, seed=1, run_index=0, path=path, n_steps=40)
+        recording.record_run(broken, seed=1, run_index=0, path=path, n_steps=40)
     assert rerun_cli("rrd", "verify", str(path)).returncode == 0
     found = read(path)
     assert found["/force/measured"]["rows"]["step"] == list(range(10))
@@ -185,7 +185,7 @@ def test_unit_signals_and_bundle_when_the_plant_offers_them(kalman, tmp_path):
                            details={**kalman.details, "control_period_s": 0.5})
     seen = []
     path = tmp_path / "units.rrd"
-    stream = record.Stream("units", path=path)
+    stream = recording.Stream("units", path=path)
     recorder = record.Recorder(stream.rec, instrumented, 0, flush_every=7)  # several flushes
     simulate(instrumented, 0, n_steps=20, observers=(
         recorder, lambda step: seen.append((step.plant.unit_signals(), step.plant.bundle_geometry()))))
@@ -214,7 +214,7 @@ def test_montecarlo_histograms_and_example_runs(tmp_path):
     two_state = scenarios.load("paper-two-state")
     summary = montecarlo(two_state, 40, seed=2, n_steps=60)
     path = tmp_path / "mc.rrd"
-    traces = record.record_montecarlo(summary, two_state, 2, path, example_runs=2, n_steps=15)
+    traces = recording.record_montecarlo(summary, two_state, 2, path, example_runs=2, n_steps=15)
     found = read(path)
     hist = found["/montecarlo/paper-two-state/settling_histogram"]["static"]["BarChart:values"][0][0]
     assert hist["buffer"] == [float(v) for v in summary["histogram"]]
@@ -235,7 +235,7 @@ def _free_port():
 
 def test_serve_binds_localhost_and_stops(kalman):
     ports = (_free_port(), _free_port())
-    trace = record.record_run(kalman, 0, 0, serve=True, n_steps=5, wait=False, serve_ports=ports)
+    trace = recording.record_run(kalman, 0, 0, serve=True, n_steps=5, wait=False, serve_ports=ports)
     assert trace.n_steps == 5
     with socket.socket() as s:  # the server was stopped
         assert s.connect_ex(("127.0.0.1", ports[0])) != 0
@@ -243,11 +243,11 @@ def test_serve_binds_localhost_and_stops(kalman):
 
 def test_needs_a_sink(kalman):
     with pytest.raises(ValueError, match="somewhere to go"):
-        record.record_run(kalman, 0, 0)
+        recording.record_run(kalman, 0, 0)
 
 
 def test_bench_row_shape():
-    row = record.bench_row(n_steps=10, repeats=1)
+    row = recording.bench_row(n_steps=10, repeats=1)
     assert len(row) == 4 and row[0].startswith("recording overhead, paper-kalman")
     assert row[1].endswith(" s") and row[3].endswith(" %")
 
@@ -256,7 +256,7 @@ def test_retired_runs_stop_being_recorded(kalman, tmp_path):
     from smamuscle.plant import run_seeds
     from smamuscle.simulate import closed_loop
     full = simulate(kalman, seed=7, runs=[0, 1, 2], n_steps=30)
-    stream = record.Stream("retire", path=tmp_path / "retire.rrd")
+    stream = recording.Stream("retire", path=tmp_path / "retire.rrd")
     recorder = record.Recorder(stream.rec, kalman, 7, run_position=2, run_index=2)
     settled = closed_loop(kalman.make_plant(), kalman.make_estimator(), kalman.make_policy(),
                           kalman.reference_values(30), run_seeds(7, [0, 1, 2]),

@@ -1,0 +1,177 @@
+"""Rerun streams, viewers and the recorded entry points used by the CLI.
+
+:class:`Stream` opens a recording with its sinks (an ``.rrd`` file, a spawned native
+viewer, a web viewer served on 127.0.0.1); :func:`record_run` and
+:func:`record_montecarlo` simulate while a :class:`~smamuscle.record.Recorder` observes.
+"""
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from urllib.parse import quote
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .record import APP_ID, PANELS, Recorder, send_properties
+from .simulate import simulate
+
+SERVE_PORTS = (9876, 9090)  # gRPC, web viewer; both bound to 127.0.0.1
+
+
+class Stream:
+    """A recording stream with its sinks: file, spawned viewer and/or local web viewer."""
+
+    def __init__(self, recording_id: str, path=None, spawn: bool = False, serve: bool = False,
+                 serve_ports: tuple[int, int] = SERVE_PORTS):
+        if not (path or spawn or serve):
+            raise ValueError("give a path, spawn=True or serve=True: a recording needs somewhere to go")
+        self.rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
+        self.rec.set_log_time_enabled(False)
+        self.rec.set_log_tick_enabled(False)
+        self.server, self.web_url, sinks = None, None, []
+        if path:
+            sinks.append(rr.FileSink(str(path)))
+        if spawn:
+            rr.spawn(port=9877, connect=False, executable_path=rerun_executable(), recording=self.rec)
+            sinks.append(rr.GrpcSink("rerun+http://127.0.0.1:9877/proxy"))
+        if serve:
+            grpc, web = serve_ports
+            self.server = subprocess.Popen(
+                [rerun_executable(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc),
+                 "--web-viewer-port", str(web)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            _wait_for_port(grpc, self.server)
+            url = f"rerun+http://127.0.0.1:{grpc}/proxy"
+            self.web_url = f"http://127.0.0.1:{web}/?url={quote(url, safe='')}"
+            sinks.append(rr.GrpcSink(url))
+        self.rec.set_sinks(*sinks)
+
+    def close(self, wait: bool = True, message: str = "") -> None:
+        """Flush everything; with a web viewer, keep serving until Ctrl-C if ``wait``."""
+        try:
+            self.rec.flush()
+            if self.server is not None:
+                print(f"smamuscle: {message + '; ' if message else ''}Rerun web viewer at "
+                      f"{self.web_url}", file=sys.stderr)
+                if wait:
+                    print("smamuscle: press Ctrl-C to stop serving", file=sys.stderr)
+                    self.server.wait()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.rec.disconnect()
+            if self.server is not None and self.server.poll() is None:
+                self.server.terminate()
+                self.server.wait(timeout=10)
+
+
+def rerun_executable() -> str:
+    """The Rerun CLI binary shipped with rerun-sdk (not the Python wrapper script)."""
+    import rerun_cli
+    binary = Path(rerun_cli.__file__).parent / "rerun"
+    return str(binary if binary.exists() else Path(sys.executable).parent / "rerun")
+
+
+def _wait_for_port(port: int, process, timeout_s: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"rerun server exited with code {process.returncode}; is port {port} free?")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    process.terminate()
+    raise RuntimeError(f"rerun server did not listen on 127.0.0.1:{port} within {timeout_s} s")
+
+
+def record_run(scenario, seed: int = 0, run_index: int = 0, path=None, spawn: bool = False,
+               serve: bool = False, n_steps: int | None = None, *, wait: bool = True,
+               serve_ports: tuple[int, int] = SERVE_PORTS):
+    """Simulate run ``run_index`` of ``scenario`` while recording it; returns the Trace.
+
+    If the simulation raises, everything simulated so far is still sent and flushed
+    (the file stays loadable), the error is logged as an ERROR TextLog, and the error
+    is re-raised. With ``serve`` the web viewer keeps serving until Ctrl-C (``wait``).
+    """
+    stream = Stream(f"{scenario.name}/seed-{seed}/run-{run_index}", path, spawn, serve, serve_ports)
+    recorder, summary = Recorder(stream.rec, scenario, seed, 0, run_index=run_index), "simulation failed"
+    try:
+        trace = simulate(scenario, seed, runs=[run_index], observers=(recorder,), n_steps=n_steps)
+        summary = recorder.finish(trace)
+        return trace
+    except BaseException as error:
+        recorder.fail(error)
+        raise
+    finally:
+        stream.close(wait=wait, message=summary)
+
+
+def record_montecarlo(summaries, scenario, seed: int, path, example_runs: int = 3,
+                      n_steps: int | None = None) -> list:
+    """Settling histograms of Monte Carlo summaries plus ``example_runs`` recorded runs.
+
+    ``summaries`` is one :func:`smamuscle.montecarlo.montecarlo` summary or a dict
+    name -> summary. Example run k is ``simulate(scenario, seed, [k])`` under
+    ``examples/run_k/``. Returns the example Traces.
+    """
+    if "histogram" in summaries:
+        summaries = {summaries.get("scenario", scenario.name): summaries}
+    stream = Stream(f"{scenario.name}/seed-{seed}/montecarlo", path)
+    send_properties(stream.rec, scenario, seed, range(example_runs), montecarlo=json.dumps(
+        {name: {"runs": s["runs"], "settling_step": s["settling_step"]} for name, s in summaries.items()}))
+    for name, summary in summaries.items():
+        if len(summary["histogram"]):
+            stream.rec.log(f"montecarlo/{name}/settling_histogram",
+                           rr.BarChart(np.asarray(summary["histogram"], dtype=float)), static=True)
+        stats = "\n".join(f"- {k}: {v}" for k, v in summary["settling_step"].items())
+        stream.rec.log(f"montecarlo/{name}/statistics", rr.TextDocument(
+            f"## {name}\n{summary['runs']} runs, seed {summary.get('seed', seed)}, horizon "
+            f"{summary.get('n_steps')} steps\n\nsettling step:\n{stats}",
+            media_type=rr.MediaType.MARKDOWN), static=True)
+    traces, recorders = [], []
+    try:
+        for k in range(example_runs):
+            recorders.append(Recorder(stream.rec, scenario, seed, 0, run_index=k, prefix=f"examples/run_{k}",
+                                      properties=False, blueprint=False))
+            traces.append(simulate(scenario, seed, runs=[k], observers=(recorders[-1],), n_steps=n_steps))
+            recorders[-1].finish(traces[-1])
+    except BaseException as error:
+        if recorders:
+            recorders[-1].fail(error)
+        raise
+    finally:
+        views = [rrb.Vertical(rrb.BarChartView(origin=f"montecarlo/{name}/settling_histogram", name=name),
+                              rrb.TextDocumentView(origin=f"montecarlo/{name}/statistics"), row_shares=[3, 1])
+                 for name in summaries]
+        started = [r.layout() for r in recorders if r.started]
+        if started:
+            views.append(rrb.Tabs(*started, name="example runs"))
+        stream.rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(*views), *PANELS),
+                                  make_active=False, make_default=True)
+        stream.close()
+    return traces
+
+
+def bench_row(scenario_name: str = "paper-kalman", n_steps: int = 1000, repeats: int = 3):
+    """Wall time of one recorded run (to a temporary .rrd) vs the same run unrecorded."""
+    from . import scenario as scenarios
+    scenario = scenarios.load(scenario_name)
+
+    plain, recorded = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):  # interleaved, best of each
+            for times, run in ((plain, lambda: simulate(scenario, 0, n_steps=n_steps)),
+                               (recorded, lambda: record_run(scenario, 0, 0, Path(tmp) / "b.rrd", n_steps=n_steps))):
+                started = time.perf_counter()
+                run()
+                times.append(time.perf_counter() - started)
+    t_rec, t_plain = min(recorded), min(plain)
+    return (f"recording overhead, {scenario_name}, {n_steps} steps", f"{t_rec:.2f} s",
+            f"{t_plain:.2f} s (no recording)", f"{100 * (t_rec / t_plain - 1):+.1f} %")
