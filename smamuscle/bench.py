@@ -35,23 +35,29 @@ def paper_rows(runs: int):
            f"{total_slow:.2f} s (per-run loop, filterpy)", f"{total_slow / total_fast:.0f}x")
 
 
-def physics_rows(runs: int, physics_runs: int = 1000):
+def physics_rows(runs: int, physics_runs: int = 1000, n_batch: int = 256, repeats: int = 3):
     """Closed-loop physics throughput vs bare MuJoCo stepping; a sma-kalman campaign; RTF."""
+    import mujoco
     import mujoco.batch
     import numpy as np
     from .plant import run_seeds
     from .simulate import simulate
 
     sc = scenarios.load("sma-kalman")
-    plant, n_batch, periods = sc.make_plant(), 64, 4
+    plant = sc.make_plant()
     plant.reset(run_seeds(0, range(n_batch)))
-    steps = n_batch * periods * plant.n_sub
-    loop = _timed(lambda: [plant.advance(np.tile([0.3, 0.1], (n_batch, 1))) for _ in range(periods)])
-    bare = mujoco.batch.Batch(plant.model, n_batch, plant.n_threads)
+    bare = mujoco.batch.Batch(plant.model, n_batch, plant.n_threads, persistent=True)
     bare.bind("ctrl")[:] = 1.0
-    bare_time = _timed(lambda: [bare.step() for _ in range(periods * plant.n_sub)])
-    yield (f"physics closed loop, {n_batch} runs x 50 wires", f"{steps / loop:,.0f} sim-steps/s",
-           f"{steps / bare_time:,.0f} sim-steps/s (bare mujoco.batch)", f"{bare_time / loop:.0%} of bare")
+    command = np.tile([0.3, 0.1], (n_batch, 1))
+    loop, bare_time = [], []
+    for _ in range(repeats):  # interleaved, best of each: the same compiled model, the same run
+        loop.append(_timed(lambda: plant.advance(command)))
+        bare_time.append(_timed(lambda: [bare.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
+                                         for _ in range(plant.n_sub)]))
+    steps = n_batch * plant.n_sub
+    yield (f"physics closed loop, {n_batch} runs x 50 wires", f"{steps / min(loop):,.0f} sim-steps/s",
+           f"{steps / min(bare_time):,.0f} sim-steps/s (bare mujoco.batch)",
+           f"{min(bare_time) / min(loop):.0%} of bare")
     wall = _timed(lambda: montecarlo(sc, physics_runs, batch_size=250))
     yield (f"sma-kalman Monte Carlo, {physics_runs} runs", f"{wall:.1f} s", "", "")
     one = _timed(lambda: simulate(sc, seed=0))
