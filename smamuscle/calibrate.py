@@ -1,16 +1,37 @@
 """Identify the augmented agent model (Fig. 4, eq 24) from the SMA physics.
 
 Every unit of a physics plant is commanded to contract (p_RC = 1) and held for
-``hold_periods`` control periods, then to relax (p_CR = 1) and held again. From the
-per-unit wire tensions at the end of each period:
+``hold_periods`` control periods, then to relax (p_CR = 1) and held again. At the end
+of each period one of two signals is sampled (``source``):
 
-- unit force F_c: mean tension of a fully contracted unit; cold force f_R likewise;
-- heating delay d_h: the periods before the mean force is within ``tolerance`` · F_c
-  of F_c, minus one (the paper's C1..C_dh are the periods still rising); cooling
-  delay d_c likewise towards f_R; K = max(d_h, d_c) + 1 (eq 29);
-- force row (in units of F_c): [f_R, h_1..h_dh, 1, c_1..c_dc], with h_k, c_k the mean
-  force k periods into heating or cooling, and its per-state variance across units
-  (manufacturing variability), the r_j of eq 17.
+- ``"tensions"``, the per-unit wire tensions: used for the load-cell force of the
+  isometric scene (the default there), where the load cell reads exactly their sum,
+  so the bundle output is additive over units and the per-unit spread is observable;
+- ``"output"``, the plant's measured output itself (:meth:`PhysicsPlant.measure`, the
+  force or the load position, see ``PhysicsPlant.output``): used for every other
+  scene/output. In the isotonic and spring rigs the wires share one moving load, so a
+  unit's tension depends on all the others and their sum is not a per-unit quantity;
+  the row is then identified in the units of what the controller actually measures.
+
+From the sampled signal:
+
+- unit output y_c: the output of one fully contracted unit (mean contracted tension,
+  or the bundle's contracted output / N); relaxed output y_R likewise;
+- heating delay d_h: the periods before the mean signal is within ``tolerance`` of
+  the contract/relax swing |y_c − y_R| of its contracted value, minus one (the paper's
+  C1..C_dh are the periods still rising); cooling delay d_c likewise towards y_R;
+  K = max(d_h, d_c) + 1 (eq 29). (The isometric cold force is ~7 % of F_c, well inside
+  the margins of its curves, so the band is as good as ``tolerance`` · F_c there.)
+- output row (in units of y_c, the "force row" of H): [y_R, h_1..h_dh, 1, c_1..c_dc],
+  with h_k, c_k the mean signal k periods into heating or cooling, and its per-state
+  variance, the r_j of eq 17: across units (``"tensions"``), or across runs of the
+  bundle output divided by N (``"output"``: Var y = Σ_j N_j r_j with all N units in
+  state j), in units of y_c².
+
+:meth:`Calibration.agent_model` scales the row back to the output's units (N or mm).
+For a non-additive output (position; force against a spring) this linear row is
+exact only at the all-relaxed and all-contracted ends; the closed loop corrects the
+rest through the Kalman filter's measurement update.
 """
 from __future__ import annotations
 
@@ -28,6 +49,13 @@ from .markov import PAPER_FORCE_ROW
 from .plant import run_seeds
 
 TOLERANCE = 0.05
+#: the contract/relax swing below which an output counts as unchanged (relative); the
+#: isotonic load cell, which reads the weight, changes by 4e-6 of it
+MIN_SWING = 1e-3
+SOURCES = ("tensions", "output")
+#: runs per calibration: per-unit tensions give n_units samples per run; the bundle
+#: output gives one, so its run-to-run variance needs more runs
+DEFAULT_RUNS = {"tensions": 2, "output": 8}
 
 
 @dataclass(frozen=True)
@@ -39,15 +67,27 @@ class Calibration:
     K: int
     force_row: tuple[float, ...]
     force_row_variance: tuple[float, ...]
-    unit_force_N: float
+    unit_output: float
     tolerance: float
     heating_curve: tuple[float, ...]
     cooling_curve: tuple[float, ...]
     paper_force_row: tuple[float, ...] = PAPER_FORCE_ROW
+    output: str = "force"
+    output_unit: str = "N"
+    source: str = "tensions"
 
-    def agent_model(self, in_newtons: bool = True) -> markov.AgentModel:
-        """The identified refractory model; its force row in N (or in unit forces)."""
-        scale = self.unit_force_N if in_newtons else 1.0
+    @property
+    def unit_force_N(self) -> float:
+        """The contracted unit's force in N (force outputs only; see ``unit_output``)."""
+        if self.output != "force":
+            raise ValueError(f"this calibration is of the {self.output!r} output "
+                             f"({self.output_unit}); use unit_output")
+        return self.unit_output
+
+    def agent_model(self, in_output_units: bool = True) -> markov.AgentModel:
+        """The identified refractory model; its output row in the output's units (N or mm),
+        or in unit outputs."""
+        scale = self.unit_output if in_output_units else 1.0
         return markov.refractory(self.delay_states_heating, self.delay_states_cooling,
                                  tuple(scale * f for f in self.force_row))
 
@@ -61,28 +101,56 @@ def _first_settled(curve: np.ndarray, final: float, band: float) -> int:
     return 0 if outside.size == 0 else int(outside[-1]) + 1
 
 
-def calibrate(plant_factory, hold_periods: int = 12, n_runs: int = 2, seed: int = 0,
-              tolerance: float = TOLERANCE) -> Calibration:
-    """Drive ``plant_factory(agent_model)`` with contract/relax commands; see module doc."""
+def default_source(plant) -> str:
+    """``"tensions"`` for the isometric load-cell force, else ``"output"`` (module doc)."""
+    return "tensions" if (plant.scene == "isometric" and getattr(plant, "output", "force") == "force") else "output"
+
+
+def calibrate(plant_factory, hold_periods: int = 12, n_runs: int | None = None, seed: int = 0,
+              tolerance: float = TOLERANCE, source: str | None = None) -> Calibration:
+    """Drive ``plant_factory(agent_model)`` with contract/relax commands; see module doc.
+
+    ``source`` (``"tensions"`` or ``"output"``) defaults to :func:`default_source`;
+    ``n_runs`` to :data:`DEFAULT_RUNS` of the source.
+    """
     plant = plant_factory(markov.two_state())
+    source = default_source(plant) if source is None else source
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
+    n_runs = DEFAULT_RUNS[source] if n_runs is None else n_runs
+    if source == "output" and n_runs < 2:
+        raise ValueError("calibrating from the measured output needs n_runs >= 2 (its variance is across runs)")
     plant.reset(run_seeds(seed, range(n_runs)))
-    tensions = []
+    samples = []
     for command in ([1.0, 0.0], [0.0, 1.0]):
         for _ in range(hold_periods):
             plant.advance(np.tile(command, (n_runs, 1)))
-            tensions.append(plant.unit_signals()["tension_N"].ravel())
-    tensions = np.array(tensions)                       # (2 * hold, n_runs * n_units)
-    heating, cooling = tensions[:hold_periods], tensions[hold_periods:]
-    unit_force, cold = heating[-1].mean(), cooling[-1].mean()
-    band = tolerance * unit_force
-    n_heat = _first_settled(heating.mean(axis=1), unit_force, band)
+            if source == "tensions":
+                samples.append(plant.unit_signals()["tension_N"].ravel())
+            else:
+                samples.append(np.asarray(plant.measure(), dtype=float) / plant.n_units)
+    samples = np.array(samples)                         # (2 * hold, n_runs * n_units) or (2 * hold, n_runs)
+    per_sample = 1 if source == "tensions" else plant.n_units   # units behind one sample
+    heating, cooling = samples[:hold_periods], samples[hold_periods:]
+    unit_output, cold = heating[-1].mean(), cooling[-1].mean()
+    swing = abs(unit_output - cold)
+    output = getattr(plant, "output", "force")
+    if not swing > MIN_SWING * max(abs(unit_output), abs(cold)):
+        unit = getattr(plant, "output_unit", "")
+        raise RuntimeError(f"the {output} output hardly changes between all units contracted "
+                           f"({plant.n_units * unit_output:.4g} {unit}) and relaxed ({plant.n_units * cold:.4g} "
+                           f"{unit}) in the {plant.scene} scene: nothing to control; measure another output "
+                           "(PhysicsPlant.output, e.g. 'position' for a hanging load)")
+    band = tolerance * swing
+    n_heat = _first_settled(heating.mean(axis=1), unit_output, band)
     n_cool = _first_settled(cooling.mean(axis=1), cold, band)
     if n_heat >= hold_periods - 1 or n_cool >= hold_periods - 1:
-        raise RuntimeError("the unit force did not settle within the calibration hold; "
+        raise RuntimeError(f"the unit {output} did not settle within the calibration hold "
+                           f"(heating {n_heat}, cooling {n_cool} of {hold_periods} periods); "
                            "raise hold_periods or the control period")
     stages = [cooling[-1]] + list(heating[:n_heat]) + [heating[-1]] + list(cooling[:n_cool])
-    row = [s.mean() / unit_force for s in stages]
-    variance = [s.var() / unit_force ** 2 for s in stages]
+    row = [s.mean() / unit_output for s in stages]
+    variance = [per_sample * s.var() / unit_output ** 2 for s in stages]
     d_heat, d_cool = n_heat, n_cool
     return Calibration(
         scene=plant.scene, control_period_s=plant.control_period_s,
@@ -90,9 +158,10 @@ def calibrate(plant_factory, hold_periods: int = 12, n_runs: int = 2, seed: int 
         K=max(d_heat, d_cool) + 1,
         force_row=tuple(round(float(f), 6) for f in row),
         force_row_variance=tuple(float(v) for v in variance),
-        unit_force_N=float(unit_force), tolerance=tolerance,
-        heating_curve=tuple(float(f) for f in heating.mean(axis=1) / unit_force),
-        cooling_curve=tuple(float(f) for f in cooling.mean(axis=1) / unit_force),
+        unit_output=float(unit_output), tolerance=tolerance,
+        heating_curve=tuple(float(f) for f in heating.mean(axis=1) / unit_output),
+        cooling_curve=tuple(float(f) for f in cooling.mean(axis=1) / unit_output),
+        output=output, output_unit=getattr(plant, "output_unit", "N"), source=source,
     )
 
 

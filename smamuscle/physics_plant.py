@@ -10,9 +10,16 @@ Per control period (:meth:`PhysicsPlant.advance`):
    SMA step (thermal + phase + constitutive, :mod:`smamuscle.sma`, strain from the
    MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
    runs at once in a :class:`mujoco.batch.Batch`;
-3. the load-cell force is read, optionally delayed and with additive Gaussian noise.
+3. the measured output is read, optionally delayed and with additive Gaussian noise.
 
-The controller sees nothing but that force.
+The controller sees nothing but that output, chosen by ``output`` (:data:`OUTPUTS`):
+``"force"`` (default), the load-cell force in N (component along the wires, + when
+they pull); or ``"position"``, the load slide coordinate (sensor ``load_position``)
+in **mm**, + toward the plate (= lift, wire contraction), 0 at the reference where
+every wire has its rest length. Only the isotonic and spring scenes have a slide.
+Millimetres rather than metres keep the estimator's output variances well above its
+pseudo-inverse floor of 1e-9 output units² (:func:`smamuscle.estimate.symmetric_pinv`).
+``sensor_noise_sd_N`` is in the output's units (N or mm).
 """
 from __future__ import annotations
 
@@ -26,6 +33,10 @@ from . import ensemble, mjcf, sma
 from .markov import AgentModel
 from .plant import SENSOR_NOISE, VARIABILITY, MarkovPlant, subsystem_seeds
 from .wire import WireParams
+
+#: Selectable measured outputs and their units (see the module docstring).
+OUTPUTS = {"force": "N", "position": "mm"}
+POSITION_SENSOR = "load_position"
 
 PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
                    "martensite_start_K", "martensite_finish_K")
@@ -61,8 +72,11 @@ class PhysicsPlant:
     heater_current_A: float = 0.17
     hold_temperature_C: float = 90.0
     n_threads: int = 2
+    output: str = "force"
 
     def __post_init__(self):
+        if self.output not in OUTPUTS:
+            raise ValueError(f"output must be one of {', '.join(map(repr, OUTPUTS))}, got {self.output!r}")
         ratio = self.control_period_s / self.physics_step_s
         self.n_sub = int(round(ratio))
         if self.n_sub < 1 or abs(ratio - self.n_sub) > 1e-9 * ratio:
@@ -74,6 +88,14 @@ class PhysicsPlant:
         self.model = mjcf.build_model(self.scene, self.n_units, float(np.mean(self.wire.length_m)),
                                       timestep_s=self.physics_step_s)
         self.index = mjcf.BundleIndex.from_model(self.model)
+        if self.output == "force":
+            self._output_adr, self._output_scale = self.index.load_cell_adr, 1.0
+        else:
+            sensor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, POSITION_SENSOR)
+            if sensor < 0:
+                raise ValueError(f"output 'position' needs a load slide; scene {self.scene!r} has none "
+                                 "(use output='force', or the isotonic or spring scene)")
+            self._output_adr, self._output_scale = int(self.model.sensor_adr[sensor]), 1e3   # m -> mm
         self._heater = self.agent_model.heater_mask
         self._hold_K = self.hold_temperature_C + 273.15
         self._units = MarkovPlant(self.agent_model, self.n_units)
@@ -104,7 +126,7 @@ class PhysicsPlant:
         self._active = np.arange(n_runs)
         self.time_s = 0.0
         self._period = 0
-        self._history = [self._load_cell()] * (self.sensor_latency_periods + 1)
+        self._history = [self._read_output()] * (self.sensor_latency_periods + 1)
 
     def advance(self, broadcast_params):
         self._units.advance(broadcast_params)
@@ -133,7 +155,7 @@ class PhysicsPlant:
         self.time_s += self.control_period_s
         self._period += 1
         self._check_health()
-        self._history = self._history[1:] + [self._load_cell()]
+        self._history = self._history[1:] + [self._read_output()]
 
     def measure(self):
         y = self._history[0]
@@ -187,8 +209,14 @@ class PhysicsPlant:
 
     # --- internals ----------------------------------------------------------------
 
-    def _load_cell(self) -> np.ndarray:
-        return self._sensors[self._active, self.index.load_cell_adr].copy()
+    @property
+    def output_unit(self) -> str:
+        """Unit of :meth:`measure`: ``"N"`` (force) or ``"mm"`` (position)."""
+        return OUTPUTS[self.output]
+
+    def _read_output(self) -> np.ndarray:
+        """The selected output now (load cell in N, or load slide in mm), active runs only."""
+        return self._sensors[self._active, self._output_adr] * self._output_scale
 
     def _draw_wires(self, seeds) -> WireParams:
         v = self.variability

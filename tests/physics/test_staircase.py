@@ -1,0 +1,92 @@
+"""The isotonic and spring-loaded staircase scenarios: output option, calibration, tracking.
+
+Tracking bounds come from the seed-0 run of each scenario over the first three levels
+(numbers in the comments), with a ~1.5x margin; the full five-level staircases, runs
+0-5 of seed 0, gave whole-run RMS errors of 0.42-0.72 mm (isotonic) and 3.4-4.0 N
+(spring, most of it the first level: the plant starts with the spring not yet in
+equilibrium, y(0) = 5.5 N, and the first ~18 heated wires only take the preload over).
+"""
+import numpy as np
+import pytest
+
+from smamuscle import markov, metrics, physics_scenarios, scenario
+from smamuscle.physics_plant import PhysicsPlant
+from smamuscle.plant import run_seeds
+from smamuscle.simulate import simulate
+
+
+def _small(scene, output, n_units=4):
+    return PhysicsPlant(markov.two_state(), n_units, scene, wire=physics_scenarios.STRETCHED_WIRE,
+                        control_period_s=0.1, hold_temperature_C=70.0, output=output)
+
+
+def test_position_output_reads_the_load_slide_in_mm_and_force_the_load_cell():
+    position, force = _small("isotonic", "position"), _small("isotonic", "force")
+    for plant in (position, force):
+        plant.reset(run_seeds(0, range(2)))
+    assert position.output_unit == "mm" and force.output_unit == "N"
+    np.testing.assert_array_equal(position.measure(), 0.0)          # at the reference
+    for _ in range(3):
+        for plant in (position, force):
+            plant.advance(np.array([[1.0, 0.0], [0.5, 0.0]]))
+        slide = position.batch.bind("qpos")[:, position.index.load_qpos_adr]
+        np.testing.assert_allclose(position.measure(), 1e3 * slide, rtol=1e-12)
+        np.testing.assert_array_equal(force.measure(),
+                                      force.batch.bind("sensordata")[:, force.index.load_cell_adr])
+
+
+def test_output_option_is_validated():
+    with pytest.raises(ValueError, match="output must be one of 'force', 'position'"):
+        _small("spring", "lift")
+    with pytest.raises(ValueError, match="needs a load slide; scene 'isometric' has none"):
+        PhysicsPlant(markov.two_state(), 4, "isometric", output="position")
+
+
+def test_the_isotonic_load_cell_is_refused_as_a_calibration_output():
+    from smamuscle.calibrate import calibrate
+    settings = dict(physics_scenarios.plant_settings("isotonic"), output="force")
+    with pytest.raises(RuntimeError, match="hardly changes .* measure another output"):
+        calibrate(lambda model: PhysicsPlant(model, 8, "isotonic", **settings))
+
+
+@pytest.mark.parametrize("scene,delays,contracted,relaxed", [
+    # 4.0 mm stroke (4 % of 0.1 m) less the hot wires' stretch under the weight; the
+    # weight stretches the cold wires by 0.22 mm
+    ("isotonic", (3, 4, 5), (3.7, 4.1), (-0.3, -0.1)),
+    # spring 27.5 N + 10 N/mm x ~3.9 mm; relaxed: preload less the cold wires' give
+    ("spring", (2, 1, 3), (60.0, 70.0), (24.0, 27.5)),
+])
+def test_calibration_of_the_staircase_rigs(scene, delays, contracted, relaxed):
+    cal = physics_scenarios.calibration(scene)
+    rig = physics_scenarios.plant_settings(scene)
+    assert (cal.output, cal.source, cal.control_period_s) == (rig["output"], "output", rig["control_period_s"])
+    assert (cal.delay_states_heating, cal.delay_states_cooling, cal.K) == delays
+    bundle = physics_scenarios.N_UNITS * cal.unit_output * np.array(cal.force_row)
+    d_h = cal.delay_states_heating
+    assert contracted[0] < bundle[d_h + 1] < contracted[1] and relaxed[0] < bundle[0] < relaxed[1]
+    assert np.all(np.diff(bundle[:d_h + 2]) > 0)                     # heating rises through C1..C
+    assert np.all(np.diff(bundle[d_h + 1:]) < 0) and bundle[-1] > bundle[0]   # cooling falls via R1..
+    assert all(v >= 0 for v in cal.force_row_variance)
+    model = cal.agent_model()
+    assert model.K == cal.K and model.force_row[d_h + 1] == pytest.approx(cal.unit_output)
+
+
+@pytest.mark.parametrize("name,rms_bound,steady_bound", [
+    # seed 0, 72 steps: RMS 0.47 mm; steady (2nd half of each level) errors -0.48, -0.06,
+    # +0.14 mm: the first 0.5 mm step needs >= 20 heated wires before the load moves at all
+    ("sma-isotonic-staircase", 0.7, 0.75),
+    # seed 0, 48 steps: RMS 4.4 N (2.6 N without the t = 0 sample); steady errors -1.5,
+    # 0.0, -0.5 N
+    ("sma-spring-staircase", 6.5, 2.3),
+])
+def test_staircase_tracking_seed0(name, rms_bound, steady_bound):
+    s = scenario.load(name)
+    every = s.reference.starts[1]
+    trace = simulate(s, seed=0, runs=[0], n_steps=3 * every)
+    y, y_ref = trace.y[:, 0], trace.y_ref
+    assert np.all(np.isfinite(y))
+    steady = np.array([y[k * every + every // 2:(k + 1) * every].mean() for k in range(3)])
+    levels = y_ref[::every]
+    assert np.all(np.diff(steady) > 0.5 * np.diff(levels)), (steady, levels)   # follows the staircase up
+    assert np.max(np.abs(steady - levels)) < steady_bound, steady - levels
+    assert metrics.rms_error(y, y_ref) < rms_bound
