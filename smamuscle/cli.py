@@ -191,8 +191,8 @@ def cmd_calibrate(args) -> int:
     from .calibrate import calibrate
     from .markov import two_state
     from .physics_plant import PhysicsPlant
-    from .physics_scenarios import N_UNITS, PLANT_DEFAULTS
-    settings = dict(PLANT_DEFAULTS)
+    from .physics_scenarios import N_UNITS, plant_settings
+    settings = plant_settings(args.scene)
     if args.control_period:
         settings["control_period_s"] = args.control_period
 

@@ -37,6 +37,8 @@ from .wire import WireParams
 #: Selectable measured outputs and their units (see the module docstring).
 OUTPUTS = {"force": "N", "position": "mm"}
 POSITION_SENSOR = "load_position"
+#: proportional band of the heater driver's temperature hold (K)
+HOLD_BAND_K = 2.0
 
 PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
                    "martensite_start_K", "martensite_finish_K")
@@ -137,12 +139,15 @@ class PhysicsPlant:
         # strain = pre_strain + (L − L_rest) / length = L / length + offset
         inv_length = 1.0 / np.broadcast_to(self.params.length_m, heater_on.shape)
         offset = self.params.pre_strain - self.index.rest_length_m * inv_length
-        heating_A = self.heater_current_A * heater_on
-        below, current, strain = (np.empty(heater_on.shape, dtype) for dtype in (bool, float, float))
+        # the driver's resistance feedback: full current up to HOLD_BAND_K below the hold
+        # temperature, then proportionally less, so a held wire settles smoothly (a
+        # bang-bang hold would jitter and ratchet the hysteresis with every reversal)
+        gain = self.heater_current_A / HOLD_BAND_K * heater_on
+        current, strain = np.empty(heater_on.shape), np.empty(heater_on.shape)
         for _ in range(self.n_sub):
-            # the driver's resistance feedback holds a heated wire at hold_temperature_C
-            np.less(self.sma_state.temperature_K, self._hold_K, out=below)
-            np.multiply(heating_A, below, out=current)
+            np.subtract(self._hold_K, self.sma_state.temperature_K, out=current)
+            np.clip(current, 0.0, HOLD_BAND_K, out=current)
+            current *= gain
             np.multiply(self._length[rows, tendons], inv_length, out=strain)
             strain += offset
             self.sma_state, self.tension_N = sma.step(self.params, self.sma_state, current,

@@ -48,35 +48,17 @@ STRETCHED_WIRE = WireParams(recoverable_strain=0.04)
 #:   29.4 N weight whatever the wires do (4e-6 change). Hold 70 °C, 2 K above the
 #:   datasheet A_s: a heated wire starts to transform at 193 MPa and has finished at
 #:   90 MPa (A band shifted by σ/C_A), so lifting the weight needs ~20 heated wires, and
-#:   between ~20 and ~42 heated wires the per-wire stress W/(k A) = 190-90 MPa lies
-#:   inside that band: the wires transform only partly and the lift grows with the count
-#:   (at 90 °C the weight lifts with ~10 heated wires and they transform fully from ~13
-#:   on: the lift is all or nothing). Period 0.6 s: the lift creeps on under constant
-#:   heating (caveat below), so the loop samples it often; whole-run RMS errors (runs
-#:   0-3 or 0-2 of seed 0) were 0.53-0.74 mm at 0.4 s, 0.52-0.65 mm at 0.6 s, 0.81-1.15 mm at
-#:   1.2 s, 0.94-1.44 mm at 2.4 s, and 0.58-0.81 / 0.83-0.97 mm holding 75 / 90 °C at
-#:   0.6 s. Calibration then finds 3 heating and 4 cooling delay states (K = 5).
+#:   between ~20 and ~42 heated wires the per-wire stress lies inside that band: the
+#:   wires transform only partly and the lift grows with the count (at 90 °C the lift
+#:   is all or nothing). Period 0.6 s (whole-run RMS 0.44-0.45 mm, runs 0-3 of seed 0).
+#:   Calibration finds 3 heating and 4 cooling delay states (K = 5).
 #: spring: output ``"force"``, the load cell, = the bias-spring force at rest, an affine
 #:   map of the stroke (27.5 N + 10 N/mm), in the same N as the isometric scenarios.
-#:   Hold 70 °C: a heated wire's pull stalls at the A_s stress, 193 MPa (1.5 N, about the
-#:   rated 172 MPa), against the rising spring force, so the force is flat (25.7-27.6 N)
-#:   while up to ~16 heated wires take the preload over from the cold ones, then grows by
-#:   ~1.4 N per heated wire up to the full-stroke 66 N at ~43: the 30-54 N staircase sits
-#:   in that graded range (at 90 °C, ~3 N per wire, the force saturates from ~22 wires).
-#:   Period 1.8 s: after a switch the force takes ~5 s to settle (the creep again); at
-#:   1.2 s the loop over-recruited (mean steady errors up to 2.5 N, runs 0-2, vs 1.5 N
-#:   at 1.8 s, runs 0-3). Calibration finds 2 heating and 1 cooling delay state (K = 3).
-#:
-#: Caveat (a property of :mod:`smamuscle.sma`, not of these settings): the bang-bang
-#: hold dithers the temperature by ~0.1 K, and every reversal re-anchors the
-#: transformation branch (no return-point memory), so a partly transformed wire keeps
-#: transforming at constant stress and hold temperature. Measured on 25 heated wires
-#: under the weight: held smoothly at 70 °C they stay near a 1.1 mm lift (ξ ≈ 0.66), with
-#: the dithering hold they creep past 3.7 mm within 6 s. Against the spring the creep
-#: ends at the A_s stress (the per-wire pull above); under the dead weight it turns the
-#: graded lift into a creep up (an integrator), and lowering the load needs the count
-#: to drop until the remaining wires' stress reaches the M band (357 MPa at 70 °C: ~10
-#: wires).
+#:   Hold 70 °C: the force stays near the 25.7 N preload while the first ~16 heated
+#:   wires take it over from the cold ones, then grows with the count up to the 48 N of
+#:   a whole bundle held at 70 °C. Period 1.8 s (whole-run RMS 2.7-2.9 N, runs 0-3, most
+#:   of it the climb to the first level). Calibration finds 1 heating and 1 cooling
+#:   delay state (K = 2).
 RIGS = {
     "isometric": dict(PLANT_DEFAULTS, output="force"),
     "isotonic": dict(PLANT_DEFAULTS, wire=STRETCHED_WIRE, control_period_s=0.6,
@@ -165,9 +147,9 @@ def physics_scenario(name: str, scene: str, policy: str, ref, n_steps: int, desc
 #: because SMA hysteresis makes both rigs sticky downward (a wire that has transformed
 #: under load gives its stroke back only in the M band, 165 MPa higher). Levels lie
 #: inside what the rig can reach: lift 0.5-3.5 mm of the 4 mm stroke (relaxed −0.22 mm);
-#: force 30-54 N between the relaxed 25.7 N and the full-stroke 66 N.
+#: force 28-44 N between the relaxed 25.7 N and the 48 N of a bundle held at 70 °C.
 ISOTONIC_STAIRCASE = reference.staircase(0.5, 0.75, 5, 24)      # mm
-SPRING_STAIRCASE = reference.staircase(30.0, 6.0, 5, 16)        # N
+SPRING_STAIRCASE = reference.staircase(28.0, 4.0, 5, 16)        # N, within 26-48 N
 
 
 def _register():

@@ -2,7 +2,7 @@
 
 Tracking bounds come from the seed-0 run of each scenario over the first three levels
 (numbers in the comments), with a ~1.5x margin; the full five-level staircases, runs
-0-5 of seed 0, gave whole-run RMS errors of 0.42-0.72 mm (isotonic) and 3.4-4.0 N
+0-3 of seed 0, gave whole-run RMS errors of 0.44-0.45 mm (isotonic) and 2.7-2.9 N
 (spring, most of it the first level: the plant starts with the spring not yet in
 equilibrium, y(0) = 5.5 N, and the first ~18 heated wires only take the preload over).
 """
@@ -54,7 +54,7 @@ def test_the_isotonic_load_cell_is_refused_as_a_calibration_output():
     # weight stretches the cold wires by 0.22 mm
     ("isotonic", (3, 4, 5), (3.7, 4.1), (-0.3, -0.1)),
     # spring 27.5 N + 10 N/mm x ~3.9 mm; relaxed: preload less the cold wires' give
-    ("spring", (2, 1, 3), (60.0, 70.0), (24.0, 27.5)),
+    ("spring", (1, 1, 2), (44.0, 52.0), (24.0, 27.5)),
 ])
 def test_calibration_of_the_staircase_rigs(scene, delays, contracted, relaxed):
     cal = physics_scenarios.calibration(scene)
@@ -72,12 +72,12 @@ def test_calibration_of_the_staircase_rigs(scene, delays, contracted, relaxed):
 
 
 @pytest.mark.parametrize("name,rms_bound,steady_bound", [
-    # seed 0, 72 steps: RMS 0.47 mm; steady (2nd half of each level) errors -0.48, -0.06,
-    # +0.14 mm: the first 0.5 mm step needs >= 20 heated wires before the load moves at all
-    ("sma-isotonic-staircase", 0.7, 0.75),
-    # seed 0, 48 steps: RMS 4.4 N (2.6 N without the t = 0 sample); steady errors -1.5,
-    # 0.0, -0.5 N
-    ("sma-spring-staircase", 6.5, 2.3),
+    # seed 0, 72 steps: RMS 0.46 mm; steady (2nd half of each level) errors -0.37, -0.06,
+    # +0.26 mm: the first 0.5 mm step needs >= 20 heated wires before the load moves at all
+    ("sma-isotonic-staircase", 0.7, 0.55),
+    # seed 0, 48 steps: RMS 3.5 N (1.4 N without the t = 0 sample); steady errors -0.37,
+    # -0.12, +0.25 N
+    ("sma-spring-staircase", 5.3, 0.6),
 ])
 def test_staircase_tracking_seed0(name, rms_bound, steady_bound):
     s = scenario.load(name)
