@@ -35,10 +35,11 @@ rest through the Kalman filter's measurement update.
 """
 from __future__ import annotations
 
-import functools
+import dataclasses
 import hashlib
 import json
 import os
+import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -92,7 +93,16 @@ class Calibration:
                                  tuple(scale * f for f in self.force_row))
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The fields, plus ``unit_force_N`` for a force calibration (the CLI's JSON)."""
+        fields = asdict(self)
+        if self.output == "force":
+            fields["unit_force_N"] = self.unit_output
+        return fields
+
+    @classmethod
+    def from_dict(cls, fields: dict) -> "Calibration":
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items() if k in names})
 
 
 def _first_settled(curve: np.ndarray, final: float, band: float) -> int:
@@ -151,11 +161,10 @@ def calibrate(plant_factory, hold_periods: int = 12, n_runs: int | None = None, 
     stages = [cooling[-1]] + list(heating[:n_heat]) + [heating[-1]] + list(cooling[:n_cool])
     row = [s.mean() / unit_output for s in stages]
     variance = [per_sample * s.var() / unit_output ** 2 for s in stages]
-    d_heat, d_cool = n_heat, n_cool
     return Calibration(
         scene=plant.scene, control_period_s=plant.control_period_s,
-        delay_states_heating=d_heat, delay_states_cooling=d_cool,
-        K=max(d_heat, d_cool) + 1,
+        delay_states_heating=n_heat, delay_states_cooling=n_cool,
+        K=max(n_heat, n_cool) + 1,
         force_row=tuple(round(float(f), 6) for f in row),
         force_row_variance=tuple(float(v) for v in variance),
         unit_output=float(unit_output), tolerance=tolerance,
@@ -182,23 +191,22 @@ def _physics_fingerprint() -> str:
     return digest.hexdigest()
 
 
-@functools.lru_cache(maxsize=None)
 def cached_calibration(key: str, plant_factory) -> Calibration:
     """Calibrate once per parameter set and code version: in memory, and on disk
     under ``$SMAMUSCLE_CACHE`` (default ``~/.cache/smamuscle``)."""
     key = hashlib.sha256((key + _physics_fingerprint()).encode()).hexdigest()[:16]
     path = _cache_dir() / f"calibration-{key}.json"
     try:
-        return Calibration(**{k: tuple(v) if isinstance(v, list) else v
-                              for k, v in json.loads(path.read_text()).items()})
+        return Calibration.from_dict(json.loads(path.read_text()))
     except (OSError, ValueError, TypeError):
         pass
     result = calibrate(plant_factory)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(result.as_dict(), indent=1))
-        tmp.replace(path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")   # concurrent writers never collide
+        with os.fdopen(fd, "w") as f:
+            json.dump(result.as_dict(), f, indent=1)
+        os.replace(tmp, path)
     except OSError:
         pass
     return result

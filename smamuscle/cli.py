@@ -190,7 +190,7 @@ def cmd_montecarlo(args) -> int:
 def cmd_calibrate(args) -> int:
     from .calibrate import calibrate
     from .markov import two_state
-    from .physics_plant import PhysicsPlant
+    from .physics_plant import OUTPUTS, PhysicsPlant
     from .physics_scenarios import N_UNITS, plant_settings
     settings = plant_settings(args.scene)
     if args.control_period:
@@ -210,7 +210,9 @@ def cmd_calibrate(args) -> int:
     row = ", ".join(f"{f:.3f}" for f in result.force_row)
     print(f"scene {args.scene}, control period {result.control_period_s} s: "
           f"d_heating {result.delay_states_heating}, d_cooling {result.delay_states_cooling}, K {result.K}")
-    print(f"  force row [{row}] (paper: {list(result.paper_force_row)}), unit force {result.unit_force_N:.3f} N")
+    unit = OUTPUTS[result.output]
+    print(f"  output row [{row}] (paper: {list(result.paper_force_row)}), "
+          f"one contracted unit {result.unit_output:.4g} {unit} of {result.output}")
     if args.json:
         _write_json(args.json, result.as_dict())
     return 0

@@ -87,3 +87,17 @@ def test_mujoco_warning_raises_naming_time_run_and_unit(tmp_path, monkeypatch):
     plant.reset(run_seeds(0, range(2)))
     with pytest.raises(RuntimeError, match=r"mjWARN_BADCTRL by t = 0\.100 s in run position 0, unit 0"):
         plant.advance(np.ones((2, 2)) * [1.0, 0.0])
+
+
+def test_calibrate_cli_json(tmp_path, capsys):
+    import json
+    from smamuscle.cli import main
+    path = tmp_path / "calibration.json"
+    assert main(["calibrate", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    for key in ("delay_states_heating", "delay_states_cooling", "K", "force_row", "force_row_variance",
+                "unit_force_N", "control_period_s"):
+        assert key in data
+    assert (data["delay_states_heating"], data["delay_states_cooling"], data["K"]) == (2, 2, 3)
+    assert "paper: [0.0, 0.65, 0.9, 1.0, 0.35, 0.1]" in capsys.readouterr().out
+    assert main(["calibrate", "--control-period", "1.2005"]) == 2
