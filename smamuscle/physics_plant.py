@@ -46,11 +46,18 @@ PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_fin
 
 @dataclass(frozen=True)
 class Variability:
-    """Per-unit manufacturing spread, drawn from each run's seed (see
-    :meth:`WireParams.with_variability` for the justification of the defaults)."""
+    """Per-unit manufacturing spread, drawn from each run's seed.
+
+    Diameter (1.5 %) and transformation temperatures (2 K): see
+    :meth:`WireParams.with_variability`. Length: a unit's wire of length ℓ_i mounted
+    between anchors L_rest apart carries the strain pre_strain + (L − ℓ_i)/ℓ_i, so its
+    spread is a spread of pre-strain. Wires tensioned on a jig before crimping land
+    within about ±0.02 mm of 100 mm (``length_cv`` 0.02 %, ±40 % of the 0.05 %
+    pre-strain); cut-to-length wires (±0.5 mm) would leave most units slack or overloaded.
+    """
 
     diameter_cv: float = 0.015
-    length_cv: float = 0.005
+    length_cv: float = 0.0002
     temperature_sd_K: float = 2.0
 
     @classmethod
@@ -119,7 +126,7 @@ class PhysicsPlant:
         self._ctrl, self._length = self.batch.bind("ctrl"), self.batch.bind("ten_length")
         self._sensors, self._xpos = self.batch.bind("sensordata"), self.batch.bind("site_xpos")
         self.batch.reset()
-        strain = self.params.pre_strain + 0.0 * self.params.length_m   # at the rest length
+        strain = self.params.pre_strain + (self.index.rest_length_m - self.params.length_m) / self.params.length_m
         self.tension_N = np.broadcast_to(sma.tension_N(self.params, strain, self.sma_state.temperature_K,
                                                        self.sma_state.martensite_fraction),
                                          (n_runs, self.n_units)).copy()
@@ -136,9 +143,9 @@ class PhysicsPlant:
         rows = slice(None) if self._active.size == self.batch.nsim else self._active
         ids = None if self._active.size == self.batch.nsim else self._active
         tendons, actuators = self._tendon_columns, self._actuator_columns
-        # strain = pre_strain + (L − L_rest) / length = L / length + offset
+        # strain = pre_strain + (L − ℓ_i) / ℓ_i = L / ℓ_i + offset, ℓ_i each unit's wire length
         inv_length = 1.0 / np.broadcast_to(self.params.length_m, heater_on.shape)
-        offset = self.params.pre_strain - self.index.rest_length_m * inv_length
+        offset = self.params.pre_strain - 1.0
         # the driver's resistance feedback: full current up to HOLD_BAND_K below the hold
         # temperature, then proportionally less, so a held wire settles smoothly (a
         # bang-bang hold would jitter and ratchet the hysteresis with every reversal)
