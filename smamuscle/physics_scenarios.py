@@ -104,7 +104,13 @@ class InUnitOutputs:
         return f"{self.ref!r} x unit output"
 
 
-def physics_scenario(name: str, scene: str, policy: str, ref, n_steps: int, description: str) -> Scenario:
+#: Monte Carlo horizon of the constant-reference scenarios: long enough that essentially
+#: every two-state run settles (its slowest of 1,000 took 87 steps); settled runs retire.
+MONTECARLO_STEPS = 150
+
+
+def physics_scenario(name: str, scene: str, policy: str, ref, n_steps: int, description: str,
+                     montecarlo_steps: int | None = None) -> Scenario:
     """``ref`` is in the plant's output units (N or mm), or an :class:`InUnitOutputs`."""
     rig = plant_settings(scene)
 
@@ -130,7 +136,7 @@ def physics_scenario(name: str, scene: str, policy: str, ref, n_steps: int, desc
         make_plant=lambda: plant_factory(scene)(units()),
         make_estimator=make_estimator,
         make_policy=lambda: control.LookAhead(controller(), "one-step" if policy == "two-state" else "K-step"),
-        reference=ref, n_steps=n_steps, montecarlo_steps=n_steps,
+        reference=ref, n_steps=n_steps, montecarlo_steps=montecarlo_steps or n_steps,
         details={"n_units": N_UNITS, "plant": f"physics/{scene}", "scene": scene,
                  "output": output, "output_unit": "mm" if output == "position" else "N",
                  "control_period_s": rig["control_period_s"],
@@ -162,10 +168,11 @@ def _register():
         ("sma-isotonic-staircase", "isotonic", "kalman", ISOTONIC_STAIRCASE, 120,
          "policy 2 lifting a 3 kg hanging load: load position (mm) tracks a 0.5-3.5 mm staircase"),
         ("sma-spring-staircase", "spring", "kalman", SPRING_STAIRCASE, 80,
-         "policy 2 against a bias spring: load-cell force (N) tracks a 30-54 N staircase"),
+         "policy 2 against a bias spring: load-cell force (N) tracks a 28-44 N staircase"),
     ]
     for name, scene, policy, ref, steps, text in specs:
-        register(name, functools.partial(physics_scenario, name, scene, policy, ref, steps, text))
+        mc_steps = MONTECARLO_STEPS if scene == "isometric" else None
+        register(name, functools.partial(physics_scenario, name, scene, policy, ref, steps, text, mc_steps))
 
 
 _register()
