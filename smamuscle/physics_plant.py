@@ -32,16 +32,13 @@ import numpy as np
 from . import ensemble, mjcf, sma
 from .markov import AgentModel
 from .plant import SENSOR_NOISE, VARIABILITY, MarkovPlant, subsystem_seeds
-from .wire import WireParams
+from .wire import PER_UNIT_FIELDS, ZERO_CELSIUS_K, WireParams
 
 #: Selectable measured outputs and their units (see the module docstring).
 OUTPUTS = {"force": "N", "position": "mm"}
 POSITION_SENSOR = "load_position"
 #: proportional band of the heater driver's temperature hold (K)
 HOLD_BAND_K = 2.0
-
-PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
-                   "martensite_start_K", "martensite_finish_K")
 
 
 @dataclass(frozen=True)
@@ -106,7 +103,7 @@ class PhysicsPlant:
                                  "(use output='force', or the isotonic or spring scene)")
             self._output_adr, self._output_scale = int(self.model.sensor_adr[sensor]), 1e3   # m -> mm
         self._heater = self.agent_model.heater_mask
-        self._hold_K = self.hold_temperature_C + 273.15
+        self._hold_K = self.hold_temperature_C + ZERO_CELSIUS_K
         self._units = MarkovPlant(self.agent_model, self.n_units)
         self._tendon_columns = _as_slice(self.index.tendon_ids)
         self._actuator_columns = _as_slice(self.index.actuator_ids)
@@ -197,7 +194,7 @@ class PhysicsPlant:
 
     def unit_signals(self) -> dict:
         """Per-unit physics ``(n_runs, n_units)``: temperature, martensite fraction, tension."""
-        return {"temperature_C": np.asarray(self.sma_state.temperature_K) - 273.15,
+        return {"temperature_C": np.asarray(self.sma_state.temperature_K) - ZERO_CELSIUS_K,
                 "martensite_fraction": np.asarray(self.sma_state.martensite_fraction),
                 "tension_N": np.asarray(self.tension_N)}
 
@@ -217,7 +214,7 @@ class PhysicsPlant:
         mujoco.mj_forward(m, data)
         return {"anchor_position": data.geom_xpos[plate].copy(), "anchor_box_half_size": m.geom_size[plate].copy(),
                 "hook_box_half_size": m.geom_size[hook].copy(), "wire_radius_m": float(np.mean(self.wire.diameter_m)) / 2,
-                "temperature_range_C": (self.wire.ambient_temperature_K - 273.15, self.hold_temperature_C)}
+                "temperature_range_C": (self.wire.ambient_temperature_K - ZERO_CELSIUS_K, self.hold_temperature_C)}
 
     # --- internals ----------------------------------------------------------------
 

@@ -23,7 +23,7 @@ import numpy as np
 
 ZERO_CELSIUS_K = 273.15
 
-_ARRAY_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
+PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
                  "martensite_start_K", "martensite_finish_K")
 
 
@@ -114,22 +114,22 @@ class WireParams:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name in _ARRAY_FIELDS and np.ndim(value) > 0:
+            if f.name in PER_UNIT_FIELDS and np.ndim(value) > 0:
                 value = np.array(value, dtype=np.float64)      # private, read-only copy
                 value.flags.writeable = False
             elif np.ndim(value) == 0:
                 value = float(value)
             else:
-                raise ValueError(f"WireParams.{f.name} must be a scalar (only {', '.join(_ARRAY_FIELDS)}"
+                raise ValueError(f"WireParams.{f.name} must be a scalar (only {', '.join(PER_UNIT_FIELDS)}"
                                  f" may vary per unit); got an array of shape {np.shape(value)}")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"WireParams.{f.name} must be finite; got {value!r}")
             object.__setattr__(self, f.name, value)
         try:
-            np.broadcast_shapes(*(np.shape(getattr(self, n)) for n in _ARRAY_FIELDS))
+            np.broadcast_shapes(*(np.shape(getattr(self, n)) for n in PER_UNIT_FIELDS))
         except ValueError:
             raise ValueError("WireParams per-unit fields must broadcast to one (n_runs, n_units) shape; "
-                             f"got shapes { {n: np.shape(getattr(self, n)) for n in _ARRAY_FIELDS} }") from None
+                             f"got shapes { {n: np.shape(getattr(self, n)) for n in PER_UNIT_FIELDS} }") from None
         positive = ("diameter_m", "length_m", "density_kg_m3", "specific_heat_J_kgK",
                     "resistivity_martensite_ohm_m", "resistivity_austenite_ohm_m", "convection_W_m2K",
                     "ambient_temperature_K", "clausius_austenite_Pa_K", "clausius_martensite_Pa_K",

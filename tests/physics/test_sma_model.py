@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from smamuscle import sma
-from smamuscle.wire import FLEXINOL_100_LT, WireParams
+from smamuscle.wire import FLEXINOL_100_LT, PER_UNIT_FIELDS, WireParams
 
 P = WireParams()
 DT = 1e-3
@@ -253,8 +253,7 @@ def test_vectorised_step_equals_scalar_computation():
     assert np.ptp(batch["xi"]) > 0.9                      # the batch went through transformations
     for i, j in np.ndindex(*shape):
         one = params.replace(**{f: float(np.asarray(getattr(params, f))[i, j])
-                                for f in ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
-                                          "martensite_start_K", "martensite_finish_K")})
+                                for f in PER_UNIT_FIELDS})
         scalar = run(one, current[:, i, j], np.full(n, strain[i, j]), dt_s=0.01, shape=())
         for key in ("T", "xi", "F"):
             np.testing.assert_allclose(batch[key][:, i, j], scalar[key], rtol=1e-12, atol=1e-15)
@@ -268,8 +267,7 @@ def test_with_variability_draws_from_rng_and_zero_spread_is_nominal():
     shift = a.austenite_start_K - P.austenite_start_K
     np.testing.assert_allclose(a.martensite_finish_K - P.martensite_finish_K, shift, atol=1e-9)
     zero = P.with_variability(np.random.default_rng(3), (4, 5), diameter_cv=0, length_cv=0, temperature_sd_K=0)
-    for f in ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K", "martensite_start_K",
-              "martensite_finish_K"):
+    for f in PER_UNIT_FIELDS:
         assert np.all(np.asarray(getattr(zero, f)) == getattr(P, f)), f
 
 
