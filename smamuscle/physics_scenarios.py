@@ -105,7 +105,7 @@ class InUnitOutputs:
 
 
 #: Monte Carlo horizon of the constant-reference scenarios: long enough that essentially
-#: every two-state run settles (its slowest of 1,000 took 87 steps); settled runs retire.
+#: every two-state run settles (its slowest of 1,000 took 65 steps); settled runs retire.
 MONTECARLO_STEPS = 150
 
 
