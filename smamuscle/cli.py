@@ -26,14 +26,21 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _integer_at_least(minimum: int, what: str = ""):
+    """An argparse type: an integer >= minimum, with a message naming ``what``."""
+    def check(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer {what}".rstrip() + f", got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{what or 'value'} must be >= {minimum}, got {value}")
+        return value
+    return check
+
+
+positive_int = _integer_at_least(1)
+seed_number = _integer_at_least(0, "seed")
 
 
 def _positive_float(text: str) -> float:
@@ -44,21 +51,6 @@ def _positive_float(text: str) -> float:
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
-
-
-def _non_negative(what: str):
-    def check(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a non-negative integer {what}, got {text!r}") from None
-        if value < 0:
-            raise argparse.ArgumentTypeError(f"{what} must be >= 0, got {value}")
-        return value
-    return check
-
-
-seed_number = _non_negative("seed")
 
 
 def _output(suffix: str):
@@ -84,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="simulate one run and print a summary")
     run.add_argument("scenario", help="registered name (see `smamuscle list`) or path to a scenario .py")
     run.add_argument("--seed", type=seed_number, default=0)
-    run.add_argument("--run-index", type=_non_negative("run index"), default=0,
+    run.add_argument("--run-index", type=_integer_at_least(0, "run index"), default=0,
                      help="which run of the seed's campaign")
     run.add_argument("--steps", type=positive_int, help="horizon in control steps")
     run.add_argument("--json", type=_output(".json"), help="write the trace summary as JSON")

@@ -8,6 +8,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Constant:
+    """y_ref(t) = value."""
+
     value: float
 
     def values(self, n_steps: int) -> np.ndarray:
@@ -40,6 +42,8 @@ def staircase(first: float, rise: float, n_levels: int, every: int) -> Steps:
 
 @dataclass(frozen=True)
 class Ramp:
+    """From ``start`` to ``end`` over ``duration_steps`` control steps, then held."""
+
     start: float
     end: float
     duration_steps: int
@@ -51,9 +55,15 @@ class Ramp:
 
 @dataclass(frozen=True)
 class Sine:
+    """``mean + amplitude · sin(2π t / period_steps)``, for tracking tests."""
+
     mean: float
     amplitude: float
     period_steps: float
+
+    def __post_init__(self):
+        if not self.period_steps > 0:
+            raise ValueError(f"Sine period_steps must be > 0, got {self.period_steps}")
 
     def values(self, n_steps: int) -> np.ndarray:
         return self.mean + self.amplitude * np.sin(2 * np.pi * np.arange(n_steps) / self.period_steps)
