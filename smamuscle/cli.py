@@ -175,7 +175,8 @@ def cmd_montecarlo(args) -> int:
         _atomic(args.plot, lambda tmp: plot_histograms({scenario.name: summary}, tmp))
     if args.rrd:
         from .recording import record_montecarlo
-        _atomic(args.rrd, lambda tmp: record_montecarlo(summary, scenario, args.seed, tmp, example_runs=3))
+        _atomic(args.rrd, lambda tmp: record_montecarlo(summary, scenario, args.seed, tmp,
+                                                        example_runs=min(3, args.runs), n_steps=args.steps))
     return 0
 
 
