@@ -127,8 +127,10 @@ def physics_scenario(name: str, scene: str, policy: str, ref, n_steps: int, desc
         cal, model = calibration(scene), controller()
         if policy == "two-state":
             return estimate.PseudoInverse(model, N_UNITS)
+        # eq 17: per-unit variance from the manufacturing spread, plus the sensor noise
         r = tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance)
-        return estimate.Kalman(model, N_UNITS, "estimated", r)
+        return estimate.Kalman(model, N_UNITS, "estimated", r,
+                               sensor_variance=rig.get("sensor_noise_sd_N", 0.0) ** 2)
 
     output = rig["output"]
     return Scenario(

@@ -101,3 +101,14 @@ def test_calibrate_cli_json(tmp_path, capsys):
     assert (data["delay_states_heating"], data["delay_states_cooling"], data["K"]) == (2, 2, 3)
     assert "paper: [0.0, 0.65, 0.9, 1.0, 0.35, 0.1]" in capsys.readouterr().out
     assert main(["calibrate", "--control-period", "1.2005"]) == 2
+
+
+def test_kalman_output_variance_follows_variability_and_sensor_noise(monkeypatch):
+    cal = physics_scenarios.calibration("isometric")
+    monkeypatch.setitem(physics_scenarios.RIGS, "isometric",
+                        dict(physics_scenarios.RIGS["isometric"], sensor_noise_sd_N=0.2))
+    kalman = scenario.load("sma-kalman").make_estimator()
+    assert kalman.sensor_variance == pytest.approx(0.04)
+    np.testing.assert_allclose(kalman.unit_output_variance,
+                               np.array(cal.force_row_variance) * cal.unit_output ** 2)
+    assert max(kalman.unit_output_variance) > 0                     # the spread is on by default
