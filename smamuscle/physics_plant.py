@@ -17,8 +17,6 @@ The controller sees nothing but that output, chosen by ``output`` (:data:`OUTPUT
 they pull); or ``"position"``, the load slide coordinate (sensor ``load_position``)
 in **mm**, + toward the plate (= lift, wire contraction), 0 at the reference where
 every wire has its rest length. Only the isotonic and spring scenes have a slide.
-Millimetres rather than metres keep the estimator's output variances well above its
-pseudo-inverse floor of 1e-9 output units² (:func:`smamuscle.estimate.symmetric_pinv`).
 ``sensor_noise_sd_N`` is in the output's units (N or mm).
 """
 from __future__ import annotations
@@ -122,7 +120,8 @@ class PhysicsPlant:
         self.batch = mujoco.batch.Batch(self.model, n_runs, self.n_threads, persistent=True)
         self._ctrl, self._length = self.batch.bind("ctrl"), self.batch.bind("ten_length")
         self._sensors, self._xpos = self.batch.bind("sensordata"), self.batch.bind("site_xpos")
-        self.batch.reset()
+        self._body_xpos, self._body_xquat = self.batch.bind("xpos"), self.batch.bind("xquat")
+        self.batch.reset()                  # bind before the first call, or outputs read zero
         strain = self.params.pre_strain + (self.index.rest_length_m - self.params.length_m) / self.params.length_m
         self.tension_N = np.broadcast_to(sma.tension_N(self.params, strain, self.sma_state.temperature_K,
                                                        self.sma_state.martensite_fraction),
@@ -203,8 +202,8 @@ class PhysicsPlant:
         xpos = self._xpos[self._active]
         hook = self.index.hook_body_id
         return {"wire_start": xpos[:, self._anchor_sites], "wire_end": xpos[:, self._hook_sites],
-                "hook_position": self.batch.bind("xpos")[self._active, hook],
-                "hook_quat": self.batch.bind("xquat")[self._active, hook]}
+                "hook_position": self._body_xpos[self._active, hook],
+                "hook_quat": self._body_xquat[self._active, hook]}
 
     def bundle_static(self) -> dict:
         """Geometry that never moves: the anchor plate, the hook's box, wire radius, colour range."""
