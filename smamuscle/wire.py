@@ -54,9 +54,11 @@ class WireParams:
             (F1140); the austenite value gives 127 Ω/m at 0.100 mm, the datasheet's 126 Ω/m.
         convection_W_m2K : h. Still air around a thin wire: natural convection plus
             radiation gives Nu ≈ 0.4–0.5 with k_air ≈ 0.026 W/(m·K), i.e. h ≈ 100–150 for
-            d = 0.1 mm, in the 20–210 range quoted by the model papers. 150 is chosen so
-            that the datasheet's ~1 s contraction and ~1.1 s off time are both met
-            (thermal τ = ρ c d / (4 h) = 0.90 s); see tests/physics/test_sma_model.py.
+            d = 0.1 mm, in the 20–210 range quoted by the model papers. 150 (τ = ρ c d / (4 h)
+            = 0.90 s) balances the two datasheet times, which this heat model cannot meet
+            at once: 90 % contraction at 200 mA under 1.40 N takes 1.47 s (datasheet ~1 s)
+            and 90 % relaxation 1.66 s (off time 1.1 s); a larger h relaxes faster but
+            contracts slower. See tests/physics/test_sma_model.py.
         ambient_temperature_K : 20 °C, the datasheet's room temperature.
         rated_current_A : 0.200 A, "current for ~1 s contraction" (F1140).
     Phase (Liang & Rogers 1990 cosine kinetics; Clausius–Clapeyron shift)
