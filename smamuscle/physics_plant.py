@@ -9,7 +9,10 @@ Per control period (:meth:`PhysicsPlant.advance`):
 2. ``n_sub = control_period_s / physics_step_s`` physics steps run, each
    SMA step (thermal + phase + constitutive, :mod:`smamuscle.sma`, strain from the
    MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
-   runs at once in a :class:`mujoco.batch.Batch`;
+   runs at once: the runs are split into ``n_threads`` contiguous shards, each on its
+   own single-threaded :class:`mujoco.batch.Batch` and stepped in its own thread
+   (MuJoCo releases the GIL, so one shard's SMA NumPy overlaps the other's MuJoCo
+   step and every core stays busy; per-run results do not depend on the split);
 3. the measured output is read, optionally delayed and with additive Gaussian noise.
 
 The controller sees nothing but that output, chosen by ``output`` (:data:`OUTPUTS`):
@@ -21,6 +24,8 @@ every wire has its rest length. Only the isotonic and spring scenes have a slide
 """
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 import mujoco
@@ -62,7 +67,11 @@ class Variability:
 
 @dataclass
 class PhysicsPlant:
-    """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see module docstring."""
+    """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see module docstring.
+
+    ``n_threads`` shards step in parallel (one thread and one single-threaded Batch each);
+    use the number of cores.
+    """
 
     agent_model: AgentModel
     n_units: int = 50
@@ -89,6 +98,8 @@ class PhysicsPlant:
                              f"{max(self.n_sub, 1) * self.physics_step_s:g} s")
         if self.sensor_noise_sd_N < 0 or self.sensor_latency_periods < 0:
             raise ValueError("sensor_noise_sd_N and sensor_latency_periods must be >= 0")
+        if self.n_threads < 1:
+            raise ValueError(f"n_threads must be >= 1 (the number of cores to use), got {self.n_threads}")
         self.model = mjcf.build_model(self.scene, self.n_units, float(np.mean(self.wire.length_m)),
                                       timestep_s=self.physics_step_s)
         self.index = mjcf.BundleIndex.from_model(self.model)
@@ -108,27 +119,23 @@ class PhysicsPlant:
         self._anchor_sites, self._hook_sites = (
             [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, mjcf.unit_prefix(k, self.n_units) + end)
              for k in range(self.n_units)] for end in ("anchor", "hook"))
+        self._pool = None
+        # The shards take turns in their NumPy part: running it at the same time would only
+        # trade the GIL back and forth, and taking turns staggers the shards so that one's
+        # NumPy overlaps the other's MuJoCo step.
+        self._numpy_turn = threading.Lock()
 
     # --- the Plant protocol -------------------------------------------------------
 
     def reset(self, seeds):
         n_runs = len(seeds)
         self._units.reset(seeds)
-        self.params = self._draw_wires(seeds)
-        self.sma_state = sma.initial_state(self.params, (n_runs, self.n_units))
+        params = self._draw_wires(seeds)
         self._noise_keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2)
-        self.batch = mujoco.batch.Batch(self.model, n_runs, self.n_threads, persistent=True)
-        self._ctrl, self._length = self.batch.bind("ctrl"), self.batch.bind("ten_length")
-        self._sensors, self._xpos = self.batch.bind("sensordata"), self.batch.bind("site_xpos")
-        self._body_xpos, self._body_xquat = self.batch.bind("xpos"), self.batch.bind("xquat")
-        self.batch.reset()                  # bind before the first call, or outputs read zero
-        strain = self.params.pre_strain + (self.index.rest_length_m - self.params.length_m) / self.params.length_m
-        self.tension_N = np.broadcast_to(sma.tension_N(self.params, strain, self.sma_state.temperature_K,
-                                                       self.sma_state.martensite_fraction),
-                                         (n_runs, self.n_units)).copy()
-        self._ctrl[:, self._actuator_columns] = self.tension_N
-        self.batch.forward()
-        self._active = np.arange(n_runs)
+        blocks = np.array_split(np.arange(n_runs), min(self.n_threads, n_runs))
+        self._shards = [self._new_shard(_take_runs(params, block)) for block in blocks]
+        if len(self._shards) > 1 and self._pool is None:
+            self._pool = ThreadPoolExecutor(self.n_threads, thread_name_prefix="smamuscle-shard")
         self.time_s = 0.0
         self._period = 0
         self._history = [self._read_output()] * (self.sensor_latency_periods + 1)
@@ -136,30 +143,9 @@ class PhysicsPlant:
     def advance(self, broadcast_params):
         self._units.advance(broadcast_params)
         heater_on = self._heater[self._units.unit_states()]
-        rows = slice(None) if self._active.size == self.batch.nsim else self._active
-        ids = None if self._active.size == self.batch.nsim else self._active
-        tendons, actuators = self._tendon_columns, self._actuator_columns
-        # strain = pre_strain + (L − ℓ_i) / ℓ_i = L / ℓ_i + offset, ℓ_i each unit's wire length
-        inv_length = 1.0 / np.broadcast_to(self.params.length_m, heater_on.shape)
-        offset = self.params.pre_strain - 1.0
-        # the driver's resistance feedback: full current up to HOLD_BAND_K below the hold
-        # temperature, then proportionally less, so a held wire settles smoothly (a
-        # bang-bang hold would jitter and ratchet the hysteresis with every reversal)
-        gain = self.heater_current_A / HOLD_BAND_K * heater_on
-        current, strain = np.empty(heater_on.shape), np.empty(heater_on.shape)
-        for _ in range(self.n_sub):
-            np.subtract(self._hold_K, self.sma_state.temperature_K, out=current)
-            np.clip(current, 0.0, HOLD_BAND_K, out=current)
-            current *= gain
-            np.multiply(self._length[rows, tendons], inv_length, out=strain)
-            strain += offset
-            self.sma_state, self.tension_N = sma.step(self.params, self.sma_state, current,
-                                                      strain, self.physics_step_s)
-            self._ctrl[rows, actuators] = self.tension_N
-            try:
-                self.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
-            except mujoco.batch.SimulationError as failure:
-                raise RuntimeError(f"MuJoCo failed near t = {self.time_s:.3f} s: {failure}") from None
+        first = self._first_rows()
+        self._in_parallel([lambda s=s, r=r: self._step_shard(s, heater_on[r:r + s.active.size], r)
+                           for s, r in zip(self._shards, first)])
         self.time_s += self.control_period_s
         self._period += 1
         self._check_health()
@@ -179,31 +165,48 @@ class PhysicsPlant:
         return self._units.unit_states()
 
     def keep(self, runs):
+        runs = np.asarray(runs)
+        if runs.dtype == bool:
+            runs = np.flatnonzero(runs)
         self._units.keep(runs)
-        self._active = self._active[runs]
+        for shard, first in zip(self._shards, self._first_rows()):
+            mine = runs[(runs >= first) & (runs < first + shard.active.size)] - first
+            shard.keep(mine)
+        self._shards = [s for s in self._shards if s.active.size]
         self._noise_keys = self._noise_keys[runs]
-        self.params = self.params.replace(**{f: np.asarray(getattr(self.params, f))[runs]
-                                             for f in PER_UNIT_FIELDS if np.ndim(getattr(self.params, f))})
-        self.sma_state = sma.SMAState(*(np.asarray(a)[runs] for a in (
-            self.sma_state.temperature_K, self.sma_state.martensite_fraction, self.sma_state.band_progress)))
-        self.tension_N = self.tension_N[runs]
         self._history = [h[runs] for h in self._history]
 
     # --- what observers may read --------------------------------------------------
 
+    @property
+    def sma_state(self) -> sma.SMAState:
+        """SMA state of every active run's wires, ``(n_runs, n_units)`` per field."""
+        return sma.SMAState(*(np.concatenate([getattr(s.sma_state, f) for s in self._shards])
+                              for f in ("temperature_K", "martensite_fraction", "band_progress")))
+
+    @property
+    def tension_N(self) -> np.ndarray:
+        """Wire tensions ``(n_runs, n_units)`` (N), as sent to the actuators."""
+        return np.concatenate([s.tension_N for s in self._shards])
+
+    def period_data(self, name: str) -> np.ndarray:
+        """MjData field ``name`` of every active run at the end of the last control period,
+        ``(n_runs, ...)``; one of :data:`PERIOD_FIELDS`."""
+        return np.concatenate([s.period_data[name] for s in self._shards])
+
     def unit_signals(self) -> dict:
         """Per-unit physics ``(n_runs, n_units)``: temperature, martensite fraction, tension."""
-        return {"temperature_C": np.asarray(self.sma_state.temperature_K) - ZERO_CELSIUS_K,
-                "martensite_fraction": np.asarray(self.sma_state.martensite_fraction),
-                "tension_N": np.asarray(self.tension_N)}
+        state = self.sma_state
+        return {"temperature_C": state.temperature_K - ZERO_CELSIUS_K,
+                "martensite_fraction": state.martensite_fraction,
+                "tension_N": self.tension_N}
 
     def bundle_geometry(self) -> dict:
         """Wire end points ``(n_runs, n_units, 3)`` (m) and the hook pose (``(n_runs, 3)``, wxyz)."""
-        xpos = self._xpos[self._active]
+        xpos = self.period_data("site_xpos")
         hook = self.index.hook_body_id
         return {"wire_start": xpos[:, self._anchor_sites], "wire_end": xpos[:, self._hook_sites],
-                "hook_position": self._body_xpos[self._active, hook],
-                "hook_quat": self._body_xquat[self._active, hook]}
+                "hook_position": self.period_data("xpos")[:, hook], "hook_quat": self.period_data("xquat")[:, hook]}
 
     def bundle_static(self) -> dict:
         """Geometry that never moves: the anchor plate, the hook's box, wire radius, colour range."""
@@ -224,7 +227,7 @@ class PhysicsPlant:
 
     def _read_output(self) -> np.ndarray:
         """The selected output now (load cell in N, or load slide in mm), active runs only."""
-        return self._sensors[self._active, self._output_adr] * self._output_scale
+        return self.period_data("sensordata")[:, self._output_adr] * self._output_scale
 
     def _draw_wires(self, seeds) -> WireParams:
         v = self.variability
@@ -234,22 +237,136 @@ class PhysicsPlant:
                    for s in subsystem_seeds(seeds, VARIABILITY)]
         return self.wire.replace(**{f: np.stack([getattr(p, f) for p in per_run]) for f in PER_UNIT_FIELDS})
 
+    def _new_shard(self, params: WireParams) -> "_Shard":
+        """A single-threaded Batch of these runs, relaxed at ambient, with consistent outputs."""
+        n_runs = len(params.length_m)
+        batch = mujoco.batch.Batch(self.model, n_runs, 1, persistent=True)
+        fields = {name: batch.bind(name) for name in STEP_FIELDS}   # before the first call, or outputs read 0
+        batch.reset()
+        state = sma.initial_state(params, (n_runs, self.n_units))
+        strain = params.pre_strain + (self.index.rest_length_m - params.length_m) / params.length_m
+        tension = sma.tension_N(params, strain, state.temperature_K, state.martensite_fraction)
+        fields["ctrl"][:, self._actuator_columns] = tension
+        batch.forward()
+        shard = _Shard(batch, fields, params, state, tension, np.arange(n_runs))
+        shard.read_period_data()
+        return shard
+
+    def _step_shard(self, shard: "_Shard", heater_on: np.ndarray, first_row: int) -> None:
+        """The ``n_sub`` physics steps of one shard (called in a worker thread)."""
+        everyone = shard.active.size == shard.batch.nsim
+        rows, ids = (slice(None), None) if everyone else (shard.active, shard.active)
+        length, ctrl = shard.fields["ten_length"], shard.fields["ctrl"]
+        tendons, actuators = self._tendon_columns, self._actuator_columns
+        # strain = pre_strain + (L − ℓ_i) / ℓ_i = L / ℓ_i + offset, ℓ_i each unit's wire length
+        inv_length = 1.0 / np.broadcast_to(shard.params.length_m, heater_on.shape)
+        offset = shard.params.pre_strain - 1.0
+        # the driver's resistance feedback: full current up to HOLD_BAND_K below the hold
+        # temperature, then proportionally less, so a held wire settles smoothly (a
+        # bang-bang hold would jitter and ratchet the hysteresis with every reversal)
+        gain = self.heater_current_A / HOLD_BAND_K * heater_on
+        current, strain = np.empty(heater_on.shape), np.empty(heater_on.shape)
+        wires_move = self.model.nv > 0          # with no degree of freedom, lengths never change
+        for k in range(self.n_sub):
+            with self._numpy_turn:              # one shard's NumPy at a time, the other steps MuJoCo
+                np.subtract(self._hold_K, shard.sma_state.temperature_K, out=current)
+                np.clip(current, 0.0, HOLD_BAND_K, out=current)
+                current *= gain
+                if wires_move or k == 0:
+                    np.multiply(length[rows, tendons], inv_length, out=strain)
+                    strain += offset
+                shard.sma_state, shard.tension_N = sma.step(shard.params, shard.sma_state, current,
+                                                            strain, self.physics_step_s)
+                ctrl[rows, actuators] = shard.tension_N
+            try:
+                shard.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
+            except mujoco.batch.SimulationError as failure:
+                run = first_row + int(np.flatnonzero(shard.active == failure.ids[0])[0])
+                raise RuntimeError(f"MuJoCo failed near t = {self.time_s + k * self.physics_step_s:.3f} s "
+                                   f"in run position {run}: {shard.batch.error(int(failure.ids[0]))}") from None
+        shard.read_period_data()
+
+    def _in_parallel(self, calls) -> None:
+        """Run ``calls`` on the shard threads; all finish before the first failure is raised."""
+        if len(calls) == 1:
+            return calls[0]()
+        futures = [self._pool.submit(call) for call in calls]
+        wait(futures)
+        for future in futures:
+            future.result()
+
+    def _first_rows(self) -> list[int]:
+        """Row of every shard's first active run in the plant's (n_runs, ...) arrays."""
+        return [0] + list(np.cumsum([s.active.size for s in self._shards])[:-1])
+
     def _check_health(self):
-        counts = self.batch.warning[self._active, :, 1]          # [lastinfo, number] per warning
-        warned = np.flatnonzero((counts > 0).any(axis=-1))
-        if warned.size:
-            run, kind = warned[0], int(np.flatnonzero(counts[warned[0]])[0])
-            where = ""
-            if kind == mujoco.mjtWarning.mjWARN_BADCTRL:   # lastinfo is the actuator
-                actuator = int(self.batch.warning[self._active[run], kind, 0])
-                where = f", unit {int(np.flatnonzero(self.index.actuator_ids == actuator)[0])}"
-            raise RuntimeError(f"MuJoCo warning {mujoco.mjtWarning(kind).name} by t = {self.time_s:.3f} s "
-                               f"in run position {run}{where}")
+        for shard, first in zip(self._shards, self._first_rows()):
+            counts = shard.batch.warning[shard.active, :, 1]          # [lastinfo, number] per warning
+            warned = np.flatnonzero((counts > 0).any(axis=-1))
+            if warned.size:
+                run, kind = warned[0], int(np.flatnonzero(counts[warned[0]])[0])
+                where = ""
+                if kind == mujoco.mjtWarning.mjWARN_BADCTRL:   # lastinfo is the actuator
+                    actuator = int(shard.batch.warning[shard.active[run], kind, 0])
+                    where = f", unit {int(np.flatnonzero(self.index.actuator_ids == actuator)[0])}"
+                raise RuntimeError(f"MuJoCo warning {mujoco.mjtWarning(kind).name} by t = {self.time_s:.3f} s "
+                                   f"in run position {first + run}{where}")
         bad = ~(np.isfinite(self.tension_N) & np.isfinite(self.sma_state.temperature_K))
         if bad.any():
             run, unit = np.argwhere(bad)[0]
             raise RuntimeError(f"non-finite SMA state at t = {self.time_s:.3f} s in run position {run}, "
                                f"unit {unit}")
+
+
+#: MjData fields bound to every shard's Batch, used in every physics step
+STEP_FIELDS = ("ctrl", "ten_length")
+#: MjData fields read once per control period (the output, and what observers draw); a
+#: bound output is copied out after every step, which would cost ~8 % of the stepping
+PERIOD_FIELDS = ("qpos", "sensordata", "site_xpos", "xpos", "xquat")
+
+
+@dataclass
+class _Shard:
+    """A contiguous block of runs: its Batch, bound fields, wires and SMA state.
+
+    ``active`` lists the batch's simulations still running (retired runs stay in the
+    Batch and are no longer stepped); the other arrays hold active rows only.
+    """
+
+    batch: mujoco.batch.Batch
+    fields: dict
+    params: WireParams
+    sma_state: sma.SMAState
+    tension_N: np.ndarray
+    active: np.ndarray
+    period_data: dict = field(default_factory=dict)
+    _data: mujoco.MjData | None = None
+
+    def read_period_data(self) -> None:
+        """Copy :data:`PERIOD_FIELDS` of the active simulations out of the Batch."""
+        if self._data is None:
+            self._data = mujoco.MjData(self.batch.model)
+        data = self._data
+        self.period_data = {name: np.empty((self.active.size,) + getattr(data, name).shape)
+                            for name in PERIOD_FIELDS}
+        for row, sim in enumerate(self.active):
+            self.batch.get_data(int(sim), data)
+            for name, values in self.period_data.items():
+                values[row] = getattr(data, name)
+
+    def keep(self, rows: np.ndarray) -> None:
+        self.active = self.active[rows]
+        self.period_data = {name: values[rows] for name, values in self.period_data.items()}
+        self.params = _take_runs(self.params, rows)
+        self.sma_state = sma.SMAState(*(a[rows] for a in (
+            self.sma_state.temperature_K, self.sma_state.martensite_fraction, self.sma_state.band_progress)))
+        self.tension_N = self.tension_N[rows]
+
+
+def _take_runs(params: WireParams, rows) -> WireParams:
+    """The wires of some runs (rows of the per-unit fields)."""
+    return params.replace(**{f: np.asarray(getattr(params, f))[rows]
+                             for f in PER_UNIT_FIELDS if np.ndim(getattr(params, f))})
 
 
 def _as_slice(ids: np.ndarray) -> slice:

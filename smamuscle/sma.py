@@ -110,14 +110,6 @@ def initial_state(params: WireParams, shape: tuple[int, ...]) -> SMAState:
 _CACHE: "weakref.WeakKeyDictionary[WireParams, dict]" = weakref.WeakKeyDictionary()
 
 
-def _uniform(x):
-    """A per-unit array whose entries agree to rounding (e.g. band widths after a common
-    temperature shift) as one scalar, so that ``step`` broadcasts a number, not an array."""
-    if np.ndim(x) and np.all(np.abs(x - x.flat[0]) <= 1e-12 * np.abs(x.flat[0])):
-        return float(x.flat[0])
-    return x
-
-
 def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
     per_params = _CACHE.setdefault(params, {})
     c = per_params.get(dt_s)
@@ -127,37 +119,34 @@ def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
     a_s, a_f, m_s, m_f = p.zero_stress_temperatures_K()
     area = p.area_m2
     b = -np.expm1(-dt_s / p.thermal_time_constant_s)                  # 1 − e^{−dt/τ}
-    gA, gM = _uniform(1.0 / (a_f - a_s)), _uniform(1.0 / (m_s - m_f))  # band fraction per K
-    inv_CA, inv_CM = 1.0 / p.clausius_austenite_Pa_K, 1.0 / p.clausius_martensite_Pa_K
-    L_c = p.latent_heat_J_kg / p.specific_heat_J_kgK                    # ΔH / c, K
+    joule = b / (area * p.convection_W_m2K * np.pi * p.diameter_m)     # (1 − e^{−dt/τ}) / (A h π d)
     theta, eps_r, dE = p.thermoelastic_Pa_K, p.recoverable_strain, p.modulus_martensite_Pa - p.modulus_austenite_Pa
+    L_c = p.latent_heat_J_kg / p.specific_heat_J_kgK                    # ΔH / c, K
+    gA, gM = 1.0 / (a_f - a_s), 1.0 / (m_s - m_f)                       # band fraction per K
     c = SimpleNamespace(
         area=area, a=1.0 - b, b_Tamb=b * p.ambient_temperature_K,
-        b_per_area_conductance=b / (area * p.convection_W_m2K * np.pi * p.diameter_m),
-        rho_A=p.resistivity_austenite_ohm_m,
-        d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m,
+        rho_A_joule=p.resistivity_austenite_ohm_m * joule,
+        d_rho_joule=(p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m) * joule,
         E_A=p.modulus_austenite_Pa, dE=dE, eps_r=eps_r, dE_eps_r=dE * eps_r,
         theta=theta, theta_Tamb=theta * p.ambient_temperature_K, theta_Lc=theta * L_c, L_c=L_c,
-        inv_CA=inv_CA, inv_CM=inv_CM, a_s=a_s, m_s=m_s, gA=gA, gM=gM,
-        # one band geometry for A and M (same width and C): z_M = z_shift − z_A
-        same=inv_CA == inv_CM and bool(np.allclose(gA, gM, rtol=1e-9, atol=0.0)),
-        z_shift=_uniform(gA * (m_s - a_s)),
-        # dw/du = π g ½ sin(angle) (ΔH/c − (∂σ⁺/∂ξ)/C) per band
-        kL_A=np.pi * gA * L_c, kL_M=np.pi * gM * L_c, kC_A=np.pi * gA * inv_CA, kC_M=np.pi * gM * inv_CM)
+        inv_CA=1.0 / p.clausius_austenite_Pa_K, inv_CM=1.0 / p.clausius_martensite_Pa_K,
+        a_s=a_s, m_s=m_s, gA=gA, gM=gM, same_width=bool(np.array_equal(gA, gM)),
+        band=np.stack(np.broadcast_arrays(gA, gM, m_s)))  # what the phase step gathers per wire
     per_params[dt_s] = c
     return c
 
 
 # ½(1 − cos π z) = ½ + t P(t²), t = z − ½, for z in [0, 1]: a degree-11 least-squares fit on
 # Chebyshev nodes, endpoints exact (0 and 1), monotone, |error| < 9e-12 (tested against np.cos);
-# 2–3x faster than np.cos on 50 000 float64 values.
+# 2–3x faster than np.cos.
 _P = (1.570796326575687, -2.583856366738096, 1.2750813073618132, -0.2996228520859554,
       0.041012106641756425, -0.003494992898813649)
 
 
 def _progress(z, out, scratch):
     """Liang–Rogers band progress w = ½(1 − cos π z), z clipped to [0, 1] in place, into ``out``."""
-    t = np.clip(z, 0.0, 1.0, out=z)
+    t = np.maximum(z, 0.0, out=z)
+    np.minimum(t, 1.0, out=t)
     t -= 0.5
     t2 = np.multiply(t, t, out=scratch)
     w = np.multiply(t2, _P[5], out=out)
@@ -170,9 +159,14 @@ def _progress(z, out, scratch):
     return w
 
 
+#: below this fraction of wires that can move, the phase step gathers them
+GATHER_BELOW = 0.4
+
 _SCRATCH = threading.local()
-_BUFFERS = ("tmp", "T_star", "modulus", "elastic", "sigma", "z_A", "z", "w", "t2", "sgn", "u", "w_prev",
-            "dsig", "slope", "q", "du")
+#: every wire's scratch arrays, and the flat ones of the phase step (first k used)
+_BUFFERS = ("tmp", "modulus", "elastic", "sigma", "stress", "x_A", "u")
+_PHASE_BUFFERS = ("xi", "T", "sgn", "u", "sigma", "gA", "gM", "m_s", "z_A", "z", "w", "t2", "w_prev",
+                  "dsig", "tmp", "slope", "q", "du")
 
 
 def _workspace(shape: tuple[int, ...]) -> SimpleNamespace:
@@ -182,7 +176,10 @@ def _workspace(shape: tuple[int, ...]) -> SimpleNamespace:
     if ws is None:
         if len(spaces) >= 8:
             spaces.clear()
-        ws = SimpleNamespace(**{name: np.empty(shape) for name in _BUFFERS}, mask=np.empty(shape, bool))
+        size = int(np.prod(shape))
+        ws = SimpleNamespace(**{name: np.empty(shape) for name in _BUFFERS}, mask=np.empty(shape, bool),
+                             phase=SimpleNamespace(**{name: np.empty(size) for name in _PHASE_BUFFERS},
+                                                   in_A=np.empty(size, bool), taut=np.empty(size, bool)))
         spaces[shape] = ws
     return ws
 
@@ -225,28 +222,22 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     c = _coefficients(params, dt_s)
     T, xi, p = state.temperature_K, state.martensite_fraction, state.band_progress
     shape = T.shape
-    try:
-        shapes_ok = np.broadcast_shapes(shape, np.shape(current_A), np.shape(strain)) == shape
-    except ValueError:
-        shapes_ok = False
-    if not shapes_ok:
-        raise ValueError(f"sma.step: current_A {np.shape(current_A)} and strain {np.shape(strain)} must "
-                         f"broadcast to the state shape {shape}; build the state with that shape")
+    if np.shape(current_A) != shape or np.shape(strain) != shape:
+        _check_broadcast(shape, current_A, strain)
     if not shape:                                   # 0-d state: work on shape (1,), return 0-d
         T, xi, p = T.reshape(1), xi.reshape(1), p.reshape(1)
     ws = _workspace(T.shape)
     tmp = ws.tmp
-    # In-place arithmetic into a per-thread workspace keeps allocations to the four outputs
-    # (allocating and first-touching 50 000-element temporaries costs more than the math).
+    # In-place arithmetic into a per-thread workspace keeps allocations to the outputs
+    # (allocating and first-touching large temporaries costs more than the math).
 
     # 1. thermal (eq T): exact exponential step, Joule power at the start-of-step ξ
-    T_star = np.multiply(xi, c.d_rho, out=ws.T_star)
-    T_star += c.rho_A                               # ρ_e(ξ)
-    T_star *= current_A
-    T_star *= current_A
-    T_star *= c.b_per_area_conductance              # (1 − e^{−dt/τ}) (T_ss − T_amb)
-    T_star += c.b_Tamb
-    T_star += np.multiply(T, c.a, out=tmp)          # T* = T_ss + (T − T_ss) e^{−dt/τ}
+    T_new = np.multiply(xi, c.d_rho_joule)
+    T_new += c.rho_A_joule                          # ρ_e(ξ) (1 − e^{−dt/τ}) / (A h π d)
+    T_new *= current_A
+    T_new *= current_A                              # (1 − e^{−dt/τ}) (T_ss − T_amb)
+    T_new += np.multiply(T, c.a, out=tmp)
+    T_new += c.b_Tamb                               # T* = T_ss + (T − T_ss) e^{−dt/τ}
 
     # 2. stress at (ε, ξ, T*) (eq C) and the band coordinates (eq P)
     modulus = np.multiply(xi, c.dE, out=ws.modulus)
@@ -254,50 +245,89 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     elastic = np.multiply(xi, -c.eps_r, out=ws.elastic)
     elastic += strain
     elastic += c.eps_r                              # ε + ε_r (1 − ξ)
-    sigma = np.multiply(T_star, c.theta, out=ws.sigma)
+    sigma = np.multiply(T_new, c.theta, out=ws.sigma)
     sigma -= c.theta_Tamb
     sigma += np.multiply(modulus, elastic, out=tmp)  # σ*
-    z_A = np.maximum(sigma, 0.0, out=ws.z_A)        # σ⁺: a slack wire is stress-free
-    z_A *= -c.inv_CA
-    z_A += T_star
-    z_A -= c.a_s
-    z_A *= c.gA                                     # (x − A_s⁰)/(A_f⁰ − A_s⁰), x = T − σ⁺/C_A
-    if c.same:
-        z = np.subtract(c.z_shift, z_A, out=ws.z)   # (M_s⁰ − y)/(M_s⁰ − M_f⁰), y = x
-    else:
-        z = np.maximum(sigma, 0.0, out=ws.z)
-        z *= c.inv_CM
-        z -= T_star
-        z += c.m_s
-        z *= c.gM                                   # (M_s⁰ − y)/(M_s⁰ − M_f⁰), y = T − σ⁺/C_M
-    np.maximum(z, z_A, out=z)                       # the bands cannot overlap (C_A ≤ C_M)
-    w = _progress(z, ws.w, ws.t2)                   # progress along the band, ½(1 − cos π z)
-    sgn = np.copysign(1.0, z_A, out=ws.sgn)         # +1: A band, −1: M band or between
+    stress = np.maximum(sigma, 0.0, out=ws.stress)  # σ⁺: a slack wire is stress-free
+    x_A = np.multiply(stress, -c.inv_CA, out=ws.x_A)
+    x_A += T_new
+    x_A -= c.a_s                                    # x − A_s⁰, x = T − σ⁺/C_A: the A band is x_A > 0
+    p_new = np.copysign(1.0, x_A)                   # +1: A band, −1: M band or between
     u = np.subtract(xi, 0.5, out=ws.u)
-    u *= sgn
+    u *= p_new
     u += 0.5                                        # fraction being consumed: ξ (A) or 1 − ξ (M)
-    w_prev = np.multiply(sgn, p, out=ws.w_prev)
-    np.maximum(w_prev, 0.0, out=w_prev)             # progress where the branch was anchored
 
-    # 3. linearly implicit phase step (module docstring): with r = u / (1 − w_prev),
-    #    u_new = r (1 − w(z_new)), z_new = z* + (dz/du) Δu, solved to first order in Δu
-    dsig = np.multiply(elastic, c.dE, out=ws.dsig)
-    dsig -= np.multiply(modulus, c.eps_r, out=tmp)
+    # 3. phase: only a wire with something left to consume in its band (u > 0) can move;
+    #    the others keep ξ and T*, and their memory is complete (±1)
+    xi_new = xi.copy()
+    moving = np.flatnonzero(np.greater(u, 0.0, out=ws.mask))
+    if moving.size:
+        # gather the wires that can move, unless most can: then step all (gathers cost more)
+        at = moving if moving.size < GATHER_BELOW * u.size else slice(None)
+        _transform(c, at, T.shape, ws.phase, *(a.reshape(-1) for a in (
+            x_A, stress, u, p, sigma, modulus, elastic, xi_new, T_new, p_new)))
+    tension = np.maximum(sigma, 0.0)
+    tension *= c.area
+    if not shape:
+        T_new, xi_new, p_new, tension = (a.reshape(()) for a in (T_new, xi_new, p_new, tension))
+    for a in (T_new, xi_new, p_new):
+        a.flags.writeable = False
+    return SMAState(T_new, xi_new, p_new), tension
+
+
+def _transform(c, at, shape, ws, x_A, stress, u, p, sigma, modulus, elastic, xi, T, p_new):
+    """The linearly implicit phase step (module docstring) of the wires ``at`` (flat indices
+    of the flattened arrays): ``xi``, ``T`` (holding T*), ``p_new`` (holding the band sign)
+    and ``sigma`` (holding σ*) are updated there.
+
+    With r = u / (1 − w_prev), u_new = r (1 − w(z_new)) and z_new = z* + (dz/du) Δu are
+    solved to first order in Δu. Every temporary lives in the scratch ``ws`` (first k
+    entries): freshly allocated ones would page-fault on every step when many wires move.
+    """
+    k = at.size if isinstance(at, np.ndarray) else xi.size
+
+    def take(a, name):                              # a gathered copy, in scratch
+        out = getattr(ws, name)[:k]
+        if isinstance(at, slice):
+            np.copyto(out, a)
+        else:
+            a.take(at, out=out, mode="clip")
+        return out
+
+    xi_0, T_star, sgn, u, s = (take(a, name) for a, name in (
+        (xi, "xi"), (T, "T"), (p_new, "sgn"), (u, "u"), (sigma, "sigma")))
+    gA, gM, m_s = _band_at(c.band, shape, take)
+    z_A = take(x_A, "z_A")
+    z_A *= gA                                       # (x − A_s⁰)/(A_f⁰ − A_s⁰)
+    z = take(stress, "z")
+    z *= c.inv_CM
+    z -= T_star
+    z += m_s
+    z *= gM                                         # (M_s⁰ − y)/(M_s⁰ − M_f⁰), y = T − σ⁺/C_M
+    np.maximum(z, z_A, out=z)                       # the bands cannot overlap (C_A ≤ C_M)
+    w = _progress(z, ws.w[:k], ws.t2[:k])           # progress along the band, ½(1 − cos π z)
+    w_prev = take(p, "w_prev")
+    w_prev *= sgn
+    np.maximum(w_prev, 0.0, out=w_prev)             # progress where the branch was anchored
+    dsig = take(elastic, "dsig")
+    dsig *= c.dE
+    tmp = take(modulus, "tmp")
+    tmp *= c.eps_r
+    dsig -= tmp
     dsig += c.theta_Lc                              # dσ/dξ at fixed strain, latent heating included
-    slope = np.minimum(dsig, 0.0, out=ws.slope)
-    slope *= np.greater(sigma, 0.0, out=ws.mask)    # ∂σ⁺/∂ξ ≤ 0
-    if c.same:
-        slope *= -c.kC_A
-        slope += c.kL_A
-    else:
-        in_A = np.greater(sgn, 0.0, out=ws.mask)
-        slope *= -(c.kC_M + (c.kC_A - c.kC_M) * in_A)
-        slope += c.kL_M + (c.kL_A - c.kL_M) * in_A
-    q = np.subtract(1.0, w, out=ws.q)
+    # dw/du = π g ½ sin(π z) (ΔH/c − (∂σ⁺/∂ξ)/C), g and C those of the wire's band
+    in_A = np.greater(sgn, 0.0, out=ws.in_A[:k])
+    slope = np.minimum(dsig, 0.0, out=ws.slope[:k])
+    slope *= np.greater(s, 0.0, out=ws.taut[:k])    # ∂σ⁺/∂ξ ≤ 0 (0 for a slack wire)
+    slope *= -np.pi * c.inv_CA if c.inv_CA == c.inv_CM else _per_band(
+        -np.pi * c.inv_CA, -np.pi * c.inv_CM, in_A, ws.tmp[:k])
+    slope += np.pi * c.L_c
+    slope *= gA if c.same_width else _per_band(gA, gM, in_A, ws.tmp[:k])
+    q = np.subtract(1.0, w, out=ws.q[:k])
     q *= w
     np.sqrt(q, out=q)                               # ½ sin(π z)
     q *= slope                                      # dw/du ≥ 0: latent heat and stress oppose
-    du = np.subtract(w_prev, w, out=ws.du)
+    du = np.subtract(w_prev, w, out=ws.du[:k])
     du *= u
     np.minimum(du, 0.0, out=du)                     # u (w_prev − w): only consume, never restore
     den = np.multiply(u, q, out=slope)
@@ -305,24 +335,52 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     den -= w_prev
     np.maximum(den, 1e-300, out=den)                # (1 − w_prev) + u dw/du
     du /= den                                       # Δu ∈ [−u, 0]
-    xi_new = np.multiply(sgn, du)
-    xi_new += xi
-    np.clip(xi_new, 0.0, 1.0, out=xi_new)
-    dxi = np.subtract(xi_new, xi, out=w_prev)
-    T_new = np.multiply(dxi, c.L_c)
-    T_new += T_star                                 # latent heat, applied exactly
-    p_new = np.multiply(q, du)
-    p_new += w
-    np.maximum(p_new, 0.0, out=p_new)
-    p_new *= sgn                                    # memory: signed progress at the new point
+    xi_new = np.multiply(sgn, du, out=w_prev)
+    xi_new += xi_0
+    np.maximum(xi_new, 0.0, out=xi_new)
+    np.minimum(xi_new, 1.0, out=xi_new)
+    dxi = np.subtract(xi_new, xi_0, out=xi_0)
+    xi[at] = xi_new
+    T_star += np.multiply(dxi, c.L_c, out=tmp)
+    T[at] = T_star                                  # latent heat, applied exactly
+    memory = np.multiply(q, du, out=q)
+    memory += w
+    np.maximum(memory, 0.0, out=memory)
+    if isinstance(at, slice):                       # wires with nothing left (u = 0): complete
+        np.copyto(memory, 1.0, where=np.less_equal(u, 0.0, out=ws.taut[:k]))
+    memory *= sgn
+    p_new[at] = memory                              # memory: signed progress at the new point
     dsig -= np.multiply(dxi, c.dE_eps_r, out=tmp)
     dsig *= dxi
-    sigma += dsig                                   # eq C at (ξ_new, T_new): σ is quadratic in ξ
-    tension = np.maximum(sigma, 0.0)
-    tension *= c.area
-    if not shape:
-        T_new, xi_new, p_new, tension = (a.reshape(()) for a in (T_new, xi_new, p_new, tension))
-    return SMAState(_frozen(T_new), _frozen(xi_new), _frozen(p_new)), tension
+    s += dsig
+    sigma[at] = s                                   # eq C at (ξ_new, T_new): σ is quadratic in ξ
+
+
+def _band_at(band, shape, take):
+    """(g_A, g_M, M_s⁰) at the wires being stepped; ``band`` stacks them, each a scalar or
+    per unit (broadcastable to ``shape``)."""
+    if band.ndim == 1:
+        return band
+    if band.shape[1:] != shape:
+        band = np.broadcast_to(band, (len(band),) + shape)
+    return [take(row, name) for row, name in zip(band.reshape(len(band), -1), ("gA", "gM", "m_s"))]
+
+
+def _per_band(in_A_value, otherwise, in_A, out):
+    """``in_A_value`` where ``in_A``, else ``otherwise`` (scalars or arrays), into ``out``."""
+    np.copyto(out, otherwise)
+    np.copyto(out, in_A_value, where=in_A)
+    return out
+
+
+def _check_broadcast(shape, current_A, strain):
+    try:
+        ok = np.broadcast_shapes(shape, np.shape(current_A), np.shape(strain)) == shape
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(f"sma.step: current_A {np.shape(current_A)} and strain {np.shape(strain)} must "
+                         f"broadcast to the state shape {shape}; build the state with that shape")
 
 
 # --- analytic helpers and heat bookkeeping (used by the physics tests) -----------------

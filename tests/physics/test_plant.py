@@ -38,6 +38,23 @@ def test_same_seed_bit_identical_and_run_k_independent_of_batch():
     np.testing.assert_array_equal(alone[:, 0], a[:, 2])
 
 
+def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement():
+    """Shards step in parallel threads; a run's trace is the same on 1, 2 or 3 of them,
+    and after other runs retire."""
+    seeds = run_seeds(4, range(5))
+    ys = [_drive(_plant(n_threads=n), seeds) for n in (1, 2, 3)]
+    assert all(np.array_equal(ys[0], y) for y in ys[1:])
+    plant = _plant(n_threads=2)
+    plant.reset(seeds)
+    rng = np.random.default_rng(0)
+    for period in range(6):
+        plant.advance(np.tile(rng.uniform(size=2), (plant.measure().size, 1)))
+        if period == 2:
+            plant.keep(np.array([0, 3, 4]))                  # runs 1, 2 retire from the first shard
+        np.testing.assert_array_equal(plant.measure(), ys[0][period, [0, 3, 4] if period >= 2 else slice(None)])
+    assert plant.unit_signals()["tension_N"].shape == (3, 8)
+
+
 def test_load_cell_reads_the_sum_of_wire_tensions():
     plant = _plant(variability=Variability.none())
     plant.reset(run_seeds(1, range(2)))

@@ -259,6 +259,31 @@ def test_vectorised_step_equals_scalar_computation():
             np.testing.assert_allclose(batch[key][:, i, j], scalar[key], rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.parametrize("widths_differ", [False, True])
+def test_phase_step_gives_the_same_bits_gathering_the_moving_wires_or_stepping_all(monkeypatch, widths_differ):
+    """Only wires with something left to transform are stepped through the phase block:
+    gathered when few, all at once when most; the two give identical states, and a wire's
+    result does not depend on how many others move."""
+    rng = np.random.default_rng(11)
+    shape = (4, 30)
+    params = P.with_variability(rng, shape, diameter_cv=0.03, temperature_sd_K=3.0)
+    if widths_differ:   # per-band g and C chosen per wire
+        params = params.replace(martensite_finish_K=params.martensite_finish_K - 2.0,
+                                clausius_martensite_Pa_K=12e6)
+    on = rng.random((6,) + shape) < 0.5
+    current = np.repeat(on, 40, axis=0) * P.rated_current_A * rng.uniform(0.5, 1.2, shape)
+    strain = np.broadcast_to(P.pre_strain + 1e-3 * rng.standard_normal(shape), current.shape)
+    trajectories = []
+    for gather_below in (0.0, 2.0):                  # always all / always gathered
+        monkeypatch.setattr(sma, "GATHER_BELOW", gather_below)
+        out = run(params, current, strain, dt_s=0.005, shape=shape)
+        trajectories.append([getattr(s, f) for s in out["states"] for f in
+                             ("temperature_K", "martensite_fraction", "band_progress")] + [out["F"]])
+    moved = np.array([s.martensite_fraction for s in out["states"]])
+    assert 0.0 < np.mean(np.diff(moved, axis=0) != 0) < 0.5   # some wires move, not all
+    assert all(np.array_equal(a, b) for a, b in zip(*trajectories))
+
+
 def test_with_variability_draws_from_rng_and_zero_spread_is_nominal():
     a = P.with_variability(np.random.default_rng(3), (4, 5))
     b = P.with_variability(np.random.default_rng(3), (4, 5))

@@ -29,10 +29,10 @@ def test_position_output_reads_the_load_slide_in_mm_and_force_the_load_cell():
     for _ in range(3):
         for plant in (position, force):
             plant.advance(np.array([[1.0, 0.0], [0.5, 0.0]]))
-        slide = position.batch.bind("qpos")[:, position.index.load_qpos_adr]
+        slide = position.period_data("qpos")[:, position.index.load_qpos_adr]
         np.testing.assert_allclose(position.measure(), 1e3 * slide, rtol=1e-12)
         np.testing.assert_array_equal(force.measure(),
-                                      force.batch.bind("sensordata")[:, force.index.load_cell_adr])
+                                      force.period_data("sensordata")[:, force.index.load_cell_adr])
 
 
 def test_output_option_is_validated():
