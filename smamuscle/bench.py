@@ -35,35 +35,57 @@ def paper_rows(runs: int):
            f"{total_slow:.2f} s (per-run loop, filterpy)", f"{total_slow / total_fast:.0f}x")
 
 
-def physics_rows(runs: int, physics_runs: int = 1000, n_batch: int = 256, repeats: int = 3):
+def physics_rows(runs: int, physics_runs: int = 1000, n_batch: int = 512, periods: int = 6, repeats: int = 3):
     """Closed-loop physics throughput vs bare MuJoCo stepping; a sma-kalman campaign; RTF."""
-    import mujoco
-    import mujoco.batch
-    import numpy as np
-    from .plant import run_seeds
     from .simulate import simulate
 
     sc = scenarios.load("sma-kalman")
-    plant = sc.make_plant()
-    plant.reset(run_seeds(0, range(n_batch)))
-    bare = mujoco.batch.Batch(plant.model, n_batch, plant.n_threads, persistent=True)
-    bare.bind("ctrl")[:] = 1.0
-    command = np.tile([0.3, 0.1], (n_batch, 1))
-    loop, bare_time = [], []
-    for _ in range(repeats):  # interleaved, best of each: the same compiled model, the same run
-        loop.append(_timed(lambda: plant.advance(command)))
-        bare_time.append(_timed(lambda: [bare.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
-                                         for _ in range(plant.n_sub)]))
-    steps = n_batch * plant.n_sub
-    yield (f"physics closed loop, {n_batch} runs x 50 wires", f"{steps / min(loop):,.0f} sim-steps/s",
-           f"{steps / min(bare_time):,.0f} sim-steps/s (bare mujoco.batch)",
-           f"{min(bare_time) / min(loop):.0%} of bare")
-    wall = _timed(lambda: montecarlo(sc, physics_runs, batch_size=250))
+    loop, bare, n_sub = _closed_loop_against_bare(sc, n_batch, periods, repeats)
+    steps = n_batch * n_sub * periods
+    yield (f"physics closed loop (sma-kalman), {n_batch} runs x 50 wires, {periods} periods",
+           f"{steps / loop:,.0f} sim-steps/s", f"{steps / bare:,.0f} sim-steps/s (bare mujoco.batch)",
+           f"{bare / loop:.0%} of bare")
+    wall = _timed(lambda: montecarlo(sc, physics_runs))
     yield (f"sma-kalman Monte Carlo, {physics_runs} runs", f"{wall:.1f} s", "", "")
     one = _timed(lambda: simulate(sc, seed=0))
     simulated = sc.n_steps * sc.details["control_period_s"]
     yield ("sma-kalman, one N = 50 run", f"{one:.2f} s for {simulated:.0f} s simulated", "",
            f"real-time factor {simulated / one:.1f}x")
+
+
+def _closed_loop_against_bare(sc, n_batch: int, periods: int, repeats: int):
+    """Seconds of ``periods`` control periods of the ``sc`` closed loop on ``n_batch`` runs
+    (estimator, policy and plant), and of bare ``mujoco.batch`` stepping of the same compiled
+    model on as many threads, interleaved period by period; each period's best of ``repeats``
+    (the same seed, so the same work)."""
+    import mujoco
+    import mujoco.batch
+    import numpy as np
+    from .plant import run_seeds
+    from .simulate import closed_loop
+
+    plant = sc.make_plant()
+    bare = mujoco.batch.Batch(plant.model, n_batch, plant.n_threads, persistent=True)
+    bare.bind("ctrl")[:] = 1.0
+    loop_s, bare_s = np.full((repeats, periods), np.inf), np.full((repeats, periods), np.inf)
+
+    def bare_period():
+        for _ in range(plant.n_sub):
+            bare.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
+
+    for r in range(repeats):
+        mark = [0.0]
+
+        def interleave(step, r=r):          # an observer: it runs before each period's advance
+            if step.t > 0:
+                loop_s[r, step.t - 1] = time.perf_counter() - mark[0]
+            if step.t < periods:
+                bare_s[r, step.t] = _timed(bare_period)
+            mark[0] = time.perf_counter()
+
+        closed_loop(plant, sc.make_estimator(), sc.make_policy(), sc.reference_values(periods + 1),
+                    run_seeds(0, range(n_batch)), observers=(interleave,))
+    return loop_s.min(axis=0).sum(), bare_s.min(axis=0).sum(), plant.n_sub
 
 
 def recording_rows(runs: int):

@@ -162,12 +162,13 @@ def cmd_montecarlo(args) -> int:
     from .montecarlo import montecarlo
     scenario = _scenario(args.scenario)
     summary = montecarlo(scenario, args.runs, seed=args.seed, batch_size=args.batch_size,
-                         n_steps=args.steps, progress=args.runs > args.batch_size)
+                         n_steps=args.steps, progress=True)
     s = summary["settling_step"]
     print(f"{scenario.name}: {args.runs} runs, seed {args.seed}, horizon {summary['n_steps']} steps, "
           f"{summary['wall_time_s']:.2f} s")
-    print(f"  settling step: median {s['median']}, mean {_fmt(s['mean'])}, p90 {s['p90']}, "
-          f"p99 {s['p99']}, max {s['max']}, unsettled {s['unsettled']}")
+    print(f"  settling step: median {_fmt(s['median'], 'g')}, mean {_fmt(s['mean'])}, "
+          f"p90 {_fmt(s['p90'], '.4g')}, p99 {_fmt(s['p99'], '.4g')}, max {s['max']}, "
+          f"unsettled {s['unsettled']}")
     if args.json:
         _write_json(args.json, summary)
     if args.plot:
@@ -221,8 +222,8 @@ COMMANDS = {"list": cmd_list, "run": cmd_run, "montecarlo": cmd_montecarlo,
             "calibrate": cmd_calibrate, "bench": cmd_bench}
 
 
-def _fmt(value):
-    return "n/a" if value is None else f"{value:.3f}"
+def _fmt(value, spec=".3f"):
+    return "n/a" if value is None else format(value, spec)
 
 
 def _write_json(path: Path, payload: dict) -> None:

@@ -29,9 +29,29 @@ class _PeakExcess:
         self.peak[rows] = np.maximum(self.peak[rows], step.y - step.y_ref)
 
 
+class _Progress:
+    """Observer: at most every ``every_s`` seconds, how far the campaign is, to stderr."""
+
+    every_s = 5.0
+
+    def __init__(self, runs: np.ndarray, started: float):
+        self.runs, self.started = runs, started
+        self.last = time.perf_counter()
+
+    def __call__(self, step):
+        now = time.perf_counter()
+        if now - self.last >= self.every_s:
+            self.last = now
+            print(f"  runs {self.runs[0]}-{self.runs[-1]}: step {step.t}, {step.active.size} not settled "
+                  f"yet, {now - self.started:.0f} s", file=sys.stderr, flush=True)
+
+
 def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
                n_steps: int | None = None, progress: bool = False) -> dict:
-    """Settling statistics of ``n_runs`` runs (indices 0..n_runs-1) of ``scenario``."""
+    """Settling statistics of ``n_runs`` runs (indices 0..n_runs-1) of ``scenario``.
+
+    ``progress`` reports to stderr after each batch (if there are several) and every few
+    seconds within one."""
     if n_runs < 1:
         raise ValueError(f"runs must be >= 1, got {n_runs}")
     if batch_size < 1:
@@ -43,10 +63,11 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
     started = time.perf_counter()
     for first in range(0, n_runs, batch_size):
         runs = np.arange(first, min(first + batch_size, n_runs))
+        observers = (_PeakExcess(peak, first),) + ((_Progress(runs, started),) if progress else ())
         settled[runs] = closed_loop(
             scenario.make_plant(), scenario.make_estimator(), scenario.make_policy(), y_ref,
-            run_seeds(seed, runs), observers=(_PeakExcess(peak, first),), retire_settled=True)
-        if progress:
+            run_seeds(seed, runs), observers=observers, retire_settled=True)
+        if progress and n_runs > batch_size:
             print(f"  {runs[-1] + 1}/{n_runs} runs, {time.perf_counter() - started:.1f} s",
                   file=sys.stderr)
     stats = metrics.settling_statistics(settled)

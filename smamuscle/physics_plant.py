@@ -69,8 +69,9 @@ class Variability:
 class PhysicsPlant:
     """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see module docstring.
 
-    ``n_threads`` shards step in parallel (one thread and one single-threaded Batch each);
-    use the number of cores.
+    ``n_threads``: the runs are split into this many shards, each stepped by its own thread
+    on its own single-threaded Batch. Results do not depend on it. The shards' NumPy parts
+    share one GIL, so more than two to four threads do not help.
     """
 
     agent_model: AgentModel
@@ -266,17 +267,22 @@ class PhysicsPlant:
         # bang-bang hold would jitter and ratchet the hysteresis with every reversal)
         gain = self.heater_current_A / HOLD_BAND_K * heater_on
         current, strain = np.empty(heater_on.shape), np.empty(heater_on.shape)
+
+        def heater_current(temperature_K):
+            np.subtract(self._hold_K, temperature_K, out=current)
+            np.clip(current, 0.0, HOLD_BAND_K, out=current)
+            np.multiply(current, gain, out=current)
+
+        heater_current(shard.sma_state.temperature_K)
         wires_move = self.model.nv > 0          # with no degree of freedom, lengths never change
         for k in range(self.n_sub):
             with self._numpy_turn:              # one shard's NumPy at a time, the other steps MuJoCo
-                np.subtract(self._hold_K, shard.sma_state.temperature_K, out=current)
-                np.clip(current, 0.0, HOLD_BAND_K, out=current)
-                current *= gain
                 if wires_move or k == 0:
                     np.multiply(length[rows, tendons], inv_length, out=strain)
                     strain += offset
                 shard.sma_state, shard.tension_N = sma.step(shard.params, shard.sma_state, current,
                                                             strain, self.physics_step_s)
+                heater_current(shard.sma_state.temperature_K)   # the next step's, while T is in cache
                 ctrl[rows, actuators] = shard.tension_N
             try:
                 shard.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)

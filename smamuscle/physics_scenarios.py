@@ -50,13 +50,13 @@ STRETCHED_WIRE = WireParams(recoverable_strain=0.04)
 #:   90 MPa (A band shifted by σ/C_A), so lifting the weight needs ~20 heated wires, and
 #:   between ~20 and ~42 heated wires the per-wire stress lies inside that band: the
 #:   wires transform only partly and the lift grows with the count (at 90 °C the lift
-#:   is all or nothing). Period 0.6 s (whole-run RMS 0.44-0.45 mm, runs 0-3 of seed 0).
+#:   is all or nothing). Period 0.6 s (whole-run RMS 0.39-0.52 mm, runs 0-3 of seed 0).
 #:   Calibration finds 3 heating and 4 cooling delay states (K = 5).
 #: spring: output ``"force"``, the load cell, = the bias-spring force at rest, an affine
 #:   map of the stroke (27.5 N + 10 N/mm), in the same N as the isometric scenarios.
 #:   Hold 70 °C: the force stays near the 25.7 N preload while the first ~16 heated
 #:   wires take it over from the cold ones, then grows with the count up to the 48 N of
-#:   a whole bundle held at 70 °C. Period 1.8 s (whole-run RMS 2.7-2.9 N, runs 0-3, most
+#:   a whole bundle held at 70 °C. Period 1.8 s (whole-run RMS 2.75-2.86 N, runs 0-3, most
 #:   of it the climb to the first level). Calibration finds 1 heating and 1 cooling
 #:   delay state (K = 2).
 RIGS = {

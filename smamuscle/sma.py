@@ -21,9 +21,10 @@ x = T − σ⁺/C_A, cooling (M band) by y = T − σ⁺/C_M::
 (constant T keeps ξ). The branch scale r ≤ 1 is re-anchored so that the branch passes
 through the current (T, ξ): a reversal starts a minor loop from the current ξ, which
 therefore stays inside the major loop (r = 1). The memory is the state's ``band_progress``
-w = ½(1 − cos) at the end of the last step, signed + in the A band and − in the M band
-(0 between them); r = u / (1 − |w|) with u = ξ (A band) or 1 − ξ (M band). C_A ≤ C_M
-(validated) keeps the stress-shifted bands apart.
+w = ½(1 − cos) at the end of the last step, signed + in the A band and − in the M band or
+between the bands (where w = 0); r = u / (1 − |w|) with u = ξ (A band) or 1 − ξ (M band).
+Once a band has nothing left to transform (u = 0) the size of w no longer matters and it is
+kept as ±1. C_A ≤ C_M (validated) keeps the stress-shifted bands apart.
 
 Constitutive (Liang & Rogers 1990; Brinson 1993, eq C)::
 
@@ -58,9 +59,13 @@ Integration scheme, one step of dt (1–5 ms; τ = ρ c d / 4h ≈ 0.90 s):
 Latent heat is switched off by ``params.replace(latent_heat_J_kg=0.0)``; resistivity is
 made phase-independent by ``resistivity_martensite_ohm_m = resistivity_austenite_ohm_m``.
 
-Speed: no loop over units; ``step`` computes in place in per-thread scratch arrays and
-evaluates the cosine with an exact-to-1e-11 polynomial (np.cos costs as much as the rest
-of the step), about 1.5 ms per step for 50 000 wires.
+Speed: no loop over units, and arithmetic in place in per-thread scratch arrays. Every
+wire gets the thermal step, its stress and its band; the phase step, most of the work,
+only the wires that can move (u > 0), which in a controlled bundle are a few percent at
+any time: they are gathered, or all wires are stepped when most can move (the same bits
+either way, tested). The cosine is an exact-to-1e-11 polynomial (np.cos costs as much as
+the rest of the step). For 6,400 wires a step takes about 60 µs when none can move and
+300 µs when all can.
 """
 from __future__ import annotations
 
@@ -85,7 +90,8 @@ class SMAState:
     temperature_K : wire temperature.
     martensite_fraction : ξ ∈ [0, 1] (1 = cold martensite, 0 = austenite).
     band_progress : hysteresis memory, signed transformation progress along the current
-        band at the end of the last step (+ A band, − M band, 0 between the bands).
+        band at the end of the last step (+ A band, − M band or between the bands; ±1 once
+        the band has nothing left to transform).
     """
 
     temperature_K: np.ndarray
@@ -125,9 +131,11 @@ def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
     gA, gM = 1.0 / (a_f - a_s), 1.0 / (m_s - m_f)                       # band fraction per K
     c = SimpleNamespace(
         area=area, a=1.0 - b, b_Tamb=b * p.ambient_temperature_K,
-        rho_A_joule=p.resistivity_austenite_ohm_m * joule,
-        d_rho_joule=(p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m) * joule,
+        joule=joule, rho_A=p.resistivity_austenite_ohm_m,
+        d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m,
         E_A=p.modulus_austenite_Pa, dE=dE, eps_r=eps_r, dE_eps_r=dE * eps_r,
+        # dσ/dξ at fixed strain, latent heating included: dE ε − 2 dE ε_r ξ + dsig_0
+        two_dE_eps_r=2.0 * dE * eps_r, dsig_0=dE * eps_r - eps_r * p.modulus_austenite_Pa + theta * L_c,
         theta=theta, theta_Tamb=theta * p.ambient_temperature_K, theta_Lc=theta * L_c, L_c=L_c,
         inv_CA=1.0 / p.clausius_austenite_Pa_K, inv_CM=1.0 / p.clausius_martensite_Pa_K,
         a_s=a_s, m_s=m_s, gA=gA, gM=gM, same_width=bool(np.array_equal(gA, gM)),
@@ -160,13 +168,13 @@ def _progress(z, out, scratch):
 
 
 #: below this fraction of wires that can move, the phase step gathers them
-GATHER_BELOW = 0.4
+GATHER_BELOW = 0.7
 
 _SCRATCH = threading.local()
 #: every wire's scratch arrays, and the flat ones of the phase step (first k used)
-_BUFFERS = ("tmp", "modulus", "elastic", "sigma", "stress", "x_A", "u")
+_BUFFERS = ("tmp", "sigma", "x_A", "u")
 _PHASE_BUFFERS = ("xi", "T", "sgn", "u", "sigma", "gA", "gM", "m_s", "z_A", "z", "w", "t2", "w_prev",
-                  "dsig", "tmp", "slope", "q", "du")
+                  "dsig", "tmp", "slope", "q", "du", "dxi")
 
 
 def _workspace(shape: tuple[int, ...]) -> SimpleNamespace:
@@ -232,24 +240,26 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     # (allocating and first-touching large temporaries costs more than the math).
 
     # 1. thermal (eq T): exact exponential step, Joule power at the start-of-step ξ
-    T_new = np.multiply(xi, c.d_rho_joule)
-    T_new += c.rho_A_joule                          # ρ_e(ξ) (1 − e^{−dt/τ}) / (A h π d)
+    T_new = np.multiply(xi, c.d_rho)
+    T_new += c.rho_A                                # ρ_e(ξ)
+    T_new *= c.joule                                # · (1 − e^{−dt/τ}) / (A h π d)
     T_new *= current_A
     T_new *= current_A                              # (1 − e^{−dt/τ}) (T_ss − T_amb)
     T_new += np.multiply(T, c.a, out=tmp)
     T_new += c.b_Tamb                               # T* = T_ss + (T − T_ss) e^{−dt/τ}
 
-    # 2. stress at (ε, ξ, T*) (eq C) and the band coordinates (eq P)
-    modulus = np.multiply(xi, c.dE, out=ws.modulus)
-    modulus += c.E_A                                # E(ξ)
-    elastic = np.multiply(xi, -c.eps_r, out=ws.elastic)
+    # 2. stress at (ε, ξ, T*) (eq C) and the band the wire is in (eq P)
+    # (few scratch arrays: after a MuJoCo step each one is a cache miss)
+    sigma = np.multiply(xi, c.dE, out=ws.sigma)
+    sigma += c.E_A                                  # E(ξ)
+    elastic = np.multiply(xi, -c.eps_r, out=tmp)
     elastic += strain
     elastic += c.eps_r                              # ε + ε_r (1 − ξ)
-    sigma = np.multiply(T_new, c.theta, out=ws.sigma)
-    sigma -= c.theta_Tamb
-    sigma += np.multiply(modulus, elastic, out=tmp)  # σ*
-    stress = np.maximum(sigma, 0.0, out=ws.stress)  # σ⁺: a slack wire is stress-free
-    x_A = np.multiply(stress, -c.inv_CA, out=ws.x_A)
+    sigma *= elastic
+    sigma += np.multiply(T_new, c.theta, out=tmp)
+    sigma -= c.theta_Tamb                           # σ*
+    x_A = np.maximum(sigma, 0.0, out=ws.x_A)        # σ⁺: a slack wire is stress-free
+    x_A *= -c.inv_CA
     x_A += T_new
     x_A -= c.a_s                                    # x − A_s⁰, x = T − σ⁺/C_A: the A band is x_A > 0
     p_new = np.copysign(1.0, x_A)                   # +1: A band, −1: M band or between
@@ -264,8 +274,9 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     if moving.size:
         # gather the wires that can move, unless most can: then step all (gathers cost more)
         at = moving if moving.size < GATHER_BELOW * u.size else slice(None)
-        _transform(c, at, T.shape, ws.phase, *(a.reshape(-1) for a in (
-            x_A, stress, u, p, sigma, modulus, elastic, xi_new, T_new, p_new)))
+        eps = strain if np.ndim(strain) == 0 else np.broadcast_to(strain, T.shape)
+        _transform(c, at, T.shape, ws.phase, *(a.reshape(-1) if np.ndim(a) else a for a in (
+            x_A, u, p, eps, sigma, xi_new, T_new, p_new)))
     tension = np.maximum(sigma, 0.0)
     tension *= c.area
     if not shape:
@@ -275,7 +286,7 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     return SMAState(T_new, xi_new, p_new), tension
 
 
-def _transform(c, at, shape, ws, x_A, stress, u, p, sigma, modulus, elastic, xi, T, p_new):
+def _transform(c, at, shape, ws, x_A, u, p, strain, sigma, xi, T, p_new):
     """The linearly implicit phase step (module docstring) of the wires ``at`` (flat indices
     of the flattened arrays): ``xi``, ``T`` (holding T*), ``p_new`` (holding the band sign)
     and ``sigma`` (holding σ*) are updated there.
@@ -284,11 +295,16 @@ def _transform(c, at, shape, ws, x_A, stress, u, p, sigma, modulus, elastic, xi,
     solved to first order in Δu. Every temporary lives in the scratch ``ws`` (first k
     entries): freshly allocated ones would page-fault on every step when many wires move.
     """
-    k = at.size if isinstance(at, np.ndarray) else xi.size
+    every = isinstance(at, slice)
+    k = xi.size if every else at.size
 
-    def take(a, name):                              # a gathered copy, in scratch
+    def take(a, name, copy=False):
+        """The wires' values of ``a``: gathered into scratch, or, stepping every wire, ``a``
+        itself (scratch, or an output read before it is written), unless ``copy``."""
+        if every and not copy:
+            return a
         out = getattr(ws, name)[:k]
-        if isinstance(at, slice):
+        if every:
             np.copyto(out, a)
         else:
             a.take(at, out=out, mode="clip")
@@ -299,22 +315,23 @@ def _transform(c, at, shape, ws, x_A, stress, u, p, sigma, modulus, elastic, xi,
     gA, gM, m_s = _band_at(c.band, shape, take)
     z_A = take(x_A, "z_A")
     z_A *= gA                                       # (x − A_s⁰)/(A_f⁰ − A_s⁰)
-    z = take(stress, "z")
+    z = np.maximum(s, 0.0, out=ws.z[:k])            # σ⁺
     z *= c.inv_CM
     z -= T_star
     z += m_s
     z *= gM                                         # (M_s⁰ − y)/(M_s⁰ − M_f⁰), y = T − σ⁺/C_M
     np.maximum(z, z_A, out=z)                       # the bands cannot overlap (C_A ≤ C_M)
     w = _progress(z, ws.w[:k], ws.t2[:k])           # progress along the band, ½(1 − cos π z)
-    w_prev = take(p, "w_prev")
+    w_prev = take(p, "w_prev", copy=True)           # p is the caller's state
     w_prev *= sgn
     np.maximum(w_prev, 0.0, out=w_prev)             # progress where the branch was anchored
-    dsig = take(elastic, "dsig")
-    dsig *= c.dE
-    tmp = take(modulus, "tmp")
-    tmp *= c.eps_r
-    dsig -= tmp
-    dsig += c.theta_Lc                              # dσ/dξ at fixed strain, latent heating included
+    dsig = np.multiply(xi_0, -c.two_dE_eps_r, out=ws.dsig[:k])
+    dsig += c.dsig_0                                # dσ/dξ at fixed strain, latent heating
+    tmp = ws.tmp[:k]                                # included: dE ε − 2 dE ε_r ξ + dsig_0
+    if np.ndim(strain):
+        dsig += np.multiply(take(strain, "tmp"), c.dE, out=tmp)
+    else:
+        dsig += strain * c.dE
     # dw/du = π g ½ sin(π z) (ΔH/c − (∂σ⁺/∂ξ)/C), g and C those of the wire's band
     in_A = np.greater(sgn, 0.0, out=ws.in_A[:k])
     slope = np.minimum(dsig, 0.0, out=ws.slope[:k])
@@ -339,14 +356,14 @@ def _transform(c, at, shape, ws, x_A, stress, u, p, sigma, modulus, elastic, xi,
     xi_new += xi_0
     np.maximum(xi_new, 0.0, out=xi_new)
     np.minimum(xi_new, 1.0, out=xi_new)
-    dxi = np.subtract(xi_new, xi_0, out=xi_0)
+    dxi = np.subtract(xi_new, xi_0, out=ws.dxi[:k])
     xi[at] = xi_new
     T_star += np.multiply(dxi, c.L_c, out=tmp)
     T[at] = T_star                                  # latent heat, applied exactly
     memory = np.multiply(q, du, out=q)
     memory += w
     np.maximum(memory, 0.0, out=memory)
-    if isinstance(at, slice):                       # wires with nothing left (u = 0): complete
+    if every:                                       # wires with nothing left (u = 0): complete
         np.copyto(memory, 1.0, where=np.less_equal(u, 0.0, out=ws.taut[:k]))
     memory *= sgn
     p_new[at] = memory                              # memory: signed progress at the new point

@@ -2,7 +2,7 @@
 
 Tracking bounds come from the seed-0 run of each scenario over the first three levels
 (numbers in the comments), with a ~1.5x margin; the full five-level staircases, runs
-0-3 of seed 0, gave whole-run RMS errors of 0.44-0.45 mm (isotonic) and 2.7-2.9 N
+0-3 of seed 0, gave whole-run RMS errors of 0.39-0.52 mm (isotonic) and 2.75-2.86 N
 (spring, most of it the first level: the plant starts with the spring not yet in
 equilibrium, y(0) = 5.5 N, and the first ~18 heated wires only take the preload over).
 """

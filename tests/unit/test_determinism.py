@@ -46,3 +46,16 @@ def test_aggregate_mode_is_batch_invariant_too():
     batch = simulate(sc, seed=2, runs=range(6))
     alone = simulate(sc, seed=2, runs=[4])
     np.testing.assert_array_equal(alone.y[:, 0], batch.y[:, 4])
+
+
+def test_montecarlo_progress_goes_to_stderr_and_changes_nothing(capsys, monkeypatch):
+    from smamuscle import montecarlo as mc
+    sc = scenario.load("paper-kalman")
+    quiet = montecarlo(sc, 40, seed=3, batch_size=20)["settling_steps"]
+    capsys.readouterr()
+    monkeypatch.setattr(mc._Progress, "every_s", 0.0)
+    assert montecarlo(sc, 40, seed=3, batch_size=20, progress=True)["settling_steps"] == quiet
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert "runs 0-19: step 0, 20 not settled yet" in err and "runs 20-39: step" in err
+    assert "40/40 runs" in err
