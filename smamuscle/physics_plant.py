@@ -169,6 +169,9 @@ class PhysicsPlant:
         runs = np.asarray(runs)
         if runs.dtype == bool:
             runs = np.flatnonzero(runs)
+        if np.any(np.diff(runs) <= 0):
+            raise ValueError("PhysicsPlant.keep: give the runs to keep as increasing positions "
+                             "(a subset in order, e.g. np.flatnonzero(mask))")
         self._units.keep(runs)
         for shard, first in zip(self._shards, self._first_rows()):
             mine = runs[(runs >= first) & (runs < first + shard.active.size)] - first

@@ -53,6 +53,8 @@ def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement():
             plant.keep(np.array([0, 3, 4]))                  # runs 1, 2 retire from the first shard
         np.testing.assert_array_equal(plant.measure(), ys[0][period, [0, 3, 4] if period >= 2 else slice(None)])
     assert plant.unit_signals()["tension_N"].shape == (3, 8)
+    with pytest.raises(ValueError, match="increasing positions"):
+        plant.keep(np.array([2, 0]))
 
 
 def test_load_cell_reads_the_sum_of_wire_tensions():
