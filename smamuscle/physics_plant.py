@@ -9,10 +9,12 @@ Per control period (:meth:`PhysicsPlant.advance`):
 2. ``n_sub = control_period_s / physics_step_s`` physics steps run, each
    SMA step (thermal + phase + constitutive, :mod:`smamuscle.sma`, strain from the
    MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
-   runs at once: the runs are split into ``n_threads`` contiguous shards, each on its
-   own single-threaded :class:`mujoco.batch.Batch` and stepped in its own thread
-   (MuJoCo releases the GIL, so one shard's SMA NumPy overlaps the other's MuJoCo
-   step and every core stays busy; per-run results do not depend on the split);
+   runs at once: the runs are split into up to ``n_threads`` contiguous shards (at
+   least :data:`MIN_RUNS_PER_THREAD` runs each), each on its own single-threaded
+   :class:`mujoco.batch.Batch` and stepped in its own thread (MuJoCo releases the GIL,
+   so on two cores one shard's SMA NumPy overlaps the other's MuJoCo step); a single
+   shard uses MuJoCo's own ``n_threads`` threads. Per-run results do not depend on the
+   split;
 3. the measured output is read, optionally delayed and with additive Gaussian noise.
 
 The controller sees nothing but that output, chosen by ``output`` (:data:`OUTPUTS`):
@@ -133,10 +135,10 @@ class PhysicsPlant:
         self._units.reset(seeds)
         params = self._draw_wires(seeds)
         self._noise_keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2)
-        blocks = np.array_split(np.arange(n_runs), min(self.n_threads, n_runs))
-        self._shards = [self._new_shard(_take_runs(params, block)) for block in blocks]
-        if len(self._shards) > 1 and self._pool is None:
-            self._pool = ThreadPoolExecutor(self.n_threads, thread_name_prefix="smamuscle-shard")
+        n_shards = max(1, min(self.n_threads, n_runs // MIN_RUNS_PER_THREAD))
+        batch_threads = self.n_threads if n_shards == 1 else 1    # one shard: MuJoCo's own threads
+        self._shards = [self._new_shard(_take_runs(params, block), batch_threads)
+                        for block in np.array_split(np.arange(n_runs), n_shards)]
         self.time_s = 0.0
         self._period = 0
         self._history = [self._read_output()] * (self.sensor_latency_periods + 1)
@@ -144,9 +146,13 @@ class PhysicsPlant:
     def advance(self, broadcast_params):
         self._units.advance(broadcast_params)
         heater_on = self._heater[self._units.unit_states()]
-        first = self._first_rows()
-        self._in_parallel([lambda s=s, r=r: self._step_shard(s, heater_on[r:r + s.active.size], r)
-                           for s, r in zip(self._shards, first)])
+        busy = [(s, r) for s, r in zip(self._shards, self._first_rows()) if s.active.size]
+        calls = [lambda s=s, r=r: self._step_shard(s, heater_on[r:r + s.active.size], r) for s, r in busy]
+        if len(calls) > 1 and min(s.active.size for s, _ in busy) >= MIN_RUNS_PER_THREAD:
+            self._in_parallel(calls)
+        else:           # too few runs to be worth a thread hand-off every step (retired runs)
+            for call in calls:
+                call()
         self.time_s += self.control_period_s
         self._period += 1
         self._check_health()
@@ -166,17 +172,20 @@ class PhysicsPlant:
         return self._units.unit_states()
 
     def keep(self, runs):
+        n_active = sum(s.active.size for s in self._shards)
         runs = np.asarray(runs)
         if runs.dtype == bool:
+            if runs.shape != (n_active,):
+                raise ValueError(f"PhysicsPlant.keep: a mask needs one entry per run ({n_active}), "
+                                 f"got shape {runs.shape}")
             runs = np.flatnonzero(runs)
-        if np.any(np.diff(runs) <= 0):
-            raise ValueError("PhysicsPlant.keep: give the runs to keep as increasing positions "
-                             "(a subset in order, e.g. np.flatnonzero(mask))")
+        runs = runs.astype(np.intp).reshape(-1)
+        if np.any(np.diff(runs) <= 0) or (runs.size and (runs[0] < 0 or runs[-1] >= n_active)):
+            raise ValueError(f"PhysicsPlant.keep: give the runs to keep as increasing positions in "
+                             f"0..{n_active - 1} (a subset in order, e.g. np.flatnonzero(mask))")
         self._units.keep(runs)
         for shard, first in zip(self._shards, self._first_rows()):
-            mine = runs[(runs >= first) & (runs < first + shard.active.size)] - first
-            shard.keep(mine)
-        self._shards = [s for s in self._shards if s.active.size]
+            shard.keep(runs[(runs >= first) & (runs < first + shard.active.size)] - first)
         self._noise_keys = self._noise_keys[runs]
         self._history = [h[runs] for h in self._history]
 
@@ -241,10 +250,10 @@ class PhysicsPlant:
                    for s in subsystem_seeds(seeds, VARIABILITY)]
         return self.wire.replace(**{f: np.stack([getattr(p, f) for p in per_run]) for f in PER_UNIT_FIELDS})
 
-    def _new_shard(self, params: WireParams) -> "_Shard":
-        """A single-threaded Batch of these runs, relaxed at ambient, with consistent outputs."""
+    def _new_shard(self, params: WireParams, threads: int) -> "_Shard":
+        """A Batch of these runs on ``threads`` threads, relaxed at ambient, outputs consistent."""
         n_runs = len(params.length_m)
-        batch = mujoco.batch.Batch(self.model, n_runs, 1, persistent=True)
+        batch = mujoco.batch.Batch(self.model, n_runs, threads, persistent=True)
         fields = {name: batch.bind(name) for name in STEP_FIELDS}   # before the first call, or outputs read 0
         batch.reset()
         state = sma.initial_state(params, (n_runs, self.n_units))
@@ -297,8 +306,8 @@ class PhysicsPlant:
 
     def _in_parallel(self, calls) -> None:
         """Run ``calls`` on the shard threads; all finish before the first failure is raised."""
-        if len(calls) == 1:
-            return calls[0]()
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.n_threads, thread_name_prefix="smamuscle-shard")
         futures = [self._pool.submit(call) for call in calls]
         wait(futures)
         for future in futures:
@@ -327,6 +336,9 @@ class PhysicsPlant:
                                f"unit {unit}")
 
 
+#: below this many runs per shard, shards are not worth a thread each: every physics step
+#: would hand the GIL and the lock back and forth for too little work
+MIN_RUNS_PER_THREAD = 64
 #: MjData fields bound to every shard's Batch, used in every physics step
 STEP_FIELDS = ("ctrl", "ten_length")
 #: MjData fields read once per control period (the output, and what observers draw); a
@@ -339,7 +351,8 @@ class _Shard:
     """A contiguous block of runs: its Batch, bound fields, wires and SMA state.
 
     ``active`` lists the batch's simulations still running (retired runs stay in the
-    Batch and are no longer stepped); the other arrays hold active rows only.
+    Batch and are no longer stepped); ``params``, ``sma_state``, ``tension_N`` and
+    ``period_data`` hold active rows only, the bound ``fields`` every simulation.
     """
 
     batch: mujoco.batch.Batch

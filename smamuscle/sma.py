@@ -136,9 +136,9 @@ def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
         E_A=p.modulus_austenite_Pa, dE=dE, eps_r=eps_r, dE_eps_r=dE * eps_r,
         # dσ/dξ at fixed strain, latent heating included: dE ε − 2 dE ε_r ξ + dsig_0
         two_dE_eps_r=2.0 * dE * eps_r, dsig_0=dE * eps_r - eps_r * p.modulus_austenite_Pa + theta * L_c,
-        theta=theta, theta_Tamb=theta * p.ambient_temperature_K, theta_Lc=theta * L_c, L_c=L_c,
+        theta=theta, theta_Tamb=theta * p.ambient_temperature_K, L_c=L_c,
         inv_CA=1.0 / p.clausius_austenite_Pa_K, inv_CM=1.0 / p.clausius_martensite_Pa_K,
-        a_s=a_s, m_s=m_s, gA=gA, gM=gM, same_width=bool(np.array_equal(gA, gM)),
+        a_s=a_s, same_width=bool(np.array_equal(gA, gM)),
         band=np.stack(np.broadcast_arrays(gA, gM, m_s)))  # what the phase step gathers per wire
     per_params[dt_s] = c
     return c
@@ -240,7 +240,7 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     # (allocating and first-touching large temporaries costs more than the math).
 
     # 1. thermal (eq T): exact exponential step, Joule power at the start-of-step ξ
-    T_new = np.multiply(xi, c.d_rho)
+    T_new = np.multiply(xi, c.d_rho, out=np.empty(T.shape))   # outputs: C-ordered float64
     T_new += c.rho_A                                # ρ_e(ξ)
     T_new *= c.joule                                # · (1 − e^{−dt/τ}) / (A h π d)
     T_new *= current_A
@@ -269,7 +269,7 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
 
     # 3. phase: only a wire with something left to consume in its band (u > 0) can move;
     #    the others keep ξ and T*, and their memory is complete (±1)
-    xi_new = xi.copy()
+    xi_new = np.array(xi, dtype=np.float64, order="C")
     moving = np.flatnonzero(np.greater(u, 0.0, out=ws.mask))
     if moving.size:
         # gather the wires that can move, unless most can: then step all (gathers cost more)
@@ -378,9 +378,7 @@ def _band_at(band, shape, take):
     per unit (broadcastable to ``shape``)."""
     if band.ndim == 1:
         return band
-    if band.shape[1:] != shape:
-        band = np.broadcast_to(band, (len(band),) + shape)
-    return [take(row, name) for row, name in zip(band.reshape(len(band), -1), ("gA", "gM", "m_s"))]
+    return [take(np.broadcast_to(row, shape).reshape(-1), name) for row, name in zip(band, ("gA", "gM", "m_s"))]
 
 
 def _per_band(in_A_value, otherwise, in_A, out):

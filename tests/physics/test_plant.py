@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from smamuscle import markov, physics_scenarios, scenario
+from smamuscle import markov, physics_plant, physics_scenarios, scenario
 from smamuscle.montecarlo import montecarlo
 from smamuscle.physics_plant import PhysicsPlant, Variability
 from smamuscle.plant import run_seeds
@@ -38,9 +38,13 @@ def test_same_seed_bit_identical_and_run_k_independent_of_batch():
     np.testing.assert_array_equal(alone[:, 0], a[:, 2])
 
 
-def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement():
+@pytest.mark.parametrize("min_runs_per_thread", [1, None])
+def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement(monkeypatch, min_runs_per_thread):
     """Shards step in parallel threads; a run's trace is the same on 1, 2 or 3 of them,
-    and after other runs retire."""
+    and after other runs retire (with 1 run per thread allowed, 5 runs make 2-3 shards;
+    by default they make one)."""
+    if min_runs_per_thread:
+        monkeypatch.setattr(physics_plant, "MIN_RUNS_PER_THREAD", min_runs_per_thread)
     seeds = run_seeds(4, range(5))
     ys = [_drive(_plant(n_threads=n), seeds) for n in (1, 2, 3)]
     assert all(np.array_equal(ys[0], y) for y in ys[1:])
@@ -53,8 +57,12 @@ def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement():
             plant.keep(np.array([0, 3, 4]))                  # runs 1, 2 retire from the first shard
         np.testing.assert_array_equal(plant.measure(), ys[0][period, [0, 3, 4] if period >= 2 else slice(None)])
     assert plant.unit_signals()["tension_N"].shape == (3, 8)
-    with pytest.raises(ValueError, match="increasing positions"):
-        plant.keep(np.array([2, 0]))
+    assert len(plant._shards) == (2 if min_runs_per_thread else 1)
+    for bad in (np.array([2, 0]), np.array([-1]), np.array([5])):
+        with pytest.raises(ValueError, match="increasing positions"):
+            plant.keep(bad)
+    plant.keep(np.array([], dtype=int))                      # every run retired
+    assert plant.measure().shape == (0,) and plant.unit_signals()["tension_N"].shape == (0, 8)
 
 
 def test_load_cell_reads_the_sum_of_wire_tensions():

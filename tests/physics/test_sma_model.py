@@ -284,6 +284,32 @@ def test_phase_step_gives_the_same_bits_gathering_the_moving_wires_or_stepping_a
     assert all(np.array_equal(a, b) for a, b in zip(*trajectories))
 
 
+def test_step_takes_any_layout_and_dtype_and_per_unit_params_of_one_run():
+    """The outputs are C-ordered float64 whatever the state's layout or dtype, and wire
+    parameters of shape (n_units,) broadcast against an (n_runs, n_units) state."""
+    shape = (7, 9)
+    params = P.with_variability(np.random.default_rng(2), (9,), temperature_sd_K=3.0)
+    current = np.where(np.arange(9) % 2, P.rated_current_A, 0.0)
+
+    def heat(state, convert, steps=400):
+        for _ in range(steps):
+            state, tension = sma.step(params, sma.SMAState(*map(convert, (
+                state.temperature_K, state.martensite_fraction, state.band_progress))), current, P.pre_strain, DT)
+        return state, tension
+
+    ref = heat(sma.initial_state(params, shape), np.asarray)
+    assert 0 < ref[0].martensite_fraction.min() < 1 or np.ptp(ref[0].martensite_fraction) > 0.5
+    for convert in (np.asfortranarray, lambda a: a[:, ::-1].copy()[:, ::-1]):
+        got = heat(sma.initial_state(params, shape), convert)
+        for a, b in zip((*ref[0].__dict__.values(), ref[1]), (*got[0].__dict__.values(), got[1])):
+            np.testing.assert_array_equal(a, b)
+            assert b.dtype == np.float64 and b.flags.c_contiguous
+    whole = sma.SMAState(np.full(shape, P.ambient_temperature_K), np.ones(shape, dtype=int), np.zeros(shape))
+    assert np.array_equal(heat(whole, lambda a: a, steps=1)[0].temperature_K,
+                          heat(sma.initial_state(params, shape), np.asarray, steps=1)[0].temperature_K)
+    assert heat(whole, lambda a: a, steps=1)[0].martensite_fraction.dtype == np.float64
+
+
 def test_with_variability_draws_from_rng_and_zero_spread_is_nominal():
     a = P.with_variability(np.random.default_rng(3), (4, 5))
     b = P.with_variability(np.random.default_rng(3), (4, 5))
