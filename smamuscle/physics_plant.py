@@ -148,9 +148,9 @@ class PhysicsPlant:
         heater_on = self._heater[self._units.unit_states()]
         busy = [(s, r) for s, r in zip(self._shards, self._first_rows()) if s.active.size]
         calls = [lambda s=s, r=r: self._step_shard(s, heater_on[r:r + s.active.size], r) for s, r in busy]
-        if len(calls) > 1 and min(s.active.size for s, _ in busy) >= MIN_RUNS_PER_THREAD:
+        if len(calls) > 1 and min(s.active.size for s, _ in busy) >= MIN_RUNS_THREADED:
             self._in_parallel(calls)
-        else:           # too few runs to be worth a thread hand-off every step (retired runs)
+        else:           # too few runs left to be worth a thread hand-off every step
             for call in calls:
                 call()
         self.time_s += self.control_period_s
@@ -336,9 +336,13 @@ class PhysicsPlant:
                                f"unit {unit}")
 
 
-#: below this many runs per shard, shards are not worth a thread each: every physics step
-#: would hand the GIL and the lock back and forth for too little work
+#: a batch is split into shards of at least this many runs (fewer share one Batch on
+#: MuJoCo's own threads, which is faster for them)
 MIN_RUNS_PER_THREAD = 64
+#: shards that retirement left with fewer runs than this are stepped one after another:
+#: a thread hand-off every physics step costs more than it saves (measured: at 8 runs a
+#: shard 0.87 s threaded vs 0.60 s in turn; at 16, 0.78 vs 0.92; at 32, 1.0 vs 1.6)
+MIN_RUNS_THREADED = 16
 #: MjData fields bound to every shard's Batch, used in every physics step
 STEP_FIELDS = ("ctrl", "ten_length")
 #: MjData fields read once per control period (the output, and what observers draw); a

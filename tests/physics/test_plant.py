@@ -45,6 +45,7 @@ def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement(monkeyp
     by default they make one)."""
     if min_runs_per_thread:
         monkeypatch.setattr(physics_plant, "MIN_RUNS_PER_THREAD", min_runs_per_thread)
+        monkeypatch.setattr(physics_plant, "MIN_RUNS_THREADED", min_runs_per_thread)
     seeds = run_seeds(4, range(5))
     ys = [_drive(_plant(n_threads=n), seeds) for n in (1, 2, 3)]
     assert all(np.array_equal(ys[0], y) for y in ys[1:])
