@@ -14,7 +14,7 @@ os.environ.setdefault("WGPU_BACKEND", "vulkan")
 
 from rerun.experimental import ViewerClient  # noqa: E402
 
-from smamuscle.recording import rerun_executable  # noqa: E402
+from smamuscle.viz.streams import rerun_executable  # noqa: E402
 
 if __name__ == "__main__":
     rrd, png = (os.path.abspath(p) for p in sys.argv[1:3])

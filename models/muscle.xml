@@ -1,7 +1,7 @@
 <!--
   The SMA muscle template: an anchor plate, a hook plate and ONE wire unit (unit_000).
 
-  smamuscle.mjcf.build_spec() copies every element named "unit_000_*" (and what it
+  smamuscle.physics.mjcf.build_spec() copies every element named "unit_000_*" (and what it
   references) n_units times, lays the copies out on a square grid (wire_pitch_m) and
   sets the plate height to wire_length_m. Scenes place the two bodies with
   <attach model="muscle" body="plate"/> and <attach model="muscle" body="hook"/>.

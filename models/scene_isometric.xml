@@ -3,7 +3,7 @@
   the wires keep their length (strain is set by the wire's own contraction only) and
   the load cell (sensor "load_cell", z component) reads the sum of the wire tensions.
 
-  Built by smamuscle.mjcf.build_spec("isometric", n_units, wire_length_m). Loaded on
+  Built by smamuscle.physics.mjcf.build_spec("isometric", n_units, wire_length_m). Loaded on
   its own (MuJoCo attaches the template, one wire, with the "muscle/" name prefix).
   Units SI; see models/README.md.
 -->

@@ -1,14 +1,56 @@
-"""``smamuscle bench``: timings printed as a table. Ratios within one run are what count."""
+"""``smamuscle bench``: timings as rows with stable ids, printed as a table or written as JSON.
+
+Ratios within one run are what count: absolute times vary between runs and machines.
+Each row is measured by one function of :data:`ROWS`; rows that share a measurement
+(the two paper policies and their sum) compute it once per invocation.
+"""
 from __future__ import annotations
 
+import os
+import platform
+import tempfile
 import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
 
-from . import scenario as scenarios
+import numpy as np
+
+from . import catalog
 from .estimate import with_engine
 from .montecarlo import montecarlo
+from .plant import run_seeds
+from .simulate import closed_loop, simulate, versions
 
 
-def _timed(fn):
+@dataclass(frozen=True)
+class Row:
+    """One benchmark: ``value`` in ``unit`` against an optional reference, and their ratio."""
+
+    id: str
+    what: str
+    value: float
+    unit: str
+    reference: str = ""
+    reference_value: float | None = None
+    ratio: float | None = None
+    ratio_text: str = ""
+
+    def cells(self) -> tuple[str, str, str, str]:
+        """benchmark | smamuscle | reference | ratio, as the README table shows them."""
+        value = f"{self.value:,.0f} {self.unit}" if self.value >= 1000 else f"{self.value:.2f} {self.unit}"
+        ref = ""
+        if self.reference_value is not None:
+            ref = (f"{self.reference_value:,.0f} {self.unit}" if self.reference_value >= 1000
+                   else f"{self.reference_value:.2f} {self.unit}") + f" ({self.reference})"
+        return self.what, value, ref, self.ratio_text
+
+    def to_json(self) -> dict:
+        row = asdict(self)
+        row.pop("ratio_text")
+        return row
+
+
+def _timed(fn) -> float:
     started = time.perf_counter()
     fn()
     return time.perf_counter() - started
@@ -17,40 +59,80 @@ def _timed(fn):
 def _filterpy_loop(scenario):
     """The same scenario with a per-run filterpy estimator (the plain reference loop)."""
     from dataclasses import replace
-    make = scenario.make_estimator
-    return replace(scenario, make_estimator=lambda: with_engine(make(), "filterpy"))
+    return replace(scenario, build=lambda p: replace(scenario.build(p),
+                                                     estimator=with_engine(scenario.build(p).estimator, "filterpy")))
 
 
-def paper_rows(runs: int):
-    """10,000 runs of each paper policy: batched engine vs a per-run loop around filterpy."""
-    names = ("paper-two-state", "paper-kalman")
-    fast = {n: _timed(lambda n=n: montecarlo(scenarios.load(n), runs)) for n in names}
-    slow = {n: _timed(lambda n=n: montecarlo(_filterpy_loop(scenarios.load(n)), runs, batch_size=1))
-            for n in names}
-    for n in names:
-        yield (f"{n} Monte Carlo, {runs} runs", f"{fast[n]:.2f} s",
-               f"{slow[n]:.2f} s (per-run loop, filterpy)", f"{slow[n] / fast[n]:.0f}x")
-    total_fast, total_slow = sum(fast.values()), sum(slow.values())
-    yield (f"both paper policies, {runs} runs each", f"{total_fast:.2f} s",
-           f"{total_slow:.2f} s (per-run loop, filterpy)", f"{total_slow / total_fast:.0f}x")
+class Bench:
+    """The measurements of one ``smamuscle bench`` invocation (shared ones are cached)."""
+
+    def __init__(self, runs: int = 10_000, physics_runs: int = 1000, physics_batch: int = 512,
+                 physics_periods: int = 6, repeats: int = 3):
+        self.runs, self.physics_runs = runs, physics_runs
+        self.physics_batch, self.physics_periods, self.repeats = physics_batch, physics_periods, repeats
+        self._paper = {}
+
+    def paper(self, name: str) -> tuple[float, float]:
+        """Seconds of ``runs`` runs: batched engine, and a per-run loop around filterpy (measured once)."""
+        if name not in self._paper:
+            fast = _timed(lambda: montecarlo(catalog.load(name), self.runs))
+            slow = _timed(lambda: montecarlo(_filterpy_loop(catalog.load(name)), self.runs, batch_size=1))
+            self._paper[name] = fast, slow
+        return self._paper[name]
+
+    def paper_row(self, row_id: str, names: tuple[str, ...], what: str) -> Row:
+        fast, slow = (sum(t) for t in zip(*(self.paper(n) for n in names)))
+        return Row(row_id, what, fast, "s", "per-run loop, filterpy", slow, slow / fast, f"{slow / fast:.0f}x")
+
+    def physics_closed_loop(self) -> Row:
+        """Closed-loop sma-kalman throughput against bare mujoco.batch stepping of the same model."""
+        n, periods = self.physics_batch, self.physics_periods
+        loop, bare, n_sub = _closed_loop_against_bare(catalog.load("sma-kalman"), n, periods, self.repeats)
+        steps = n * n_sub * periods
+        return Row("physics_closed_loop", f"physics closed loop (sma-kalman), {n} runs x 50 wires, {periods} periods",
+                   steps / loop, "sim-steps/s", "bare mujoco.batch", steps / bare, bare / loop,
+                   f"{bare / loop:.0%} of bare")
+
+    def sma_kalman_montecarlo(self) -> Row:
+        wall = _timed(lambda: montecarlo(catalog.load("sma-kalman"), self.physics_runs))
+        return Row("sma_kalman_mc_1000", f"sma-kalman Monte Carlo, {self.physics_runs} runs", wall, "s")
+
+    def sma_kalman_single_run(self) -> Row:
+        sc = catalog.load("sma-kalman")
+        setup = sc.setup()
+        one = _timed(lambda: simulate(sc, seed=0))
+        simulated = setup.n_steps * setup.plant.control_period_s
+        return Row("sma_kalman_single_run", f"sma-kalman, one N = 50 run ({simulated:.0f} s simulated)", one, "s",
+                   ratio=simulated / one, ratio_text=f"real-time factor {simulated / one:.1f}x")
+
+    def recording_overhead(self) -> Row:
+        """Wall time of one recorded sma-kalman run (to a temporary .rrd) vs the same run unrecorded."""
+        from .viz.streams import record_run
+        sc = catalog.load("sma-kalman")
+        n_steps = sc.setup().n_steps
+        plain, recorded = [], []
+        with tempfile.TemporaryDirectory() as tmp:
+            for _ in range(self.repeats):  # interleaved, best of each
+                plain.append(_timed(lambda: simulate(sc, 0, n_steps=n_steps)))
+                recorded.append(_timed(lambda: record_run(sc, 0, 0, Path(tmp) / "b.rrd", n_steps=n_steps)))
+        t_rec, t_plain = min(recorded), min(plain)
+        return Row("recording_overhead", f"recording overhead, sma-kalman, {n_steps} steps", t_rec, "s",
+                   "no recording", t_plain, t_rec / t_plain, f"{100 * (t_rec / t_plain - 1):+.1f} %")
 
 
-def physics_rows(runs: int, physics_runs: int = 1000, n_batch: int = 512, periods: int = 6, repeats: int = 3):
-    """Closed-loop physics throughput vs bare MuJoCo stepping; a sma-kalman campaign; RTF."""
-    from .simulate import simulate
-
-    sc = scenarios.load("sma-kalman")
-    loop, bare, n_sub = _closed_loop_against_bare(sc, n_batch, periods, repeats)
-    steps = n_batch * n_sub * periods
-    yield (f"physics closed loop (sma-kalman), {n_batch} runs x 50 wires, {periods} periods",
-           f"{steps / loop:,.0f} sim-steps/s", f"{steps / bare:,.0f} sim-steps/s (bare mujoco.batch)",
-           f"{bare / loop:.0%} of bare")
-    wall = _timed(lambda: montecarlo(sc, physics_runs))
-    yield (f"sma-kalman Monte Carlo, {physics_runs} runs", f"{wall:.1f} s", "", "")
-    one = _timed(lambda: simulate(sc, seed=0))
-    simulated = sc.n_steps * sc.details["control_period_s"]
-    yield ("sma-kalman, one N = 50 run", f"{one:.2f} s for {simulated:.0f} s simulated", "",
-           f"real-time factor {simulated / one:.1f}x")
+#: row id -> how to measure it
+ROWS = {
+    "paper_mc_two_state_10k": lambda b: b.paper_row("paper_mc_two_state_10k", ("paper-two-state",),
+                                                    f"paper-two-state Monte Carlo, {b.runs} runs"),
+    "paper_mc_kalman_10k": lambda b: b.paper_row("paper_mc_kalman_10k", ("paper-kalman",),
+                                                 f"paper-kalman Monte Carlo, {b.runs} runs"),
+    "paper_mc_both_10k": lambda b: b.paper_row("paper_mc_both_10k", ("paper-two-state", "paper-kalman"),
+                                               f"both paper policies, {b.runs} runs each"),
+    "physics_closed_loop": Bench.physics_closed_loop,
+    "sma_kalman_mc_1000": Bench.sma_kalman_montecarlo,
+    "sma_kalman_single_run": Bench.sma_kalman_single_run,
+    "recording_overhead": Bench.recording_overhead,
+}
 
 
 def _closed_loop_against_bare(sc, n_batch: int, periods: int, repeats: int):
@@ -60,11 +142,9 @@ def _closed_loop_against_bare(sc, n_batch: int, periods: int, repeats: int):
     (the same seed, so the same work)."""
     import mujoco
     import mujoco.batch
-    import numpy as np
-    from .plant import run_seeds
-    from .simulate import closed_loop
 
-    plant = sc.make_plant()
+    setup = sc.setup()
+    plant = setup.plant
     bare = mujoco.batch.Batch(plant.model, n_batch, plant.n_threads, persistent=True)
     bare.bind("ctrl")[:] = 1.0
     loop_s, bare_s = np.full((repeats, periods), np.inf), np.full((repeats, periods), np.inf)
@@ -76,31 +156,33 @@ def _closed_loop_against_bare(sc, n_batch: int, periods: int, repeats: int):
     for r in range(repeats):
         mark = [0.0]
 
-        def interleave(step, r=r):          # an observer: it runs before each period's advance
+        def interleave(step, r=r, mark=mark):   # an observer: it runs before each period's advance
             if step.t > 0:
                 loop_s[r, step.t - 1] = time.perf_counter() - mark[0]
             if step.t < periods:
                 bare_s[r, step.t] = _timed(bare_period)
             mark[0] = time.perf_counter()
 
-        closed_loop(plant, sc.make_estimator(), sc.make_policy(), sc.reference_values(periods + 1),
+        closed_loop(plant, setup.estimator, setup.policy, setup.reference_values(periods + 1),
                     run_seeds(0, range(n_batch)), observers=(interleave,))
     return loop_s.min(axis=0).sum(), bare_s.min(axis=0).sum(), plant.n_sub
 
 
-def recording_rows(runs: int):
-    """What recording a sma-kalman run to a .rrd file adds to its wall time."""
-    from .recording import bench_row
-    yield bench_row("sma-kalman", n_steps=scenarios.load("sma-kalman").n_steps)
+def machine() -> dict:
+    """Where the numbers were measured."""
+    return {"platform": platform.platform(), "machine": platform.machine(), "cpus": os.cpu_count(),
+            "python": platform.python_version(), "versions": versions()}
 
 
-ROWS = [paper_rows, physics_rows, recording_rows]
-
-
-def run_benchmarks(runs: int = 10_000) -> None:
-    header = ("benchmark", "smamuscle", "reference", "ratio")
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
-    for rows in ROWS:
-        for row in rows(runs):
-            print("| " + " | ".join(row) + " |", flush=True)
+def run_benchmarks(row_ids=None, runs: int = 10_000, echo=print) -> list[Row]:
+    """Measure the rows named (default: all, in table order), echoing the table as it fills."""
+    unknown = [r for r in (row_ids or ()) if r not in ROWS]
+    if unknown:
+        raise ValueError(f"unknown benchmark row {unknown[0]!r}; rows: {', '.join(ROWS)}")
+    bench, rows = Bench(runs), []
+    echo("| benchmark | smamuscle | reference | ratio |")
+    echo("|---|---|---|---|")
+    for row_id in row_ids or ROWS:
+        rows.append(ROWS[row_id](bench))
+        echo("| " + " | ".join(rows[-1].cells()) + " |")
+    return rows

@@ -68,10 +68,20 @@ def _output(suffix: str):
     return check
 
 
+def _add_settings(parser) -> None:
+    parser.add_argument("--set", dest="settings", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a scenario parameter (repeatable; see `smamuscle params SCENARIO`)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="smamuscle", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands.add_parser("list", help="list the registered scenarios")
+
+    params = commands.add_parser("params", help="list a scenario's parameters: default, unit, range, help")
+    params.add_argument("scenario", help="registered name (see `smamuscle list`) or path to a scenario .py")
+    params.add_argument("--json", type=_output(".json"), help="write them as JSON")
+    _add_settings(params)
 
     run = commands.add_parser("run", help="simulate one run and print a summary")
     run.add_argument("scenario", help="registered name (see `smamuscle list`) or path to a scenario .py")
@@ -80,11 +90,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="which run of the seed's campaign")
     run.add_argument("--steps", type=positive_int, help="horizon in control steps")
     run.add_argument("--json", type=_output(".json"), help="write the trace summary as JSON")
-    run.add_argument("--plot", type=_output(".png"), help="write a PNG of force and counts")
+    run.add_argument("--plot", type=_output(".png"), help="write a PNG of the output and the counts")
     run.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording (open with `rerun FILE`)")
     run.add_argument("--spawn", action="store_true", help="stream the run to a native Rerun viewer")
     run.add_argument("--serve", action="store_true",
                      help="serve the run to a web viewer on http://127.0.0.1:9090 (Ctrl-C to stop)")
+    _add_settings(run)
 
     mc = commands.add_parser("montecarlo", help="run many seeded runs; print settling statistics")
     mc.add_argument("scenario")
@@ -95,14 +106,19 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--json", type=_output(".json"))
     mc.add_argument("--plot", type=_output(".png"), help="write the settling histogram")
     mc.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording: histogram + 3 example runs")
+    _add_settings(mc)
 
     cal = commands.add_parser("calibrate", help="identify d, K and the force row from the SMA physics")
-    cal.add_argument("--scene", choices=("isometric", "isotonic", "spring"), default="isometric")
-    cal.add_argument("--control-period", type=_positive_float, help="control period in seconds")
+    cal.add_argument("--scene", default="isometric", help="isometric (default), isotonic or spring")
+    cal.add_argument("--control-period", type=_positive_float,
+                     help="control period in seconds (same as --set control_period_s=...)")
     cal.add_argument("--json", type=_output(".json"))
+    _add_settings(cal)
 
-    bench = commands.add_parser("bench", help="print the benchmark table")
+    bench = commands.add_parser("bench", help="measure the benchmark rows; print the table")
+    bench.add_argument("rows", nargs="*", metavar="ROW_ID", help="only these rows (default: all)")
     bench.add_argument("--runs", type=positive_int, default=10_000, help="runs per paper policy")
+    bench.add_argument("--json", type=_output(".json"), help="write the rows and the machine as JSON")
     return parser
 
 
@@ -115,110 +131,163 @@ def main(argv=None) -> int:
         return 2
 
 
-def _scenario(name: str):
-    from .scenario import load
+def _scenario(name: str, settings=()):
+    """The scenario with its ``--set`` values applied; any problem is a UsageError."""
+    from .catalog import load
     try:
-        return load(name)
+        scenario = load(name)
     except (ValueError, OSError) as problem:
         raise UsageError(str(problem)) from None
     except Exception as problem:  # a scenario script that fails to import
         raise UsageError(f"scenario script {name} failed: {type(problem).__name__}: {problem}") from None
+    try:
+        return scenario.with_settings(settings)
+    except ValueError as problem:
+        raise UsageError(str(problem)) from None
+
+
+def _setup(scenario):
+    """Build the scenario once before any output is opened, so bad parameters exit with 2."""
+    try:
+        return scenario.setup()
+    except ValueError as problem:
+        raise UsageError(f"{scenario.name}: {problem}" if not str(problem).startswith(scenario.name)
+                         else str(problem)) from None
 
 
 def cmd_list(args) -> int:
-    from .scenario import registry
-    for name, factory in sorted(registry().items()):
-        print(f"{name:24s} {factory().description}")
+    from .catalog import load, names
+    for name in names():
+        print(f"{name:24s} {load(name).description}")
     return 0
+
+
+def cmd_params(args) -> int:
+    scenario = _scenario(args.scenario, args.settings)
+    p = scenario.parameters
+    print(f"{scenario.name}: {scenario.description}")
+    rows = [("name", "value", "unit", "allowed", "help")]
+    rows += [(spec.name, _value_text(p[spec.name]), spec.unit or "", spec.allowed(), spec.help) for spec in p.specs]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for row in rows:
+        print("  " + "  ".join(cell.ljust(w) for cell, w in zip(row[:4], widths)) + "  " + row[4])
+    if args.json:
+        described = p.describe()
+        for name, value in p.items():
+            described[name]["value"] = value
+        _write_json(args.json, {"scenario": scenario.name, "parameters": described})
+    return 0
+
+
+def _value_text(value) -> str:
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def cmd_run(args) -> int:
     from .simulate import simulate
-    scenario = _scenario(args.scenario)
+    scenario = _scenario(args.scenario, args.settings)
+    _setup(scenario)
     if args.rrd or args.spawn or args.serve:
-        from .recording import record_run  # written directly: a failed run keeps its partial recording
+        from .viz.streams import record_run  # written directly: a failed run keeps its partial recording
         trace = record_run(scenario, seed=args.seed, run_index=args.run_index, path=args.rrd,
                            spawn=args.spawn, serve=args.serve, n_steps=args.steps)
     else:
         trace = simulate(scenario, seed=args.seed, runs=[args.run_index], n_steps=args.steps)
-    settling, over = int(trace.settling_step()[0]), float(trace.overshoot()[0])
+    settling, over, rms = int(trace.settling_step()[0]), float(trace.overshoot()[0]), float(trace.rms_error()[0])
+    unit = trace.metadata["output_unit"]
     print(f"{scenario.name}: seed {args.seed}, run {args.run_index}, {trace.n_steps} steps")
-    print(f"  settling step {settling if settling >= 0 else 'unsettled'}, "
-          f"overshoot {100 * over:.1f} %, final y {trace.y[-1, 0]:.4g} (y_ref {trace.y_ref[-1]:.4g})")
+    if trace.is_tracking:
+        print(f"  tracking: RMS error {rms:.4g} {unit}, final y {trace.y[-1, 0]:.4g} {unit} "
+              f"(y_ref {trace.y_ref[-1]:.4g} {unit})")
+    else:
+        print(f"  settling step {settling if settling >= 0 else 'unsettled'}, overshoot {100 * over:.1f} %, "
+              f"final y {trace.y[-1, 0]:.4g} {unit} (y_ref {trace.y_ref[-1]:.4g} {unit})")
     if args.json:
         _write_json(args.json, {"scenario": scenario.name, "seed": args.seed, "run": args.run_index,
-                                "settling_step": settling, "overshoot": over,
+                                "reference": "tracking" if trace.is_tracking else "constant",
+                                "settling_step": settling, "overshoot": over, "rms_error": rms,
+                                "output_unit": unit, "parameters": trace.metadata["parameters"],
                                 "y": trace.y[:, 0].tolist(), "y_ref": trace.y_ref.tolist(),
                                 "metadata": trace.metadata})
     if args.rrd:
-        print(f"  recording {args.rrd}: open it with `rerun {args.rrd}`")
+        from .viz.streams import viewing_advice
+        print(f"  recording {args.rrd}; open it with:")
+        for line in viewing_advice(args.rrd):
+            print(f"    {line}")
     if args.plot:
-        from .figures import plot_trace
+        from .viz.figures import plot_trace
         _atomic(args.plot, lambda tmp: plot_trace(trace, tmp))
     return 0
 
 
 def cmd_montecarlo(args) -> int:
     from .montecarlo import montecarlo
-    scenario = _scenario(args.scenario)
-    summary = montecarlo(scenario, args.runs, seed=args.seed, batch_size=args.batch_size,
-                         n_steps=args.steps, progress=True)
-    s = summary["settling_step"]
-    print(f"{scenario.name}: {args.runs} runs, seed {args.seed}, horizon {summary['n_steps']} steps, "
-          f"{summary['wall_time_s']:.2f} s")
+    scenario = _scenario(args.scenario, args.settings)
+    _setup(scenario)
+    result = montecarlo(scenario, args.runs, seed=args.seed, batch_size=args.batch_size,
+                        n_steps=args.steps, progress=True)
+    s = result.settling_statistics
+    print(f"{scenario.name}: {args.runs} runs, seed {args.seed}, horizon {result.horizon_steps} steps, "
+          f"{result.wall_time_s:.2f} s")
     print(f"  settling step: median {_fmt(s['median'], 'g')}, mean {_fmt(s['mean'])}, "
-          f"p90 {_fmt(s['p90'], '.4g')}, p99 {_fmt(s['p99'], '.4g')}, max {s['max']}, "
+          f"p90 {_fmt(s['p90'], '.4g')}, p99 {_fmt(s['p99'], '.4g')}, max {_fmt(s['max'], 'd')}, "
           f"unsettled {s['unsettled']}")
+    o = result.overshoot_statistics
+    print(f"  overshoot before settling: mean {100 * o['mean']:.1f} %, p90 {100 * o['p90']:.1f} %, "
+          f"max {100 * o['max']:.1f} %")
     if args.json:
-        _write_json(args.json, summary)
+        _write_json(args.json, result.to_json())
     if args.plot:
-        from .figures import plot_histograms
-        _atomic(args.plot, lambda tmp: plot_histograms({scenario.name: summary}, tmp))
+        from .viz.figures import plot_histograms
+        _atomic(args.plot, lambda tmp: plot_histograms({scenario.name: result}, tmp))
     if args.rrd:
-        from .recording import record_montecarlo
-        _atomic(args.rrd, lambda tmp: record_montecarlo(summary, scenario, args.seed, tmp,
+        from .viz.streams import record_montecarlo, viewing_advice
+        _atomic(args.rrd, lambda tmp: record_montecarlo(result, scenario, args.seed, tmp,
                                                         example_runs=min(3, args.runs), n_steps=args.steps))
+        print(f"  recording {args.rrd}; open it with:")
+        for line in viewing_advice(args.rrd):
+            print(f"    {line}")
     return 0
 
 
 def cmd_calibrate(args) -> int:
-    from .calibrate import calibrate
-    from .markov import two_state
-    from .physics_plant import OUTPUTS, PhysicsPlant
-    from .physics_scenarios import N_UNITS, plant_settings
-    settings = plant_settings(args.scene)
+    from .physics.calibrate import calibrate
+    from .physics.scenarios import rig, rig_parameters
+    settings = list(args.settings)
     if args.control_period:
-        settings["control_period_s"] = args.control_period
-
-    def make(model):
-        return PhysicsPlant(model, N_UNITS, args.scene, **settings)
+        settings.append(f"control_period_s={args.control_period!r}")
     try:
-        make(two_state())
+        parameters = rig_parameters(args.scene).with_settings(settings)
+        the_rig = rig(args.scene, parameters)
     except ValueError as problem:
-        raise UsageError(str(problem)) from None
+        raise UsageError(f"calibrate: {problem}") from None
     try:
-        result = calibrate(make)
+        result = calibrate(the_rig)
     except RuntimeError as problem:
         print(f"smamuscle: calibration failed: {problem}", file=sys.stderr)
         return 1
     row = ", ".join(f"{f:.3f}" for f in result.force_row)
     print(f"scene {args.scene}, control period {result.control_period_s} s: "
           f"d_heating {result.delay_states_heating}, d_cooling {result.delay_states_cooling}, K {result.K}")
-    unit = OUTPUTS[result.output]
     print(f"  output row [{row}] (paper: {list(result.paper_force_row)}), "
-          f"one contracted unit {result.unit_output:.4g} {unit} of {result.output}")
+          f"one contracted unit {result.unit_output:.4g} {result.output_unit} of {result.output}")
     if args.json:
-        _write_json(args.json, result.as_dict())
+        _write_json(args.json, {**result.as_dict(), "parameters": parameters.as_dict()})
     return 0
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_benchmarks
-    run_benchmarks(runs=args.runs)
+    from .bench import ROWS, machine, run_benchmarks
+    unknown = [r for r in args.rows if r not in ROWS]
+    if unknown:
+        raise UsageError(f"unknown benchmark row {unknown[0]!r}; rows: {', '.join(ROWS)}")
+    rows = run_benchmarks(args.rows, runs=args.runs)
+    if args.json:
+        _write_json(args.json, {"machine": machine(), "rows": [r.to_json() for r in rows]})
     return 0
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "montecarlo": cmd_montecarlo,
+COMMANDS = {"list": cmd_list, "params": cmd_params, "run": cmd_run, "montecarlo": cmd_montecarlo,
             "calibrate": cmd_calibrate, "bench": cmd_bench}
 
 

@@ -9,7 +9,8 @@ look-ahead, eq 4-5; of H* = H A0^(K-1) for the K-step look-ahead, eq 26-28) give
 With e = y_ref − c A0 N̂, the policy uses only the transitions that move the
 output towards y_ref (sign(g_k) = sign(e)) and gives them one common probability
 p = clip(e / Σ g_k, 0, 1); the others get 0. When |e| ≤ Σ g_k the expected output
-equals y_ref exactly. For the two-state model this is the rule of PHYSICS.md §1:
+equals y_ref exactly. For the two-state model this is the closed form of
+docs/physics.md §1:
 p_RC = clip((y_ref − N̂_C)/N̂_R, 0, 1) below the reference, p_CR =
 clip((N̂_C − y_ref)/N̂_C, 0, 1) above it.
 """
@@ -54,3 +55,9 @@ class LookAhead:
         reach = np.where(helpful, g, 0.0).sum(axis=-1)
         p = np.divide(error, reach, out=np.zeros_like(error), where=reach != 0)
         return np.where(helpful, np.clip(p, 0.0, 1.0)[:, None], 0.0)
+
+    def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
+        """c A(u) N̂ ``(n_runs,)``: the output this policy expects its broadcast to reach
+        (one step ahead, or K steps ahead once every delay state has settled)."""
+        A = self.model.transition_matrix(broadcast)
+        return (counts[:, None, :] * A * self._row[None, :, None]).sum(axis=(-1, -2))

@@ -7,7 +7,7 @@ period ``(n_runs, n_params)`` (``None`` at t = 0), from which the estimator's ow
 model builds A(t-1). The measurement vector is ``z = [y, N_total]`` (eq 2): the
 known total count is a zero-variance measurement (end of Sec. II-C).
 
-Singular innovation covariance (PHYSICS.md, numerical pitfall). Because
+Singular innovation covariance (docs/physics.md §1, the numerical pitfall). Because
 1ᵀA = 1ᵀ, Q·1 = 0 (eq 15) and the filter keeps P·1 = 0 once it holds, so the count
 row of S = H P Hᵀ + R is exactly zero and S is singular. We invert S with the
 Moore-Penrose pseudo-inverse (eigenvalues below ``PINV_RTOL`` times the largest are
@@ -36,7 +36,7 @@ class EstimatorState:
     counts: np.ndarray
     covariance: np.ndarray | None = None
 
-    def take(self, runs: np.ndarray) -> "EstimatorState":
+    def take(self, runs: np.ndarray) -> EstimatorState:
         return EstimatorState(self.counts[runs],
                               None if self.covariance is None else self.covariance[runs])
 
@@ -72,7 +72,7 @@ def project_to_simplex(x: np.ndarray, total: float) -> np.ndarray:
 
 def process_noise(counts: np.ndarray, A: np.ndarray, choice: str, n_total: float) -> np.ndarray:
     """Q(t) for the prediction: eq 20 (``"estimated"``, N̂ substituted for N in eq 15)
-    or the conservative bound (``"bound"``, PHYSICS.md erratum of eq 21:
+    or the conservative bound (``"bound"``, the erratum of eq 21 in docs/physics.md §1:
     Q_ij = N_total Σ_k A_ik (δ_ij − A_jk))."""
     weights = np.maximum(counts, 0.0) if choice == "estimated" else np.full_like(counts, n_total)
     return transition_covariance(weights, A)

@@ -3,6 +3,13 @@
 Settling step (the paper's Sec. V definition): the first control step t at which
 y(t), y(t+1) and y(t+2) all lie within 2 % of y_ref (|y − y_ref| ≤ 0.02 |y_ref|).
 A run that never does so within the horizon is *unsettled* and gets -1.
+
+Overshoot: max_t (y(t) − y_ref(t))⁺ / max_t |y_ref(t)|, the peak excess over the
+reference as a fraction of the reference (in output units if y_ref is zero throughout).
+A single run measures it over its whole horizon; a Monte Carlo, which retires each run
+once it has settled, up to that point (the settling step + 2).
+
+RMS error, for tracking references: sqrt(mean_t (y(t) − y_ref(t))²), over the horizon.
 """
 from __future__ import annotations
 
@@ -41,6 +48,12 @@ def settling_step(y, y_ref, tolerance: float = TOLERANCE, window: int = WINDOW) 
     for lag in range(window):
         run &= inside[lag:lag + n]
     return np.where(run.any(axis=0), run.argmax(axis=0), UNSETTLED)
+
+
+def is_tracking(y_ref) -> bool:
+    """True when the reference changes over time (a staircase, a ramp, a sine)."""
+    y_ref = np.asarray(y_ref, dtype=float)
+    return bool(y_ref.size) and not np.all(y_ref == y_ref[0])
 
 
 def relative_overshoot(peak_excess, y_ref) -> np.ndarray:

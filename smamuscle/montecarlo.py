@@ -8,8 +8,10 @@ run). The overshoot reported is therefore the overshoot *before settling*.
 """
 from __future__ import annotations
 
+import functools
 import sys
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -46,41 +48,97 @@ class _Progress:
                   f"yet, {now - self.started:.0f} s", file=sys.stderr, flush=True)
 
 
+#: what the numbers of a campaign mean (written into its JSON)
+DEFINITIONS = {
+    "horizon_steps": "control steps simulated per run; a run that has not settled by then is unsettled "
+                     "(settling step -1)",
+    "settling_step": "first control step t with y(t), y(t+1), y(t+2) all within 2 % of y_ref "
+                     "(Odhner & Asada 2009, Sec. V); statistics over the settled runs",
+    "overshoot": "max_t (y - y_ref)+ / max_t |y_ref| up to the run's settling (a settled run retires "
+                 "at its settling step + 2), as a fraction of y_ref",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarloResult:
+    """The outcome of a campaign: per-run settling steps and overshoots, and where they came from.
+
+    ``settling_steps`` and ``overshoots`` are ``(runs,)`` arrays in run order (run k is
+    ``simulate(scenario, seed, [k])``); ``metadata`` is :func:`smamuscle.simulate.run_metadata`.
+    """
+
+    scenario: str
+    seed: int
+    horizon_steps: int
+    settling_steps: np.ndarray
+    overshoots: np.ndarray
+    wall_time_s: float
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def runs(self) -> int:
+        return int(self.settling_steps.size)
+
+    @functools.cached_property
+    def settling_statistics(self) -> dict:
+        """Median, mean, p90, p99, max over the settled runs (None if none), and unsettled."""
+        stats = metrics.settling_statistics(self.settling_steps)
+        stats.pop("histogram")
+        return stats
+
+    @property
+    def histogram(self) -> list[int]:
+        """Runs per settling step, from step 0 (unsettled runs are not in it)."""
+        settled = self.settling_steps[self.settling_steps != metrics.UNSETTLED]
+        return np.bincount(settled).tolist() if settled.size else []
+
+    @property
+    def overshoot_statistics(self) -> dict:
+        o = self.overshoots
+        return {"mean": float(np.mean(o)), "p90": float(np.percentile(o, 90)), "max": float(np.max(o))}
+
+    def to_json(self) -> dict:
+        """The campaign as strict JSON-ready values (None where a statistic is undefined)."""
+        meta = {k: v for k, v in self.metadata.items() if k not in ("runs", "scenario", "seed")}
+        return {"scenario": self.scenario, "seed": int(self.seed), "runs": self.runs,
+                "horizon_steps": int(self.horizon_steps), "definitions": DEFINITIONS,
+                **{k: meta.pop(k) for k in ("description", "parameters") if k in meta},
+                "settling_step": self.settling_statistics, "histogram": self.histogram,
+                "overshoot_before_settling": self.overshoot_statistics,
+                "settling_steps": self.settling_steps.tolist(), "overshoots": self.overshoots.tolist(),
+                "wall_time_s": float(self.wall_time_s), **meta}
+
+
 def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
-               n_steps: int | None = None, progress: bool = False) -> dict:
+               n_steps: int | None = None, progress: bool = False) -> MonteCarloResult:
     """Settling statistics of ``n_runs`` runs (indices 0..n_runs-1) of ``scenario``.
 
-    ``progress`` reports to stderr after each batch (if there are several) and every few
-    seconds within one."""
+    The horizon is ``n_steps``, else the scenario's Monte Carlo horizon. ``progress``
+    reports to stderr after each batch (if there are several) and every few seconds
+    within one."""
     if n_runs < 1:
         raise ValueError(f"runs must be >= 1, got {n_runs}")
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-    n_steps = n_steps or scenario.montecarlo_steps or scenario.n_steps
-    y_ref = scenario.reference_values(n_steps)
+    setup = scenario.setup()
+    n_steps = n_steps or setup.horizon
+    y_ref = setup.reference_values(n_steps)
     settled = np.empty(n_runs, dtype=int)
     peak = np.full(n_runs, -np.inf)
     started = time.perf_counter()
     for first in range(0, n_runs, batch_size):
         runs = np.arange(first, min(first + batch_size, n_runs))
         observers = (_PeakExcess(peak, first),) + ((_Progress(runs, started),) if progress else ())
-        settled[runs] = closed_loop(
-            scenario.make_plant(), scenario.make_estimator(), scenario.make_policy(), y_ref,
-            run_seeds(seed, runs), observers=observers, retire_settled=True)
+        settled[runs] = closed_loop(setup.plant, setup.estimator, setup.policy, y_ref,
+                                    run_seeds(seed, runs), observers=observers, retire_settled=True)
         if progress and n_runs > batch_size:
             print(f"  {runs[-1] + 1}/{n_runs} runs, {time.perf_counter() - started:.1f} s",
                   file=sys.stderr)
-    stats = metrics.settling_statistics(settled)
-    histogram = stats.pop("histogram")
-    overshoot = metrics.relative_overshoot(peak, y_ref)
-    return {
-        **run_metadata(scenario, seed, []),
-        "runs": int(n_runs),
-        "n_steps": int(n_steps),
-        "settling_step": stats,
-        "histogram": histogram,
-        "overshoot_before_settling": {"mean": float(np.mean(overshoot)),
-                                      "p90": float(np.percentile(overshoot, 90))},
-        "settling_steps": settled.tolist(),
-        "wall_time_s": time.perf_counter() - started,
-    }
+    return MonteCarloResult(scenario.name, int(seed), int(n_steps), _read_only(settled),
+                            _read_only(metrics.relative_overshoot(peak, y_ref)), time.perf_counter() - started,
+                            run_metadata(scenario, setup, seed, []))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a

@@ -1,8 +1,13 @@
-"""The plant protocol, and the paper's abstract plant: the Markov chain itself.
+"""The plant protocols, the sensor, and the paper's abstract plant: the Markov chain itself.
 
 A plant holds the true ensemble of ``n_runs`` independent runs. The closed loop
 (:mod:`smamuscle.simulate`) only ever calls the methods of :class:`Plant`, so the
-paper's lookup-table plant and the SMA physics plant are interchangeable.
+paper's lookup-table plant and the SMA physics plant are interchangeable. A plant with
+physical state (wires, a bundle in space) also satisfies :class:`PhysicalPlant`, which
+is what recorders draw.
+
+Plants are frozen configuration plus the state of the runs they simulate: nothing
+derived from the configuration can go stale, and ``reset`` starts the state afresh.
 
 Per-run seeds: run k uses ``SeedSequence(seed, spawn_key=(k,))``; its children, in
 this fixed order, are ``0`` agent streams, ``1`` manufacturing variability,
@@ -10,9 +15,11 @@ this fixed order, are ``0`` agent streams, ``1`` manufacturing variability,
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -20,6 +27,9 @@ from . import ensemble
 from .markov import AgentModel
 
 AGENT_STREAMS, VARIABILITY, SENSOR_NOISE = 0, 1, 2
+#: the output unit of the abstract plant: multiples of one contracted unit's force
+UNIT_FORCES = "unit forces"
+PLANT_MODES = ("per-agent", "aggregate")
 
 
 def run_seeds(seed: int, runs: Sequence[int]) -> list[np.random.SeedSequence]:
@@ -37,6 +47,8 @@ class Plant(Protocol):
 
     agent_model: AgentModel
     n_units: int
+    output_unit: str                    # unit of measure(), e.g. "N", "mm", "unit forces"
+    control_period_s: float | None      # None for an abstract plant with no time scale
 
     def reset(self, seeds: Sequence[np.random.SeedSequence]) -> None:
         """Start every run relaxed, one seed per run."""
@@ -57,10 +69,73 @@ class Plant(Protocol):
         """FSM state index of every unit ``(n_runs, n_units)``, or None (aggregate mode)."""
 
 
-@dataclass
+@runtime_checkable
+class PhysicalPlant(Plant, Protocol):
+    """A plant with physical per-unit state and a bundle in space (what recorders draw)."""
+
+    def unit_signals(self) -> dict:
+        """Per-unit ``(n_runs, n_units)`` arrays: ``temperature_C``, ``martensite_fraction``,
+        ``tension_N``."""
+
+    def bundle_geometry(self) -> dict:
+        """``wire_start``, ``wire_end`` ``(n_runs, n_units, 3)`` (m); ``hook_position``
+        ``(n_runs, 3)``, ``hook_quat`` ``(n_runs, 4)`` (w, x, y, z)."""
+
+    def bundle_static(self) -> dict:
+        """Geometry that never moves: ``anchor_position``, ``anchor_box_half_size``,
+        ``hook_box_half_size``, ``wire_radius_m``, ``temperature_range_C``."""
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The measurement chain: additive Gaussian noise of ``noise_sd`` (in the output's
+    unit) and a latency of ``latency_periods`` whole control periods."""
+
+    noise_sd: float = 0.0
+    latency_periods: int = 0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.noise_sd) and self.noise_sd >= 0):
+            raise ValueError(f"sensor noise_sd must be a finite number >= 0, got {self.noise_sd}")
+        if isinstance(self.latency_periods, bool) or int(self.latency_periods) != self.latency_periods \
+                or self.latency_periods < 0:
+            raise ValueError(f"sensor latency_periods must be an integer >= 0, got {self.latency_periods}")
+
+
+class SensorReadings:
+    """The sensor's state over a batch of runs: the delay line and the noise streams.
+
+    Noise at period p is Box-Muller of the p-th draws of two SplitMix64 streams per run
+    (child ``SENSOR_NOISE`` of the run's seed), so it does not depend on the batch.
+    """
+
+    def __init__(self, sensor: Sensor, seeds, output: np.ndarray):
+        self.sensor = sensor
+        self.keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2)
+        self.history = [output] * (sensor.latency_periods + 1)
+        self.period = 0
+
+    def push(self, output: np.ndarray) -> None:
+        """The true output at the end of a control period."""
+        self.history = self.history[1:] + [output]
+        self.period += 1
+
+    def read(self) -> np.ndarray:
+        y = self.history[0]
+        if self.sensor.noise_sd > 0:
+            u = ensemble.uniforms(self.keys, self.period)
+            y = y + self.sensor.noise_sd * np.sqrt(-2 * np.log1p(-u[:, 0])) * np.cos(2 * np.pi * u[:, 1])
+        return y
+
+    def keep(self, runs) -> None:
+        self.keys = self.keys[runs]
+        self.history = [h[runs] for h in self.history]
+
+
+@dataclass(frozen=True)
 class MarkovPlant:
     """The abstract plant of the paper (Sec. V): units run ``agent_model`` and output
-    its force row exactly, with no physics.
+    its force row exactly, with no physics (in :data:`UNIT_FORCES`).
 
     ``mode="per-agent"`` moves every unit with its own stream;
     ``mode="aggregate"`` moves only the counts (eq 10-11), one Generator per run.
@@ -69,50 +144,69 @@ class MarkovPlant:
     agent_model: AgentModel
     n_units: int
     mode: str = "per-agent"
+    sensor: Sensor = Sensor()
+    output_unit: str = UNIT_FORCES
+    control_period_s: float | None = None
+    _run: SimpleNamespace = field(default_factory=SimpleNamespace, init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        if self.mode not in ("per-agent", "aggregate"):
-            raise ValueError(f"mode must be 'per-agent' or 'aggregate', got {self.mode!r}")
-        if self.n_units < 1:
-            raise ValueError(f"n_units must be >= 1, got {self.n_units}")
-        self._force = np.asarray(self.agent_model.force_row, dtype=float)
-        self._support = self.agent_model.support
+        if self.mode not in PLANT_MODES:
+            raise ValueError(f"mode must be one of {', '.join(PLANT_MODES)}, got {self.mode!r}")
+        if isinstance(self.n_units, bool) or int(self.n_units) != self.n_units or self.n_units < 1:
+            raise ValueError(f"n_units must be an integer >= 1, got {self.n_units!r}")
+
+    @functools.cached_property
+    def _force(self) -> np.ndarray:
+        return np.asarray(self.agent_model.force_row, dtype=float)
+
+    @functools.cached_property
+    def _support(self) -> np.ndarray:
+        return self.agent_model.support
 
     def reset(self, seeds):
+        run, m = self._run, self.agent_model.n_states
         streams = subsystem_seeds(seeds, AGENT_STREAMS)
-        self._step = 0
+        run.step = 0
         if self.mode == "per-agent":
-            self._keys = ensemble.stream_keys(streams, self.n_units)
-            self._states = np.zeros((len(seeds), self.n_units), dtype=np.int8)
-            self._counts = ensemble.counts_of(self._states, self.agent_model.n_states)
+            run.keys = ensemble.stream_keys(streams, self.n_units)
+            run.states = np.zeros((len(seeds), self.n_units), dtype=np.int8)
+            run.counts = ensemble.counts_of(run.states, m)
         else:
-            self._rngs = [np.random.default_rng(s) for s in streams]
-            self._counts = np.zeros((len(seeds), self.agent_model.n_states), dtype=np.int64)
-            self._counts[:, 0] = self.n_units
+            run.rngs = [np.random.default_rng(s) for s in streams]
+            run.counts = np.zeros((len(seeds), m), dtype=np.int64)
+            run.counts[:, 0] = self.n_units
+        run.sensor = SensorReadings(self.sensor, seeds, self._true_output())
 
     def advance(self, broadcast_params):
+        run = self._run
         A = self.agent_model.transition_matrix(broadcast_params)
         if self.mode == "per-agent":
-            u = ensemble.uniforms(self._keys, self._step)
-            self._states = ensemble.next_states(self._states, A, u, self._support)
-            self._counts = ensemble.counts_of(self._states, self.agent_model.n_states)
+            u = ensemble.uniforms(run.keys, run.step)
+            run.states = ensemble.next_states(run.states, A, u, self._support)
+            run.counts = ensemble.counts_of(run.states, self.agent_model.n_states)
         else:
-            self._counts = np.stack([ensemble.step_counts(c, a, rng)
-                                     for c, a, rng in zip(self._counts, A, self._rngs)])
-        self._step += 1
+            run.counts = np.stack([ensemble.step_counts(c, a, rng)
+                                   for c, a, rng in zip(run.counts, A, run.rngs)])
+        run.step += 1
+        run.sensor.push(self._true_output())
+
+    def _true_output(self) -> np.ndarray:
+        return (self._run.counts * self._force).sum(axis=-1)
 
     def measure(self):
-        return (self._counts * self._force).sum(axis=-1)
+        return self._run.sensor.read()
 
     def counts(self):
-        return self._counts.copy()
+        return self._run.counts.copy()
 
     def unit_states(self):
-        return self._states.copy() if self.mode == "per-agent" else None
+        return self._run.states.copy() if self.mode == "per-agent" else None
 
     def keep(self, runs):
-        self._counts = self._counts[runs]
+        run = self._run
+        run.counts = run.counts[runs]
+        run.sensor.keep(runs)
         if self.mode == "per-agent":
-            self._keys, self._states = self._keys[runs], self._states[runs]
+            run.keys, run.states = run.keys[runs], run.states[runs]
         else:
-            self._rngs = [self._rngs[i] for i in runs]
+            run.rngs = [run.rngs[i] for i in runs]

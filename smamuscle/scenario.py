@@ -1,118 +1,119 @@
-"""Scenarios: a plant, a controller (estimator + policy) and a reference, by name.
+"""Scenarios: typed parameters, and how a plant, a controller and a reference are built from them.
 
-A scenario is a :class:`Scenario` value. Built-in ones are registered here by name;
-a scenario script is any Python file that defines a module-level ``SCENARIO``.
+A :class:`Scenario` is a name, a description, a frozen :class:`~smamuscle.params.Parameters`
+set and a ``build`` function that turns those parameters into a :class:`Setup` (the
+plant, estimator, policy and reference of one closed-loop experiment). Changing a
+parameter (``Scenario.with_parameters``, the CLI's ``--set``) changes everything built
+from it together: ``n_units`` sizes the plant, the estimator and the policy at once.
+
+Scenarios are found by name in :mod:`smamuscle.catalog`; a scenario script is any
+Python file that defines a module-level ``SCENARIO``, for example::
+
+    from smamuscle import catalog
+    SCENARIO = catalog.load("paper-kalman").with_parameters(n_units=200, y_ref=120)
 """
 from __future__ import annotations
 
-import importlib.util
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
+import dataclasses
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 
 import numpy as np
 
-from . import control, estimate, markov, reference
-from .plant import MarkovPlant
+from .params import Param, ParameterError, Parameters
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything one closed-loop experiment runs, built from a scenario's parameters.
+
+    ``n_steps`` is the default horizon of a single run, ``montecarlo_steps`` that of a
+    Monte Carlo campaign (settled runs retire early), both in control steps.
+    """
+
+    plant: object
+    estimator: object
+    policy: object
+    reference: object
+    n_steps: int
+    montecarlo_steps: int | None = None
+
+    def __post_init__(self):
+        for name in ("n_steps", "montecarlo_steps"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))
+                                      or value < 1):
+                raise ValueError(f"Setup: {name} must be an integer >= 1, got {value!r}")
+        if not callable(getattr(self.reference, "values", None)):
+            raise ValueError("Setup: reference needs a values(n_steps) method "
+                             "(use smamuscle.reference.Constant, Steps, Ramp or Sine)")
+        for name, method in (("plant", "advance"), ("estimator", "step"), ("policy", "choose")):
+            if not callable(getattr(getattr(self, name), method, None)):
+                raise ValueError(f"Setup: {name} has no {method}() method")
+
+    @property
+    def horizon(self) -> int:
+        """The Monte Carlo horizon (``montecarlo_steps``, else ``n_steps``)."""
+        return self.montecarlo_steps or self.n_steps
+
+    def reference_values(self, n_steps: int | None = None) -> np.ndarray:
+        return np.asarray(self.reference.values(self.n_steps if n_steps is None else n_steps), dtype=float)
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one closed-loop experiment needs.
-
-    The factories are called once per simulation (a physics plant may calibrate
-    or load its cached calibration there).
-    """
+    """A named experiment: typed parameters and the function that builds it from them."""
 
     name: str
     description: str
-    make_plant: Callable[[], object]
-    make_estimator: Callable[[], object]
-    make_policy: Callable[[], object]
-    reference: object
-    n_steps: int
-    montecarlo_steps: int | None = None
-    details: dict = field(default_factory=dict)
+    parameters: Parameters
+    build: Callable[[Parameters], Setup]
 
     def __post_init__(self):
-        for name in ("make_plant", "make_estimator", "make_policy"):
-            if not callable(getattr(self, name)):
-                raise ValueError(f"Scenario {self.name!r}: {name} must be a callable factory")
-        for name in ("n_steps", "montecarlo_steps"):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, (int, np.integer)) or value < 1):
-                raise ValueError(f"Scenario {self.name!r}: {name} must be an integer >= 1, got {value!r}")
-        if not callable(getattr(self.reference, "values", None)):
-            raise ValueError(f"Scenario {self.name!r}: reference needs a values(n_steps) method "
-                             "(use smamuscle.reference.Constant, Steps, Ramp or Sine)")
+        if not isinstance(self.parameters, Parameters):
+            raise ValueError(f"Scenario {self.name!r}: parameters must be a smamuscle.params.Parameters")
+        if not callable(self.build):
+            raise ValueError(f"Scenario {self.name!r}: build must be a function of its parameters")
 
-    def reference_values(self, n_steps: int | None = None) -> np.ndarray:
-        return self.reference.values(self.n_steps if n_steps is None else n_steps)
+    def with_parameters(self, **values) -> Scenario:
+        """The same scenario with some parameter values changed (validated)."""
+        return dataclasses.replace(self, parameters=self._named(lambda: self.parameters.with_values(**values)))
 
-    def describe(self) -> dict:
-        return {"description": self.description, "n_steps": self.n_steps,
-                "reference": repr(self.reference), **self.details}
+    def with_settings(self, settings: Iterable[str]) -> Scenario:
+        """The same scenario with ``NAME=VALUE`` settings (the CLI's ``--set``) applied."""
+        return dataclasses.replace(self, parameters=self._named(lambda: self.parameters.with_settings(settings)))
 
+    def _named(self, make):
+        try:
+            return make()
+        except ParameterError as problem:
+            raise ParameterError(f"{self.name}: {problem}") from None
 
-PAPER_N_TOTAL = 50
-PAPER_Y_REF = 30.0
-
-
-def paper_scenario(policy: str) -> Scenario:
-    """Sec. V: the six-state Markov plant of eq 24-25, N_total = 50, y_ref = 30,
-    everything (plant and estimator) relaxed at t = 0, no measurement noise."""
-    plant_model = markov.refractory()
-    if policy == "two-state":
-        model = markov.two_state()
-        make_estimator = lambda: estimate.PseudoInverse(model, PAPER_N_TOTAL)  # noqa: E731
-        horizon, text = "one-step", "policy 1: two-state model, algebraic inverse (eq 6), one-step look-ahead (eq 4-5)"
-    else:
-        model = plant_model
-        make_estimator = lambda: estimate.Kalman(model, PAPER_N_TOTAL)  # noqa: E731
-        horizon, text = "K-step", "policy 2: six-state model, Kalman filter (eq 18-20), K-step look-ahead (eq 26-28)"
-    return Scenario(
-        name=f"paper-{'two-state' if policy == 'two-state' else 'kalman'}",
-        description=f"Odhner & Asada 2009, Sec. V, {text}, on the six-state Markov plant",
-        make_plant=lambda: MarkovPlant(plant_model, PAPER_N_TOTAL),
-        make_estimator=make_estimator,
-        make_policy=lambda: control.LookAhead(model, horizon),
-        reference=reference.Constant(PAPER_Y_REF),
-        n_steps=60,
-        montecarlo_steps=1000,
-        details={"n_units": PAPER_N_TOTAL, "plant": "markov", "controller_model": model.name,
-                 "estimator": "pseudo-inverse" if policy == "two-state" else "kalman",
-                 "policy": horizon},
-    )
+    def setup(self) -> Setup:
+        """Build the plant, estimator, policy and reference from the parameters."""
+        setup = self.build(self.parameters)
+        if not isinstance(setup, Setup):
+            raise ValueError(f"Scenario {self.name!r}: build returned {type(setup).__name__}, not a Setup")
+        return setup
 
 
-REGISTRY: dict[str, Callable[[], Scenario]] = {
-    "paper-two-state": lambda: paper_scenario("two-state"),
-    "paper-kalman": lambda: paper_scenario("kalman"),
-}
+# --- parameters every scenario has -------------------------------------------------------
+
+N_UNITS = Param("n_units", int, 50, "motor units in the ensemble (N_total): plant, estimator and policy",
+                minimum=1)
+Y_REF = Param("y_ref", float, 30.0, "the reference output y_ref", unit="unit forces", minimum=0.0)
+SENSOR_NOISE_SD = Param("sensor_noise_sd", float, 0.0, "standard deviation of additive Gaussian sensor "
+                        "noise on the measured output (the Kalman filter's R includes it, eq 17)",
+                        unit="unit forces", minimum=0.0)
+PROCESS_NOISE = Param("process_noise", str, "estimated", "the Kalman prediction's Q: eq 20 with N̂ "
+                      "substituted ('estimated') or the conservative bound with N_total ('bound', eq 21 "
+                      "corrected)", choices=("estimated", "bound"))
 
 
-def register(name: str, factory: Callable[[], Scenario]) -> None:
-    REGISTRY[name] = factory
-
-
-def registry() -> dict[str, Callable[[], Scenario]]:
-    """Every registered scenario (the physics ones register on first use)."""
-    from . import physics_scenarios  # noqa: F401  (registers sma-*)
-    return REGISTRY
-
-
-def load(name_or_path: str) -> Scenario:
-    """A registered scenario by name, or the ``SCENARIO`` of a scenario script."""
-    if name_or_path in registry():
-        return REGISTRY[name_or_path]()
-    path = Path(name_or_path)
-    if path.suffix == ".py" and path.is_file():
-        spec = importlib.util.spec_from_file_location(f"smamuscle_scenario_{path.stem}", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        found = getattr(module, "SCENARIO", None)
-        if not isinstance(found, Scenario):
-            raise ValueError(f"{path} defines no SCENARIO = Scenario(...); add one")
-        return found
-    raise ValueError(f"unknown scenario {name_or_path!r}; choose one of "
-                     f"{', '.join(sorted(REGISTRY))} or give a path to a scenario .py file")
+def check_reachable(parameters: Parameters, highest_unit_output: float) -> None:
+    """Refuse a y_ref that the units cannot reach: [0, n_units x the highest unit output]."""
+    top = parameters.n_units * highest_unit_output
+    if not parameters.y_ref <= top:
+        unit = parameters.spec("y_ref").unit or ""
+        raise ParameterError(f"parameter y_ref={parameters.y_ref:g} is out of reach: {parameters.n_units} units "
+                             f"give at most {top:.4g} {unit}; lower y_ref or raise n_units")

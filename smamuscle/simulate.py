@@ -15,28 +15,52 @@ retiring one leaves the others bit-identical.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 
 import numpy as np
 
 from . import metrics
+from .estimate import EstimatorState
+from .markov import AgentModel
 from .plant import Plant, run_seeds
 from .trace import Trace
 
 
 @dataclass(frozen=True)
 class Step:
-    """What observers see at step t; arrays cover the ``active`` runs only."""
+    """What observers see at step t; arrays cover the ``active`` runs only.
+
+    ``estimated_output`` and ``prediction`` are computed when first read, by the loop's
+    own estimator model and policy.
+    """
 
     t: int
-    active: np.ndarray          # (n_active,) positions into the run list
-    y: np.ndarray               # (n_active,)
+    active: np.ndarray            # (n_active,) positions into the run list
+    y: np.ndarray                 # (n_active,) measured output
     y_ref: float
-    counts: np.ndarray          # (n_active, m_plant)
-    estimate: object            # EstimatorState of the active runs
-    broadcast: np.ndarray       # (n_active, n_params)
+    counts: np.ndarray            # (n_active, m_plant) true counts
+    estimate: EstimatorState      # N̂(t|t) and P of the active runs
+    broadcast: np.ndarray         # (n_active, n_params) u(t)
     plant: Plant
+    estimator: object
+    policy: object
+
+    @property
+    def model(self) -> AgentModel:
+        """The controller's agent model (it names the states of N̂)."""
+        return self.estimator.model
+
+    @functools.cached_property
+    def estimated_output(self) -> np.ndarray:
+        """H[0]·N̂ ``(n_active,)``: the estimator's view of y."""
+        return (self.estimate.counts * np.asarray(self.model.force_row, dtype=float)).sum(axis=-1)
+
+    @functools.cached_property
+    def prediction(self) -> np.ndarray:
+        """c·A(u)·N̂ ``(n_active,)``: the output the policy expects its broadcast to reach."""
+        return self.policy.predicted_output(self.estimate.counts, self.broadcast)
 
 
 def closed_loop(plant: Plant, estimator, policy, y_ref: np.ndarray, seeds,
@@ -57,7 +81,7 @@ def closed_loop(plant: Plant, estimator, policy, y_ref: np.ndarray, seeds,
         y = plant.measure()
         state = estimator.step(state, y, previous)
         broadcast = policy.choose(state.counts, np.full(len(active), reference))
-        step = Step(t, active, y, float(reference), plant.counts(), state, broadcast, plant)
+        step = Step(t, active, y, float(reference), plant.counts(), state, broadcast, plant, estimator, policy)
         for observer in observers:
             observer(step)
         inside = metrics.within_band(y[None], np.array([reference]))[0]
@@ -87,10 +111,10 @@ class TraceRecorder:
         if self._arrays is None:
             self._allocate(step)
         a, t, i = self._arrays, step.t, step.active
-        a["y"][t, i] = step.y
-        a["counts"][t, i] = step.counts
-        a["estimates"][t, i] = step.estimate.counts
-        a["broadcast"][t, i] = step.broadcast
+        for name, values in (("y", step.y), ("counts", step.counts), ("estimates", step.estimate.counts),
+                             ("estimated_output", step.estimated_output), ("broadcast", step.broadcast),
+                             ("prediction", step.prediction)):
+            a[name][t, i] = values
         if "covariances" in a:
             a["covariances"][t, i] = step.estimate.covariance
 
@@ -98,34 +122,37 @@ class TraceRecorder:
         def empty(*shape):
             return np.full((self.n_steps, self.n_runs) + shape, np.nan)
         self._arrays = {"y": empty(), "counts": empty(step.counts.shape[-1]),
-                        "estimates": empty(step.estimate.counts.shape[-1]),
-                        "broadcast": empty(step.broadcast.shape[-1])}
+                        "estimates": empty(step.estimate.counts.shape[-1]), "estimated_output": empty(),
+                        "broadcast": empty(step.broadcast.shape[-1]), "prediction": empty()}
         if self.keep_covariances and step.estimate.covariance is not None:
             self._arrays["covariances"] = empty(*step.estimate.covariance.shape[-2:])
 
     def trace(self, y_ref: np.ndarray, metadata: dict) -> Trace:
         a = self._arrays
         return Trace(a["y"], np.asarray(y_ref, dtype=float), a["counts"], a["estimates"],
-                     a.get("covariances"), a["broadcast"], metadata)
+                     a.get("covariances"), a["broadcast"], metadata,
+                     estimated_output=a["estimated_output"], prediction=a["prediction"])
 
 
 def simulate(scenario, seed: int = 0, runs=(0,), observers=(), n_steps: int | None = None) -> Trace:
     """Simulate the given run indices of ``scenario`` and return the full :class:`Trace`."""
     runs = [int(k) for k in runs]
-    y_ref = scenario.reference_values(n_steps)
+    setup = scenario.setup()
+    y_ref = setup.reference_values(n_steps)
     recorder = TraceRecorder(len(y_ref), len(runs))
-    plant = scenario.make_plant()
-    closed_loop(plant, scenario.make_estimator(), scenario.make_policy(), y_ref,
-                run_seeds(seed, runs), observers=(recorder, *observers))
-    metadata = run_metadata(scenario, seed, runs)
-    metadata.update(plant_states=list(plant.agent_model.state_names),
-                    broadcast_parameters=list(plant.agent_model.parameter_names))
-    return recorder.trace(y_ref, metadata)
+    closed_loop(setup.plant, setup.estimator, setup.policy, y_ref, run_seeds(seed, runs),
+                observers=(recorder, *observers))
+    return recorder.trace(y_ref, run_metadata(scenario, setup, seed, runs))
 
 
-def run_metadata(scenario, seed: int, runs) -> dict:
-    return {"scenario": scenario.name, "seed": int(seed), "runs": [int(k) for k in runs],
-            "parameters": scenario.describe(), "versions": versions()}
+def run_metadata(scenario, setup, seed: int, runs) -> dict:
+    """What a trace, a JSON file or a recording says about where its numbers came from."""
+    plant, model = setup.plant, setup.estimator.model
+    return {"scenario": scenario.name, "description": scenario.description, "seed": int(seed),
+            "runs": [int(k) for k in runs], "parameters": scenario.parameters.as_dict(),
+            "output_unit": plant.output_unit, "control_period_s": plant.control_period_s,
+            "plant_states": list(plant.agent_model.state_names), "model_states": list(model.state_names),
+            "broadcast_parameters": list(plant.agent_model.parameter_names), "versions": versions()}
 
 
 def versions() -> dict:

@@ -11,12 +11,16 @@ field                   shape                               meaning
 ``estimates``           (n_steps, n_runs, m_model)          N̂(t|t)
 ``covariances``         (n_steps, n_runs, m_model, m_model) P(t|t), or None
 ``broadcast``           (n_steps, n_runs, n_params)         u(t) chosen at step t
+``estimated_output``    (n_steps, n_runs)                   H[0]·N̂(t|t), or None
+``prediction``          (n_steps, n_runs)                   c·A(u(t))·N̂(t|t), or None
 ======================  ==================================  =========================
 
 Step t holds the measurement taken at t, the estimate after updating with it and
-the broadcast chosen from that estimate (which moves the plant to t + 1).
-``metadata`` holds at least ``scenario``, ``seed``, ``runs`` (run indices) and
-``versions``.
+the broadcast chosen from that estimate (which moves the plant to t + 1), and the
+output the policy expects that broadcast to reach (``c`` is H[0] for the one-step
+look-ahead, H*[0] for the K-step one, eq 26-28). ``metadata`` holds at least
+``scenario``, ``seed``, ``runs`` (run indices), ``parameters``, ``output_unit``,
+``control_period_s`` (None for the abstract plant) and ``versions``.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ import numpy as np
 
 from . import metrics
 
-ARRAYS = ("y", "y_ref", "counts", "estimates", "covariances", "broadcast")
+ARRAYS = ("y", "y_ref", "counts", "estimates", "covariances", "broadcast", "estimated_output", "prediction")
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,8 @@ class Trace:
     covariances: np.ndarray | None
     broadcast: np.ndarray
     metadata: dict = field(default_factory=dict)
+    estimated_output: np.ndarray | None = None
+    prediction: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -55,20 +61,27 @@ class Trace:
     def overshoot(self) -> np.ndarray:
         return metrics.overshoot(self.y, self.y_ref)
 
-    def run(self, index: int) -> "Trace":
+    def rms_error(self) -> np.ndarray:
+        return metrics.rms_error(self.y, self.y_ref)
+
+    @property
+    def is_tracking(self) -> bool:
+        """True when y_ref changes over time (then RMS error, not settling, is the metric)."""
+        return metrics.is_tracking(self.y_ref)
+
+    def run(self, index: int) -> Trace:
         """The trace of one run (position ``index`` in this trace), keeping a run axis of 1."""
         pick = slice(index, index + 1)
         meta = dict(self.metadata, runs=[self.metadata.get("runs", list(range(self.n_runs)))[index]])
-        return Trace(self.y[:, pick], self.y_ref, self.counts[:, pick], self.estimates[:, pick],
-                     None if self.covariances is None else self.covariances[:, pick],
-                     self.broadcast[:, pick], meta)
+        arrays = {k: getattr(self, k) for k in ARRAYS}
+        return Trace(metadata=meta, **{k: v if v is None or k == "y_ref" else v[:, pick] for k, v in arrays.items()})
 
     def save(self, path: str | Path) -> None:
         arrays = {k: getattr(self, k) for k in ARRAYS if getattr(self, k) is not None}
         np.savez_compressed(path, metadata=json.dumps(self.metadata), **arrays)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Trace":
+    def load(cls, path: str | Path) -> Trace:
         with np.load(path) as data:
-            arrays = {k: data[k] if k in data else None for k in ARRAYS}
+            arrays = {k: data.get(k) for k in ARRAYS}
             return cls(metadata=json.loads(str(data["metadata"])), **arrays)

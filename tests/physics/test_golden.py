@@ -1,15 +1,13 @@
 """Golden traces: one seeded run per scene must reproduce the stored signals.
 
-The files are rewritten only by tests/physics/golden/regenerate.py.
+The files are rewritten only by ``python -m tests.golden.regenerate physics``.
 """
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent / "golden"))
-from golden_runs import SCENES, differences, path, run  # noqa: E402
+from tests.golden.physics_runs import SCENES, differences, path, run
+
+pytestmark = pytest.mark.physics
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -18,7 +16,7 @@ def test_golden_trace(scene):
         expected = dict(stored)
     problems = differences(expected, run(scene))
     assert not problems, f"{scene} drifted from its golden trace " \
-                         "(if intended, run tests/physics/golden/regenerate.py):\n" + "\n".join(problems)
+                         "(if intended, run python -m tests.golden.regenerate physics):\n" + "\n".join(problems)
 
 
 def test_diff_is_readable():

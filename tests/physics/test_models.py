@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 from mujoco import batch
 
-from smamuscle import mjcf
+from smamuscle.physics import mjcf
+
+pytestmark = pytest.mark.physics
 
 GRAVITY = 9.81
 K_AUSTENITE = 75e9 * np.pi * 0.1e-3 ** 2 / 4 / 0.1    # N/m per wire

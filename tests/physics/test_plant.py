@@ -2,22 +2,33 @@
 import numpy as np
 import pytest
 
-from smamuscle import markov, physics_plant, physics_scenarios, scenario
+from smamuscle import catalog, markov
 from smamuscle.montecarlo import montecarlo
-from smamuscle.physics_plant import PhysicsPlant, Variability
-from smamuscle.plant import run_seeds
+from smamuscle.physics import calibrate, executor
+from smamuscle.physics.plant import PhysicsPlant, Rig
+from smamuscle.physics.scenarios import rig, rig_parameters
+from smamuscle.physics.wire import Variability
+from smamuscle.plant import PhysicalPlant, Sensor, run_seeds
 
-SMALL = dict(physics_scenarios.PLANT_DEFAULTS, control_period_s=0.1)
+pytestmark = pytest.mark.physics
 
 
-def _plant(**overrides):
-    settings = dict(SMALL, **overrides)
-    return PhysicsPlant(markov.refractory(), 8, "isometric", **settings)
+def _plant(sensor=None, n_threads=2, **rig_settings):
+    rig_ = Rig(**{"control_period_s": 0.1, **rig_settings})
+    return PhysicsPlant(markov.refractory(), 8, rig_, sensor or Sensor(), n_threads)
 
 
 def test_control_period_must_be_a_multiple_of_the_physics_step():
     with pytest.raises(ValueError, match="integer multiple"):
         _plant(control_period_s=0.1005)
+
+
+def test_the_plant_is_frozen_configuration_and_a_physical_plant():
+    plant = _plant()
+    with pytest.raises(AttributeError):
+        plant.n_units = 9
+    assert plant.n_sub == 50 and plant.control_period_s == 0.1 and plant.output_unit == "N"
+    assert isinstance(plant, PhysicalPlant)
 
 
 def _drive(plant, seeds, periods=6):
@@ -44,8 +55,8 @@ def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement(monkeyp
     and after other runs retire (with 1 run per thread allowed, 5 runs make 2-3 shards;
     by default they make one)."""
     if min_runs_per_thread:
-        monkeypatch.setattr(physics_plant, "MIN_RUNS_PER_THREAD", min_runs_per_thread)
-        monkeypatch.setattr(physics_plant, "MIN_RUNS_THREADED", min_runs_per_thread)
+        monkeypatch.setattr(executor, "MIN_RUNS_PER_THREAD", min_runs_per_thread)
+        monkeypatch.setattr(executor, "MIN_RUNS_THREADED", min_runs_per_thread)
     seeds = run_seeds(4, range(5))
     ys = [_drive(_plant(n_threads=n), seeds) for n in (1, 2, 3)]
     assert all(np.array_equal(ys[0], y) for y in ys[1:])
@@ -58,7 +69,7 @@ def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement(monkeyp
             plant.keep(np.array([0, 3, 4]))                  # runs 1, 2 retire from the first shard
         np.testing.assert_array_equal(plant.measure(), ys[0][period, [0, 3, 4] if period >= 2 else slice(None)])
     assert plant.unit_signals()["tension_N"].shape == (3, 8)
-    assert len(plant._shards) == (2 if min_runs_per_thread else 1)
+    assert len(plant.shards.shards) == (2 if min_runs_per_thread else 1)
     for bad in (np.array([2, 0]), np.array([-1]), np.array([5])):
         with pytest.raises(ValueError, match="increasing positions"):
             plant.keep(bad)
@@ -76,15 +87,20 @@ def test_load_cell_reads_the_sum_of_wire_tensions():
 
 def test_sensor_noise_and_latency():
     quiet = _drive(_plant(), run_seeds(2, range(2)))
-    late = _drive(_plant(sensor_latency_periods=1), run_seeds(2, range(2)))
+    late = _drive(_plant(Sensor(latency_periods=1)), run_seeds(2, range(2)))
     np.testing.assert_array_equal(late[1:], quiet[:-1])
-    noisy = _drive(_plant(sensor_noise_sd_N=0.05), run_seeds(2, range(2)), periods=6)
+    noisy = _drive(_plant(Sensor(noise_sd=0.05)), run_seeds(2, range(2)), periods=6)
     residual = (noisy - quiet).ravel()
     assert 0 < np.abs(residual).max() < 6 * 0.05
 
 
+def _default_calibration(scene="isometric"):
+    return calibrate.cached_calibration(rig(scene, rig_parameters(scene)))
+
+
+@pytest.mark.slow
 def test_default_calibration_has_the_papers_structure():
-    cal = physics_scenarios.calibration("isometric")
+    cal = _default_calibration()
     assert (cal.delay_states_heating, cal.delay_states_cooling, cal.K) == (2, 2, 3)
     row = cal.force_row
     assert row[3] == 1.0 and row[0] < 0.15           # contracted = 1 unit, relaxed near zero
@@ -93,32 +109,33 @@ def test_default_calibration_has_the_papers_structure():
     assert 0.5 < cal.unit_force_N < 4.0               # of the order of the 1.4 N datasheet pull
 
 
+@pytest.mark.slow
 def test_kalman_policy_beats_two_state_on_the_physics():
     """Seeded; unsettled runs count as the horizon (which only favours the two-state policy)."""
     runs, z = 24, 3.0
-    horizon = scenario.load("sma-two-state").n_steps
     steps = {}
     for name in ("sma-kalman", "sma-two-state"):
-        found = np.array(montecarlo(scenario.load(name), runs, seed=3)["settling_steps"])
-        steps[name] = np.where(found < 0, horizon, found)
+        result = montecarlo(catalog.load(name), runs, seed=3)
+        steps[name] = np.where(result.settling_steps < 0, result.horizon_steps, result.settling_steps)
     k, t = steps["sma-kalman"], steps["sma-two-state"]
     se = np.sqrt(k.var(ddof=1) / runs + t.var(ddof=1) / runs)
     assert t.mean() - k.mean() > z * se, (k, t)
     assert np.median(k) < np.median(t)
 
 
-def test_mujoco_warning_raises_naming_time_run_and_unit(tmp_path, monkeypatch):
-    from smamuscle.wire import WireParams
-    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
+def test_mujoco_warning_raises_naming_time_run_and_unit():
+    from smamuscle.physics.wire import WireParams
     absurd = WireParams(modulus_austenite_Pa=1e17, modulus_martensite_Pa=1e17)
-    plant = PhysicsPlant(markov.two_state(), 4, "isotonic", wire=absurd, control_period_s=0.1)
+    plant = PhysicsPlant(markov.two_state(), 4, Rig("isotonic", wire=absurd, control_period_s=0.1))
     plant.reset(run_seeds(0, range(2)))
     with pytest.raises(RuntimeError, match=r"mjWARN_BADCTRL by t = 0\.100 s in run position 0, unit 0"):
         plant.advance(np.ones((2, 2)) * [1.0, 0.0])
 
 
+@pytest.mark.slow
 def test_calibrate_cli_json(tmp_path, capsys):
     import json
+
     from smamuscle.cli import main
     path = tmp_path / "calibration.json"
     assert main(["calibrate", "--json", str(path)]) == 0
@@ -128,15 +145,48 @@ def test_calibrate_cli_json(tmp_path, capsys):
         assert key in data
     assert (data["delay_states_heating"], data["delay_states_cooling"], data["K"]) == (2, 2, 3)
     assert "paper: [0.0, 0.65, 0.9, 1.0, 0.35, 0.1]" in capsys.readouterr().out
+    assert data["parameters"]["control_period_s"] == 1.2
     assert main(["calibrate", "--control-period", "1.2005"]) == 2
+    assert main(["calibrate", "--set", "hold_temperature_C=500"]) == 2
+    assert main(["calibrate", "--scene", "vertical"]) == 2
 
 
-def test_kalman_output_variance_follows_variability_and_sensor_noise(monkeypatch):
-    cal = physics_scenarios.calibration("isometric")
-    monkeypatch.setitem(physics_scenarios.RIGS, "isometric",
-                        dict(physics_scenarios.RIGS["isometric"], sensor_noise_sd_N=0.2))
-    kalman = scenario.load("sma-kalman").make_estimator()
+def test_kalman_output_variance_follows_variability_and_sensor_noise():
+    cal = _default_calibration()
+    kalman = catalog.load("sma-kalman").with_parameters(sensor_noise_sd=0.2).setup().estimator
     assert kalman.sensor_variance == pytest.approx(0.04)
     np.testing.assert_allclose(kalman.unit_output_variance,
                                np.array(cal.force_row_variance) * cal.unit_output ** 2)
     assert max(kalman.unit_output_variance) > 0                     # the spread is on by default
+
+
+def test_n_units_sizes_plant_estimator_policy_and_the_mjcf():
+    setup = catalog.load("sma-kalman").with_parameters(n_units=12, y_ref=10.0).setup()
+    assert setup.plant.n_units == 12 and setup.estimator.n_total == 12
+    assert setup.plant.model.nu == 12 and setup.plant.index.n_units == 12
+    assert setup.reference_values(3).tolist() == [10.0] * 3
+
+
+def test_calibration_is_keyed_on_what_affects_it(calibration_cache):
+    base = rig_parameters("isometric")
+    key = calibrate.cache_key(rig("isometric", base))
+    for changed in (base.with_values(hold_temperature_C=85.0), base.with_values(diameter_cv=0.0),
+                    base.with_values(ambient_temperature_C=25.0), base.with_values(control_period_s=1.0)):
+        assert calibrate.cache_key(rig("isometric", changed)) != key
+    assert calibrate.cache_key(rig("isometric", rig_parameters("isometric"))) == key   # equal values, same key
+    sc = catalog.load("sma-kalman")
+    for other in (sc.with_parameters(sensor_noise_sd=0.3), sc.with_parameters(n_threads=1),
+                  sc.with_parameters(n_units=20, y_ref=20.0)):      # calibration ignores these
+        assert calibrate.cache_key(rig("isometric", other.parameters)) == key
+
+
+@pytest.mark.slow
+def test_a_changed_rig_is_calibrated_anew_in_memory_and_on_disk(calibration_cache):
+    base = rig_parameters("isometric").with_values(control_period_s=0.6)
+    warm = rig("isometric", base.with_values(hold_temperature_C=80.0))
+    first = calibrate.cached_calibration(rig("isometric", base))
+    second = calibrate.cached_calibration(warm)
+    assert first.unit_output != second.unit_output          # a cooler hold pulls less
+    assert calibrate.cached_calibration(rig("isometric", base)) is first
+    files = {p.name for p in calibration_cache.glob("calibration-*.json")}
+    assert {f"calibration-{calibrate.cache_key(r)}.json" for r in (rig("isometric", base), warm)} <= files

@@ -6,21 +6,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smamuscle import record, recording, scenario
+from smamuscle import catalog
 from smamuscle.simulate import simulate
+from smamuscle.viz import recorder as record
+from smamuscle.viz import streams
+from tests.rrd import bars, read, scalars
 
-sys.path.insert(0, str(Path(__file__).parents[1]))
-from rrd_helpers import bars, read, scalars  # noqa: E402
+pytestmark = pytest.mark.physics
 
 N_STEPS = 6
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    sc = scenario.load("sma-kalman")
+    sc = catalog.load("sma-kalman")
     path = tmp_path_factory.mktemp("rrd") / "sma.rrd"
     seen = []
-    stream = recording.Stream("sma-kalman", path=path)
+    stream = streams.Stream("sma-kalman", path=path)
     recorder = record.Recorder(stream.rec, sc, 0)
     trace = simulate(sc, seed=0, n_steps=N_STEPS, observers=(
         recorder, lambda step: seen.append((step.plant.unit_signals(), step.plant.bundle_geometry()))))
@@ -37,9 +39,13 @@ def test_force_counts_and_broadcast_equal_the_trace(recorded):
     np.testing.assert_array_equal(bars(found, "/counts/estimated"), trace.estimates[:, 0])
     for k, name in enumerate(trace.metadata["broadcast_parameters"]):
         np.testing.assert_array_equal(scalars(found, f"/broadcast/{name}")[:, 0], trace.broadcast[:, 0, k])
-    period = scenario.load("sma-kalman").details["control_period_s"]
+    period = catalog.load("sma-kalman").parameters.control_period_s
     seconds = [d.total_seconds() for d in found["/force/measured"]["rows"]["sim_time"]]
     np.testing.assert_allclose(seconds, period * np.arange(N_STEPS))
+    np.testing.assert_allclose(scalars(found, "/force/predicted")[:, 0], trace.prediction[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(scalars(found, "/force/estimate")[:, 0], trace.estimated_output[:, 0], rtol=1e-12)
+    assert found["/__properties/plant"]["static"]["output_unit"] == [["N"]]
+    assert found["/__properties/parameters"]["static"]["hold_temperature_C"] == [[90.0]]
 
 
 def test_per_unit_physics_and_bundle(recorded):

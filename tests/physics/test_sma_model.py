@@ -1,4 +1,4 @@
-"""Physics checks of the SMA unit model (smamuscle.sma, smamuscle.wire; PHYSICS.md §2).
+"""Physics checks of the SMA unit model (smamuscle.physics.sma, .wire; docs/physics.md §2-4).
 
 Analytic checks use a slack wire (zero stress) or a wire held at a fixed stress; the
 datasheet reality checks use the datasheet's own condition (a 1.40 N dead load) and the
@@ -9,8 +9,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from smamuscle import sma
-from smamuscle.wire import FLEXINOL_100_LT, PER_UNIT_FIELDS, WireParams
+from smamuscle.physics import sma
+from smamuscle.physics.wire import FLEXINOL_100_LT, PER_UNIT_FIELDS, Variability, WireParams
+
+pytestmark = pytest.mark.physics
 
 P = WireParams()
 DT = 1e-3
@@ -244,7 +246,7 @@ def test_isometric_rise_and_fall_times():
 def test_vectorised_step_equals_scalar_computation():
     rng = np.random.default_rng(7)
     shape, n = (3, 50), 150
-    params = P.with_variability(rng, shape, diameter_cv=0.03, length_cv=0.01, temperature_sd_K=3.0)
+    params = P.with_variability(rng, shape, Variability(diameter_cv=0.03, length_cv=0.01, temperature_sd_K=3.0))
     on = rng.random((n // 30 + 1,) + shape) < 0.6
     current = np.repeat(on, 30, axis=0)[:n] * P.rated_current_A
     strain = P.pre_strain + 1e-3 * rng.standard_normal(shape)
@@ -266,7 +268,7 @@ def test_phase_step_gives_the_same_bits_gathering_the_moving_wires_or_stepping_a
     result does not depend on how many others move."""
     rng = np.random.default_rng(11)
     shape = (4, 30)
-    params = P.with_variability(rng, shape, diameter_cv=0.03, temperature_sd_K=3.0)
+    params = P.with_variability(rng, shape, Variability(diameter_cv=0.03, length_cv=0.005, temperature_sd_K=3.0))
     if widths_differ:   # per-band g and C chosen per wire
         params = params.replace(martensite_finish_K=params.martensite_finish_K - 2.0,
                                 clausius_martensite_Pa_K=12e6)
@@ -288,7 +290,7 @@ def test_step_takes_any_layout_and_dtype_and_per_unit_params_of_one_run():
     """The outputs are C-ordered float64 whatever the state's layout or dtype, and wire
     parameters of shape (n_units,) broadcast against an (n_runs, n_units) state."""
     shape = (7, 9)
-    params = P.with_variability(np.random.default_rng(2), (9,), temperature_sd_K=3.0)
+    params = P.with_variability(np.random.default_rng(2), (9,), Variability(length_cv=0.005, temperature_sd_K=3.0))
     current = np.where(np.arange(9) % 2, P.rated_current_A, 0.0)
 
     def heat(state, convert, steps=400):
@@ -311,13 +313,13 @@ def test_step_takes_any_layout_and_dtype_and_per_unit_params_of_one_run():
 
 
 def test_with_variability_draws_from_rng_and_zero_spread_is_nominal():
-    a = P.with_variability(np.random.default_rng(3), (4, 5))
-    b = P.with_variability(np.random.default_rng(3), (4, 5))
+    a = P.with_variability(np.random.default_rng(3), (4, 5), Variability(length_cv=0.005))
+    b = P.with_variability(np.random.default_rng(3), (4, 5), Variability(length_cv=0.005))
     assert np.array_equal(a.diameter_m, b.diameter_m) and a.diameter_m.shape == (4, 5)
     assert 0.005 < np.std(np.log(a.diameter_m / P.diameter_m)) < 0.04
     shift = a.austenite_start_K - P.austenite_start_K
     np.testing.assert_allclose(a.martensite_finish_K - P.martensite_finish_K, shift, atol=1e-9)
-    zero = P.with_variability(np.random.default_rng(3), (4, 5), diameter_cv=0, length_cv=0, temperature_sd_K=0)
+    zero = P.with_variability(np.random.default_rng(3), (4, 5), Variability.none())
     for f in PER_UNIT_FIELDS:
         assert np.all(np.asarray(getattr(zero, f)) == getattr(P, f)), f
 

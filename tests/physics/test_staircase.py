@@ -9,15 +9,19 @@ equilibrium, y(0) = 5.5 N, and the first ~18 heated wires only take the preload 
 import numpy as np
 import pytest
 
-from smamuscle import markov, metrics, physics_scenarios, scenario
-from smamuscle.physics_plant import PhysicsPlant
+from smamuscle import catalog, markov, metrics
+from smamuscle.physics.calibrate import CALIBRATION_UNITS, cached_calibration, calibrate
+from smamuscle.physics.plant import PhysicsPlant, Rig
+from smamuscle.physics.scenarios import STRETCHED_WIRE, rig, rig_parameters
 from smamuscle.plant import run_seeds
 from smamuscle.simulate import simulate
 
+pytestmark = pytest.mark.physics
+
 
 def _small(scene, output, n_units=4):
-    return PhysicsPlant(markov.two_state(), n_units, scene, wire=physics_scenarios.STRETCHED_WIRE,
-                        control_period_s=0.1, hold_temperature_C=70.0, output=output)
+    return PhysicsPlant(markov.two_state(), n_units, Rig(scene, output, STRETCHED_WIRE, control_period_s=0.1,
+                                                         hold_temperature_C=70.0))
 
 
 def test_position_output_reads_the_load_slide_in_mm_and_force_the_load_cell():
@@ -30,6 +34,7 @@ def test_position_output_reads_the_load_slide_in_mm_and_force_the_load_cell():
         for plant in (position, force):
             plant.advance(np.array([[1.0, 0.0], [0.5, 0.0]]))
         slide = position.period_data("qpos")[:, position.index.load_qpos_adr]
+        assert position.index.position_sensor_adr >= 0
         np.testing.assert_allclose(position.measure(), 1e3 * slide, rtol=1e-12)
         np.testing.assert_array_equal(force.measure(),
                                       force.period_data("sensordata")[:, force.index.load_cell_adr])
@@ -39,14 +44,14 @@ def test_output_option_is_validated():
     with pytest.raises(ValueError, match="output must be one of 'force', 'position'"):
         _small("spring", "lift")
     with pytest.raises(ValueError, match="needs a load slide; scene 'isometric' has none"):
-        PhysicsPlant(markov.two_state(), 4, "isometric", output="position")
+        PhysicsPlant(markov.two_state(), 4, Rig("isometric", "position"))
 
 
 def test_the_isotonic_load_cell_is_refused_as_a_calibration_output():
-    from smamuscle.calibrate import calibrate
-    settings = dict(physics_scenarios.plant_settings("isotonic"), output="force")
+    from dataclasses import replace
+    load_cell = replace(rig("isotonic", rig_parameters("isotonic")), output="force")
     with pytest.raises(RuntimeError, match="hardly changes .* measure another output"):
-        calibrate(lambda model: PhysicsPlant(model, 8, "isotonic", **settings))
+        calibrate(load_cell, n_units=8)
 
 
 @pytest.mark.parametrize("scene,delays,contracted,relaxed", [
@@ -56,12 +61,13 @@ def test_the_isotonic_load_cell_is_refused_as_a_calibration_output():
     # spring 27.5 N + 10 N/mm x ~3.9 mm; relaxed: preload less the cold wires' give
     ("spring", (1, 1, 2), (44.0, 52.0), (24.0, 27.5)),
 ])
+@pytest.mark.slow
 def test_calibration_of_the_staircase_rigs(scene, delays, contracted, relaxed):
-    cal = physics_scenarios.calibration(scene)
-    rig = physics_scenarios.plant_settings(scene)
-    assert (cal.output, cal.source, cal.control_period_s) == (rig["output"], "output", rig["control_period_s"])
+    the_rig = rig(scene, rig_parameters(scene))
+    cal = cached_calibration(the_rig)
+    assert (cal.output, cal.source, cal.control_period_s) == (the_rig.output, "output", the_rig.control_period_s)
     assert (cal.delay_states_heating, cal.delay_states_cooling, cal.K) == delays
-    bundle = physics_scenarios.N_UNITS * cal.unit_output * np.array(cal.force_row)
+    bundle = CALIBRATION_UNITS * cal.unit_output * np.array(cal.force_row)
     d_h = cal.delay_states_heating
     assert contracted[0] < bundle[d_h + 1] < contracted[1] and relaxed[0] < bundle[0] < relaxed[1]
     assert np.all(np.diff(bundle[:d_h + 2]) > 0)                     # heating rises through C1..C
@@ -79,9 +85,10 @@ def test_calibration_of_the_staircase_rigs(scene, delays, contracted, relaxed):
     # -0.12, +0.25 N
     ("sma-spring-staircase", 5.3, 0.6),
 ])
+@pytest.mark.slow
 def test_staircase_tracking_seed0(name, rms_bound, steady_bound):
-    s = scenario.load(name)
-    every = s.reference.starts[1]
+    s = catalog.load(name)
+    every = s.parameters.level_steps
     trace = simulate(s, seed=0, runs=[0], n_steps=3 * every)
     y, y_ref = trace.y[:, 0], trace.y_ref
     assert np.all(np.isfinite(y))
@@ -90,3 +97,13 @@ def test_staircase_tracking_seed0(name, rms_bound, steady_bound):
     assert np.all(np.diff(steady) > 0.5 * np.diff(levels)), (steady, levels)   # follows the staircase up
     assert np.max(np.abs(steady - levels)) < steady_bound, steady - levels
     assert metrics.rms_error(y, y_ref) < rms_bound
+
+
+def test_staircase_parameters_shape_the_reference():
+    s = catalog.load("sma-isotonic-staircase")
+    assert s.parameters.y_ref == 3.5 and s.parameters.y_ref_start == 0.5
+    assert s.parameters.spec("y_ref_start").unit == "mm" and s.parameters.spec("staircase_levels").unit is None
+    setup = s.with_parameters(y_ref=3.0, y_ref_start=1.0, staircase_levels=3, level_steps=2).setup()
+    assert setup.reference_values().tolist() == [1.0, 1.0, 2.0, 2.0, 3.0, 3.0] and setup.n_steps == 6
+    spring = catalog.load("sma-spring-staircase").setup()
+    assert spring.reference_values()[::16].tolist() == [28.0, 32.0, 36.0, 40.0, 44.0]

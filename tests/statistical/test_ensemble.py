@@ -14,11 +14,12 @@ def _one_step(mode, A_params, start_state_counts, seed):
     plant.reset(run_seeds(seed, range(N_SAMPLES)))
     # put every run in the same start distribution by stepping a deterministic path
     states = np.repeat(np.arange(6), start_state_counts)
+    run = plant._run        # the plant's run state, set directly for this test only
     if mode == "per-agent":
-        plant._states = np.tile(states.astype(np.int8), (N_SAMPLES, 1))
-        plant._counts = ensemble.counts_of(plant._states, 6)
+        run.states = np.tile(states.astype(np.int8), (N_SAMPLES, 1))
+        run.counts = ensemble.counts_of(run.states, 6)
     else:
-        plant._counts = np.tile(np.asarray(start_state_counts), (N_SAMPLES, 1))
+        run.counts = np.tile(np.asarray(start_state_counts), (N_SAMPLES, 1))
     plant.advance(np.tile(A_params, (N_SAMPLES, 1)))
     return model.transition_matrix(A_params), plant.counts()
 

@@ -5,14 +5,14 @@ standard error of the fraction of runs beyond a tail step.
 """
 import numpy as np
 
-from smamuscle import scenario
+from smamuscle import catalog
 from smamuscle.montecarlo import montecarlo
 
 RUNS, Z = 2000, 4.5
 
 
 def _steps(name):
-    steps = np.array(montecarlo(scenario.load(name), RUNS, seed=12)["settling_steps"])
+    steps = montecarlo(catalog.load(name), RUNS, seed=12).settling_steps
     assert np.all(steps >= 0), "every run settles within the Monte Carlo horizon"
     return steps
 

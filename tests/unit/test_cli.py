@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -40,10 +41,12 @@ def test_scenario_script_path(tmp_path, capsys):
     script = tmp_path / "custom.py"
     script.write_text(
         "from dataclasses import replace\n"
-        "from smamuscle import reference, scenario\n"
-        "SCENARIO = replace(scenario.load('paper-kalman'), name='custom', reference=reference.Constant(20))\n")
-    assert main(["run", str(script)]) == 0
+        "from smamuscle import catalog\n"
+        "SCENARIO = replace(catalog.load('paper-kalman').with_parameters(y_ref=20), name='custom')\n")
+    assert main(["run", str(script), "--json", str(tmp_path / "r.json")]) == 0
     assert "custom" in capsys.readouterr().out
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["parameters"]["y_ref"] == 20 and data["y_ref"][0] == 20
 
 
 @pytest.mark.parametrize("argv,needle", [
@@ -71,8 +74,8 @@ def test_bad_arguments_exit_2_with_one_line(argv, needle, tmp_path):
     ("raise RuntimeError('boom')\n", "failed: RuntimeError: boom"),
     ("def broken(:\n", "failed: SyntaxError"),
     ("SCENARIO = 3\n", "defines no SCENARIO"),
-    ("from dataclasses import replace\nfrom smamuscle import scenario\n"
-     "SCENARIO = replace(scenario.load('paper-kalman'), n_steps=0)\n", "n_steps must be an integer >= 1"),
+    ("from dataclasses import replace\nfrom smamuscle import catalog\nsc = catalog.load('paper-kalman')\n"
+     "SCENARIO = replace(sc, build=lambda p: replace(sc.build(p), n_steps=0))\n", "n_steps must be an integer >= 1"),
 ])
 def test_broken_scenario_scripts_exit_2(tmp_path, body, needle):
     script = tmp_path / "broken.py"
@@ -88,7 +91,117 @@ def test_output_that_is_a_directory_is_rejected(tmp_path):
     assert main(["run", "paper-kalman", "--json", str(tmp_path / "out.json")]) == 2
 
 
-def test_histogram_plot_with_no_settled_run(tmp_path):
+
+
+def _cli(*argv, cwd):
+    return subprocess.run([sys.executable, "-m", "smamuscle.cli", *argv], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.mark.parametrize("command", ["run", "montecarlo", "params"])
+@pytest.mark.parametrize("setting,needles", [
+    ("n_unit=3", ["unknown parameter 'n_unit'", "did you mean n_units"]),
+    ("process_nois=bound", ["unknown parameter 'process_nois'", "process_noise"]),
+    ("n_units=0", ["n_units=0", ">= 1"]),
+    ("y_ref=-3", ["y_ref=-3", ">= 0", "unit forces"]),
+    ("process_noise=exact", ["process_noise=exact", "one of estimated, bound"]),
+    ("sensor_noise_sd=nan", ["sensor_noise_sd=nan", "finite"]),
+    ("y_ref=60", ["y_ref=60", "at most 50 unit forces"]),
+    ("n_units", ["NAME=VALUE"]),
+])
+def test_bad_settings_exit_2_with_one_line_naming_the_problem(command, setting, needles, tmp_path):
+    if command == "params" and setting == "y_ref=60":
+        pytest.skip("reachability is checked when the scenario is built, which params does not do")
+    extra = ["--runs", "3"] if command == "montecarlo" else []
+    result = _cli(command, "paper-kalman", "--set", setting, *extra, "--json", "out.json", cwd=tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(n in lines[0] for n in needles), result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_n_units_and_y_ref_from_the_command_line_settle_near_the_new_reference(tmp_path):
+    path = tmp_path / "run.json"
+    assert main(["run", "paper-kalman", "--set", "n_units=200", "--set", "y_ref=120", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    assert data["parameters"]["n_units"] == 200 and data["parameters"]["y_ref"] == 120.0
+    assert data["settling_step"] >= 0 and abs(data["y"][-1] - 120) <= 0.02 * 120
+    assert data["metadata"]["parameters"] == data["parameters"]
+
+
+def test_params_lists_and_writes_the_typed_parameters(tmp_path, capsys):
+    path = tmp_path / "p.json"
+    assert main(["params", "paper-kalman", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "process_noise" in out and "one of estimated, bound" in out
+    data = json.loads(path.read_text())
+    assert data["scenario"] == "paper-kalman"
+    assert data["parameters"]["n_units"] == {"default": 50, "unit": None, "type": "int", "minimum": 1,
+                                             "help": data["parameters"]["n_units"]["help"], "value": 50}
+    assert data["parameters"]["process_noise"]["choices"] == ["estimated", "bound"]
+    assert set(data["parameters"]) == {"n_units", "y_ref", "sensor_noise_sd", "process_noise", "plant_mode"}
+    for info in data["parameters"].values():
+        assert {"default", "unit", "help"} <= set(info) and info["help"]
+
+
+def test_montecarlo_json_has_one_horizon_every_overshoot_and_the_parameters(tmp_path, capsys):
+    path = tmp_path / "mc.json"
+    assert main(["montecarlo", "paper-kalman", "--runs", "30", "--steps", "50", "--set", "n_units=40",
+                 "--set", "y_ref=20", "--json", str(path)]) == 0
+    text = path.read_text()
+    data = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
+    assert data["horizon_steps"] == 50 and "n_steps" not in data and "horizon_steps" in data["definitions"]
+    assert len(data["overshoots"]) == len(data["settling_steps"]) == 30
+    assert data["parameters"] == {"n_units": 40, "y_ref": 20.0, "sensor_noise_sd": 0.0,
+                                  "process_noise": "estimated", "plant_mode": "per-agent"}
+    assert "None" not in capsys.readouterr().out
+
+
+def test_a_campaign_where_nothing_settles_prints_n_a_not_none(tmp_path, capsys):
     png = tmp_path / "none.png"
     assert main(["montecarlo", "paper-two-state", "--runs", "3", "--steps", "2", "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "None" not in out and "max n/a" in out
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_tracking_reference_is_summarised_by_its_rms_error(tmp_path, capsys):
+    script = tmp_path / "sine.py"
+    script.write_text(
+        "from dataclasses import replace\n"
+        "from smamuscle import catalog, reference\n"
+        "sc = catalog.load('paper-kalman')\n"
+        "sine = reference.Sine(25, 5, 20)\n"
+        "SCENARIO = replace(sc, name='sine', build=lambda p: replace(sc.build(p), reference=sine))\n")
+    assert main(["run", str(script), "--json", str(tmp_path / "s.json")]) == 0
+    out = capsys.readouterr().out
+    assert "RMS error" in out and "settling step" not in out
+    data = json.loads((tmp_path / "s.json").read_text())
+    assert data["reference"] == "tracking" and data["rms_error"] > 0
+
+
+def test_bench_rows_by_id_as_json(tmp_path, capsys):
+    path = tmp_path / "bench.json"
+    assert main(["bench", "--runs", "20", "--json", str(path), "paper_mc_two_state_10k"]) == 0
+    data = json.loads(path.read_text())
+    assert set(data["machine"]) >= {"platform", "cpus", "python", "versions"}
+    (row,) = data["rows"]
+    assert set(row) == {"id", "what", "value", "unit", "reference", "reference_value", "ratio"}
+    assert row["id"] == "paper_mc_two_state_10k" and row["unit"] == "s" and row["value"] > 0
+    assert row["ratio"] == pytest.approx(row["reference_value"] / row["value"])
+    table = capsys.readouterr().out.splitlines()
+    assert table[0] == "| benchmark | smamuscle | reference | ratio |" and len(table) == 3
+    assert main(["bench", "no_such_row"]) == 2
+
+
+def test_the_paper_path_runs_where_mujoco_cannot_be_imported(tmp_path):
+    blocker = tmp_path / "blocker"
+    (blocker / "mujoco").mkdir(parents=True)
+    (blocker / "mujoco" / "__init__.py").write_text("raise ImportError('mujoco is blocked for this test')\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(blocker), *sys.path]))
+    for argv in (["run", "paper-kalman", "--set", "n_units=20", "--set", "y_ref=10"],
+                 ["montecarlo", "paper-two-state", "--runs", "20"], ["params", "paper-kalman"]):
+        result = subprocess.run([sys.executable, "-m", "smamuscle.cli", *argv], capture_output=True, text=True,
+                                cwd=tmp_path, env=env)
+        assert result.returncode == 0, result.stderr
+    probe = subprocess.run([sys.executable, "-c", "import mujoco"], capture_output=True, text=True, env=env)
+    assert "mujoco is blocked" in probe.stderr        # the blocker really blocks

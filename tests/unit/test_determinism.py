@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from smamuscle import scenario
+from smamuscle import catalog
 from smamuscle.montecarlo import montecarlo
 from smamuscle.simulate import simulate
 
@@ -10,7 +10,7 @@ FIELDS = ("y", "counts", "estimates", "broadcast")
 
 @pytest.mark.parametrize("name", ["paper-two-state", "paper-kalman"])
 def test_same_seed_gives_bit_identical_traces(name):
-    sc = scenario.load(name)
+    sc = catalog.load(name)
     a, b = simulate(sc, seed=7, runs=range(5)), simulate(sc, seed=7, runs=range(5))
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
@@ -20,7 +20,7 @@ def test_same_seed_gives_bit_identical_traces(name):
 
 @pytest.mark.parametrize("name", ["paper-two-state", "paper-kalman"])
 def test_run_k_is_the_same_alone_or_in_any_batch(name):
-    sc = scenario.load(name)
+    sc = catalog.load(name)
     batch = simulate(sc, seed=3, runs=range(12))
     for k in (0, 5, 11):
         alone = simulate(sc, seed=3, runs=[k])
@@ -29,20 +29,17 @@ def test_run_k_is_the_same_alone_or_in_any_batch(name):
 
 
 def test_montecarlo_is_independent_of_batch_size():
-    sc = scenario.load("paper-kalman")
-    whole = montecarlo(sc, 60, seed=11, batch_size=60)["settling_steps"]
+    sc = catalog.load("paper-kalman")
+    whole = montecarlo(sc, 60, seed=11, batch_size=60).settling_steps.tolist()
     for batch_size in (1, 7, 25):
-        assert montecarlo(sc, 60, seed=11, batch_size=batch_size)["settling_steps"] == whole
+        assert montecarlo(sc, 60, seed=11, batch_size=batch_size).settling_steps.tolist() == whole
     traces = simulate(sc, seed=11, runs=range(60))
     assert traces.settling_step().tolist() == whole
 
 
 def test_aggregate_mode_is_batch_invariant_too():
-    from dataclasses import replace
-    from smamuscle.plant import MarkovPlant
-    base = scenario.load("paper-two-state")
-    model = base.make_plant().agent_model
-    sc = replace(base, make_plant=lambda: MarkovPlant(model, 50, "aggregate"))
+    sc = catalog.load("paper-two-state").with_parameters(plant_mode="aggregate")
+    assert sc.setup().plant.mode == "aggregate"
     batch = simulate(sc, seed=2, runs=range(6))
     alone = simulate(sc, seed=2, runs=[4])
     np.testing.assert_array_equal(alone.y[:, 0], batch.y[:, 4])
@@ -50,11 +47,11 @@ def test_aggregate_mode_is_batch_invariant_too():
 
 def test_montecarlo_progress_goes_to_stderr_and_changes_nothing(capsys, monkeypatch):
     from smamuscle import montecarlo as mc
-    sc = scenario.load("paper-kalman")
-    quiet = montecarlo(sc, 40, seed=3, batch_size=20)["settling_steps"]
+    sc = catalog.load("paper-kalman")
+    quiet = montecarlo(sc, 40, seed=3, batch_size=20).settling_steps.tolist()
     capsys.readouterr()
     monkeypatch.setattr(mc._Progress, "every_s", 0.0)
-    assert montecarlo(sc, 40, seed=3, batch_size=20, progress=True)["settling_steps"] == quiet
+    assert montecarlo(sc, 40, seed=3, batch_size=20, progress=True).settling_steps.tolist() == quiet
     out, err = capsys.readouterr()
     assert out == ""
     assert "runs 0-19: step 0, 20 not settled yet" in err and "runs 20-39: step" in err

@@ -21,7 +21,7 @@ def test_batched_kalman_equals_filterpy(rng, process_noise, with_output_variance
         n_runs = 7
         fast = slow = kalman.initial(n_runs)
         previous = None
-        for t in range(12):
+        for _ in range(12):
             y = rng.uniform(0, 50 * max(model.force_row), n_runs)
             fast = kalman.step(fast, y, previous)
             slow = oracle.step(slow, y, previous)

@@ -35,7 +35,7 @@ def test_K_is_derived_from_the_delays(d_heat, d_cool):
     force = np.linspace(0, 1, d_heat + 2).tolist() + np.linspace(0.5, 0.1, d_cool).tolist()
     model = markov.refractory(d_heat, d_cool, force_row=force)
     assert model.n_states == d_heat + d_cool + 2
-    assert model.K == max(d_heat, d_cool) + 1
+    assert max(d_heat, d_cool) + 1 == model.K
     A0 = model.A0
     H = model.H
     K = model.K

@@ -1,27 +1,26 @@
 """Rerun recordings: read back with rerun.chunk and compared with the Trace arrays."""
-import importlib.util
 import socket
 import subprocess
 import sys
 from dataclasses import replace
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from smamuscle import markov, record, recording, scenario as scenarios  # noqa: E402
-from smamuscle.montecarlo import montecarlo  # noqa: E402
-from smamuscle.plant import MarkovPlant  # noqa: E402
-from smamuscle.simulate import simulate  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).parents[1]))
-from rrd_helpers import bars, read, scalars  # noqa: E402
+from smamuscle import catalog, markov
+from smamuscle.montecarlo import montecarlo
+from smamuscle.plant import MarkovPlant, PhysicalPlant
+from smamuscle.simulate import simulate
+from smamuscle.viz import recorder as record
+from smamuscle.viz import streams as recording
+from tests.golden import regenerate as golden
+from tests.rrd import bars, read, scalars
 
 RERUN = str(Path(sys.executable).parent / "rerun")
-GOLDEN_DIR = Path(__file__).parents[1] / "golden"
 
 
 def rerun_cli(*args):
@@ -30,7 +29,7 @@ def rerun_cli(*args):
 
 @pytest.fixture(scope="module")
 def kalman():
-    return scenarios.load("paper-kalman")
+    return catalog.load("paper-kalman")
 
 
 @pytest.fixture(scope="module")
@@ -44,12 +43,12 @@ def test_logged_values_equal_the_trace(recorded, kalman):
     path, trace, found = recorded
     steps = np.arange(trace.n_steps)
     assert found["/force/measured"]["rows"]["step"] == steps.tolist()
-    assert [d.total_seconds() for d in found["/force/measured"]["rows"]["sim_time"]] == steps.tolist()
+    assert "sim_time" not in found["/force/measured"]["rows"]          # the paper plant has no time scale
     np.testing.assert_array_equal(scalars(found, "/force/measured")[:, 0], trace.y[:, 0])
     np.testing.assert_array_equal(scalars(found, "/force/reference")[:, 0], trace.y_ref)
     np.testing.assert_array_equal(bars(found, "/counts/true"), trace.counts[:, 0])
     np.testing.assert_array_equal(bars(found, "/counts/estimated"), trace.estimates[:, 0])
-    policy = kalman.make_policy()
+    policy = kalman.setup().policy
     for k, name in enumerate(trace.metadata["broadcast_parameters"]):
         np.testing.assert_array_equal(scalars(found, f"/broadcast/{name}")[:, 0], trace.broadcast[:, 0, k])
     for k, name in enumerate(trace.metadata["plant_states"]):
@@ -66,6 +65,7 @@ def test_logged_values_equal_the_trace(recorded, kalman):
     A = policy.model.transition_matrix(trace.broadcast[:, 0])
     np.testing.assert_allclose(scalars(found, "/force/predicted")[:, 0],
                                np.einsum("j,njk,nk->n", policy.output_row, A, est), atol=1e-12)
+    np.testing.assert_array_equal(scalars(found, "/force/predicted")[:, 0], trace.prediction[:, 0])
 
 
 def test_unit_state_changes_reproduce_the_true_counts(recorded):
@@ -89,8 +89,10 @@ def test_properties_blueprint_and_no_wall_clock(recorded):
     assert found["/__properties/scenario"]["static"]["name"] == [["paper-kalman"]]
     assert found["/__properties/scenario"]["static"]["seed"] == [[3]]
     assert found["/__properties/scenario"]["static"]["runs"] == [["[2]"]]
-    assert found["/__properties/versions"]["static"]["rerun-sdk"] == [["0.41.0"]]
-    assert "n_units" in found["/__properties/parameters"]["static"]
+    assert found["/__properties/versions"]["static"]["rerun-sdk"] == [[metadata.version("rerun-sdk")]]
+    parameters = found["/__properties/parameters"]["static"]
+    assert parameters["n_units"] == [[50]] and parameters["process_noise"] == [["estimated"]]
+    assert found["/__properties/plant"]["static"]["output_unit"] == [["unit forces"]]
     assert len(RrdReader(path).blueprints()) == 1
     for entry in found.values():
         assert "log_time" not in entry["rows"] and "log_tick" not in entry["rows"]
@@ -116,11 +118,9 @@ def test_recorder_does_not_change_the_loop(kalman, tmp_path):
 
 
 def test_golden_recording_matches(tmp_path):
-    spec = importlib.util.spec_from_file_location("golden_regenerate", GOLDEN_DIR / "regenerate.py")
-    golden = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(golden)
+    """If the layout changed on purpose: python -m tests.golden.regenerate recording."""
     fresh = tmp_path / "fresh.rrd"
-    golden.write(fresh)
+    golden.write_recording(fresh)
     stripped = []
     for source in (golden.GOLDEN, fresh):  # versions change with upgrades; the data must not
         out = tmp_path / f"{source.stem}.stripped.rrd"
@@ -135,13 +135,18 @@ class FailingPlant(MarkovPlant):
     """The paper plant, whose load cell breaks at control step 10."""
 
     def measure(self):
-        if self._step == 10:
+        if self._run.step == 10:
             raise RuntimeError("load cell disconnected")
         return super().measure()
 
 
+def with_plant(scenario, make_plant):
+    """The scenario with another plant in its setup."""
+    return replace(scenario, build=lambda p: replace(scenario.build(p), plant=make_plant(p)))
+
+
 def test_failure_part_way_leaves_a_loadable_recording(kalman, tmp_path):
-    broken = replace(kalman, make_plant=lambda: FailingPlant(markov.refractory(), 50))
+    broken = with_plant(kalman, lambda p: FailingPlant(markov.refractory(), p.n_units))
     path = tmp_path / "broken.rrd"
     with pytest.raises(RuntimeError, match="load cell disconnected"):
         recording.record_run(broken, seed=1, run_index=0, path=path, n_steps=40)
@@ -157,7 +162,8 @@ def test_failure_part_way_leaves_a_loadable_recording(kalman, tmp_path):
 
 class InstrumentedPlant(MarkovPlant):
     """A real Markov plant that also reports per-unit signals and a bundle geometry,
-    derived deterministically from its true FSM states (stand-in for the physics plant)."""
+    derived deterministically from its true FSM states (stand-in for the physics plant),
+    so that it is a PhysicalPlant."""
 
     def unit_signals(self):
         s = self.unit_states().astype(float)
@@ -175,14 +181,16 @@ class InstrumentedPlant(MarkovPlant):
                 "hook_quat": np.tile([1.0, 0.0, 0.0, 0.0], (n_runs, 1))}
 
     def bundle_static(self):
-        return {"anchor_box_half_size": np.array([0.3, 0.02, 0.01]),
+        return {"anchor_position": np.zeros(3), "anchor_box_half_size": np.array([0.3, 0.02, 0.01]),
                 "hook_box_half_size": np.array([0.3, 0.02, 0.005]), "temperature_range_C": (20.0, 70.0),
                 "wire_radius_m": 0.002}
 
 
 def test_unit_signals_and_bundle_when_the_plant_offers_them(kalman, tmp_path):
-    instrumented = replace(kalman, make_plant=lambda: InstrumentedPlant(markov.refractory(), 4),
-                           details={**kalman.details, "control_period_s": 0.5})
+    instrumented = with_plant(kalman.with_parameters(n_units=4, y_ref=2.0),
+                              lambda p: InstrumentedPlant(markov.refractory(), p.n_units, control_period_s=0.5))
+    assert isinstance(instrumented.setup().plant, PhysicalPlant)
+    assert not isinstance(kalman.setup().plant, PhysicalPlant)
     seen = []
     path = tmp_path / "units.rrd"
     stream = recording.Stream("units", path=path)
@@ -211,13 +219,13 @@ def test_unit_signals_and_bundle_when_the_plant_offers_them(kalman, tmp_path):
 
 
 def test_montecarlo_histograms_and_example_runs(tmp_path):
-    two_state = scenarios.load("paper-two-state")
-    summary = montecarlo(two_state, 40, seed=2, n_steps=60)
+    two_state = catalog.load("paper-two-state")
+    result = montecarlo(two_state, 40, seed=2, n_steps=60)
     path = tmp_path / "mc.rrd"
-    traces = recording.record_montecarlo(summary, two_state, 2, path, example_runs=2, n_steps=15)
+    traces = recording.record_montecarlo(result, two_state, 2, path, example_runs=2, n_steps=15)
     found = read(path)
     hist = found["/montecarlo/paper-two-state/settling_histogram"]["static"]["BarChart:values"][0][0]
-    assert hist["buffer"] == [float(v) for v in summary["histogram"]]
+    assert hist["buffer"] == [float(v) for v in result.histogram]
     assert "/montecarlo/paper-two-state/statistics" in found
     for k, trace in enumerate(traces):
         np.testing.assert_array_equal(scalars(found, f"/examples/run_{k}/force/measured")[:, 0], trace.y[:, 0])
@@ -246,21 +254,15 @@ def test_needs_a_sink(kalman):
         recording.record_run(kalman, 0, 0)
 
 
-def test_bench_row_shape():
-    row = recording.bench_row(n_steps=10, repeats=1)
-    assert len(row) == 4 and row[0].startswith("recording overhead, paper-kalman")
-    assert row[1].endswith(" s") and row[3].endswith(" %")
-
-
 def test_retired_runs_stop_being_recorded(kalman, tmp_path):
     from smamuscle.plant import run_seeds
     from smamuscle.simulate import closed_loop
     full = simulate(kalman, seed=7, runs=[0, 1, 2], n_steps=30)
     stream = recording.Stream("retire", path=tmp_path / "retire.rrd")
     recorder = record.Recorder(stream.rec, kalman, 7, run_position=2, run_index=2)
-    settled = closed_loop(kalman.make_plant(), kalman.make_estimator(), kalman.make_policy(),
-                          kalman.reference_values(30), run_seeds(7, [0, 1, 2]),
-                          observers=(recorder,), retire_settled=True)
+    setup = kalman.setup()
+    settled = closed_loop(setup.plant, setup.estimator, setup.policy, setup.reference_values(30),
+                          run_seeds(7, [0, 1, 2]), observers=(recorder,), retire_settled=True)
     recorder.finish()
     stream.close()
     y = scalars(read(tmp_path / "retire.rrd"), "/force/measured")[:, 0]

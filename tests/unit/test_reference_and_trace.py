@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from smamuscle import reference, scenario
+from smamuscle import catalog, reference
 from smamuscle.simulate import simulate
 from smamuscle.trace import Trace
 
@@ -17,10 +17,10 @@ def test_reference_profiles():
 
 
 def test_trace_round_trips_through_a_file(tmp_path):
-    trace = simulate(scenario.load("paper-kalman"), seed=4, runs=range(3), n_steps=12)
+    trace = simulate(catalog.load("paper-kalman"), seed=4, runs=range(3), n_steps=12)
     trace.save(tmp_path / "t.npz")
     back = Trace.load(tmp_path / "t.npz")
-    for name in ("y", "y_ref", "counts", "estimates", "covariances", "broadcast"):
+    for name in ("y", "y_ref", "counts", "estimates", "covariances", "broadcast", "estimated_output", "prediction"):
         np.testing.assert_array_equal(getattr(back, name), getattr(trace, name))
     assert back.metadata == trace.metadata
     one = trace.run(1)

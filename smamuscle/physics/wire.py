@@ -7,7 +7,7 @@ i.e. 172 MPa), off time 1.1 s (LT), density 6450 kg/m³, specific heat 837 J/(kg
 latent heat 24.2 kJ/kg, resistivity 80 / 100 µΩ·cm (martensite / austenite),
 transformation temperatures A_s 68, A_f 78, M_s 52, M_f 42 °C. Model constants
 (E_A, E_M, Θ, C_A, C_M, ε_L) are those of Liang & Rogers (1990), Brinson (1993) and
-Elahinia & Ahmadian (2005); see PHYSICS.md §2 and :mod:`smamuscle.sma`.
+Elahinia & Ahmadian (2005); see docs/physics.md §2-3 and :mod:`smamuscle.physics.sma`.
 
 All temperatures are in kelvin, all quantities SI. Fields that vary from unit to unit
 (``diameter_m``, ``length_m`` and the four transformation temperatures) may be arrays
@@ -48,7 +48,7 @@ class WireParams:
 
     ``eq=False``: parameters compare (and hash) by identity, since fields may be arrays.
 
-    Thermal (PHYSICS.md §2, lumped per unit length)
+    Thermal (docs/physics.md §2, lumped per unit length)
         density_kg_m3, specific_heat_J_kgK, latent_heat_J_kg : Dynalloy F1140.
         resistivity_martensite_ohm_m, resistivity_austenite_ohm_m : 80 / 100 µΩ·cm
             (F1140); the austenite value gives 127 Ω/m at 0.100 mm, the datasheet's 126 Ω/m.
@@ -58,7 +58,7 @@ class WireParams:
             = 0.90 s) balances the two datasheet times, which this heat model cannot meet
             at once: 90 % contraction at 200 mA under 1.40 N takes 1.47 s (datasheet ~1 s)
             and 90 % relaxation 1.66 s (off time 1.1 s); a larger h relaxes faster but
-            contracts slower. See tests/physics/test_sma_model.py.
+            contracts slower (docs/physics.md §6).
         ambient_temperature_K : 20 °C, the datasheet's room temperature.
         rated_current_A : 0.200 A, "current for ~1 s contraction" (F1140).
     Phase (Liang & Rogers 1990 cosine kinetics; Clausius–Clapeyron shift)
@@ -167,7 +167,7 @@ class WireParams:
 
     @property
     def thermal_time_constant_s(self) -> float | np.ndarray:
-        """τ = ρ c d / (4 h), the thermal time constant without latent heat (PHYSICS.md §2)."""
+        """τ = ρ c d / (4 h), the thermal time constant without latent heat (docs/physics.md §2)."""
         return self.density_kg_m3 * self.specific_heat_J_kgK * self.diameter_m / (4.0 * self.convection_W_m2K)
 
     def zero_stress_temperatures_K(self) -> tuple:
@@ -177,13 +177,16 @@ class WireParams:
         return (self.austenite_start_K - da, self.austenite_finish_K - da,
                 self.martensite_start_K - dm, self.martensite_finish_K - dm)
 
-    def replace(self, **changes) -> "WireParams":
+    def as_dict(self) -> dict:
+        """Every field by name (per-unit arrays as nested lists): a stable, readable key."""
+        return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in dataclasses.fields(self)}
+
+    def replace(self, **changes) -> WireParams:
         """A validated copy with some fields changed."""
         return dataclasses.replace(self, **changes)
 
-    def with_variability(self, rng: np.random.Generator, shape: tuple[int, ...], *,
-                         diameter_cv: float = 0.015, length_cv: float = 0.005,
-                         temperature_sd_K: float = 2.0) -> "WireParams":
+    def with_variability(self, rng: np.random.Generator, shape: tuple[int, ...],
+                         variability: Variability) -> WireParams:
         """A copy whose per-unit fields are arrays of ``shape`` drawn from ``rng``.
 
         Diameter and length are log-normal around the nominal value (median nominal,
@@ -191,26 +194,47 @@ class WireParams:
         of a unit move together by ``temperature_sd_K · z`` (composition and heat
         treatment shift the whole hysteresis loop; band widths are kept).
 
-        Defaults: ``diameter_cv`` 1.5 % — drawn NiTi wire is specified to about ±2–3 %
-        of diameter (read as a ±2σ band); ``length_cv`` 0.5 % — cutting and crimping to
-        about ±0.5 mm on 100 mm; ``temperature_sd_K`` 2 K — transformation temperatures
-        scatter a few kelvin between lots (Dynalloy quotes them to ±~5 °C).
-
         Draws, in this fixed order, three ``standard_normal(shape)`` arrays (diameter,
         length, temperature) whatever the spreads, so a zero spread gives exactly the
         nominal values and does not change which numbers later draws see.
         """
-        if min(diameter_cv, length_cv, temperature_sd_K) < 0:
-            raise ValueError("with_variability: spreads must be >= 0 (coefficients of variation and a "
-                             "standard deviation in kelvin)")
         shape = tuple(shape)
         z_d, z_l, z_t = (rng.standard_normal(shape) for _ in range(3))
-        shift = temperature_sd_K * z_t
+        shift = variability.temperature_sd_K * z_t
         return self.replace(
-            diameter_m=self.diameter_m * np.exp(diameter_cv * z_d),
-            length_m=self.length_m * np.exp(length_cv * z_l),
+            diameter_m=self.diameter_m * np.exp(variability.diameter_cv * z_d),
+            length_m=self.length_m * np.exp(variability.length_cv * z_l),
             austenite_start_K=self.austenite_start_K + shift,
             austenite_finish_K=self.austenite_finish_K + shift,
             martensite_start_K=self.martensite_start_K + shift,
             martensite_finish_K=self.martensite_finish_K + shift,
         )
+
+
+@dataclass(frozen=True)
+class Variability:
+    """Per-unit manufacturing spread, drawn from each run's seed (:meth:`WireParams.with_variability`).
+
+    ``diameter_cv`` 1.5 %: drawn NiTi wire is specified to about ±2-3 % of diameter
+    (read as a ±2σ band). ``temperature_sd_K`` 2 K: transformation temperatures scatter a
+    few kelvin between lots (Dynalloy quotes them to about ±5 °C). ``length_cv`` 0.02 %:
+    a unit's wire of length ℓ_i mounted between anchors L_rest apart carries the strain
+    pre_strain + (L − ℓ_i)/ℓ_i, so its spread is a spread of pre-strain; wires tensioned on
+    a jig before crimping land within about ±0.02 mm of 100 mm (±40 % of the 0.05 %
+    pre-strain), while cut-to-length wires (±0.5 mm) would leave most units slack or
+    overloaded.
+    """
+
+    diameter_cv: float = 0.015
+    length_cv: float = 0.0002
+    temperature_sd_K: float = 2.0
+
+    def __post_init__(self):
+        for name in ("diameter_cv", "length_cv", "temperature_sd_K"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"Variability.{name} must be a finite number >= 0, got {value!r}")
+
+    @classmethod
+    def none(cls) -> Variability:
+        return cls(0.0, 0.0, 0.0)

@@ -8,7 +8,7 @@ of each period one of two signals is sampled (``source``):
   isometric scene (the default there), where the load cell reads exactly their sum,
   so the bundle output is additive over units and the per-unit spread is observable;
 - ``"output"``, the plant's measured output itself (:meth:`PhysicsPlant.measure`, the
-  force or the load position, see ``PhysicsPlant.output``): used for every other
+  force or the load position, see ``Rig.output``): used for every other
   scene/output. In the isotonic and spring rigs the wires share one moving load, so a
   unit's tension depends on all the others and their sum is not a per-unit quantity;
   the row is then identified in the units of what the controller actually measures.
@@ -35,7 +35,9 @@ rest through the Kalman filter's measurement update.
 """
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -45,9 +47,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import markov
-from .markov import PAPER_FORCE_ROW
-from .plant import run_seeds
+from .. import markov
+from ..markov import PAPER_FORCE_ROW
+from ..plant import run_seeds
+from . import mjcf
+from .plant import PhysicsPlant, Rig
 
 TOLERANCE = 0.05
 #: the contract/relax swing below which an output counts as unchanged (relative); the
@@ -57,6 +61,9 @@ SOURCES = ("tensions", "output")
 #: runs per calibration: per-unit tensions give n_units samples per run; the bundle
 #: output gives one, so its run-to-run variance needs more runs
 DEFAULT_RUNS = {"tensions": 2, "output": 8}
+#: the bundle a rig is calibrated with: the model is per unit, and every rig scales its
+#: load with N (models/README.md), so it holds for any n_units
+CALIBRATION_UNITS = 50
 
 
 @dataclass(frozen=True)
@@ -100,7 +107,7 @@ class Calibration:
         return fields
 
     @classmethod
-    def from_dict(cls, fields: dict) -> "Calibration":
+    def from_dict(cls, fields: dict) -> Calibration:
         names = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items() if k in names})
 
@@ -111,25 +118,26 @@ def _first_settled(curve: np.ndarray, final: float, band: float) -> int:
     return 0 if outside.size == 0 else int(outside[-1]) + 1
 
 
-def default_source(plant) -> str:
+def default_source(rig: Rig) -> str:
     """``"tensions"`` for the isometric load-cell force, else ``"output"`` (module doc)."""
-    return "tensions" if (plant.scene == "isometric" and getattr(plant, "output", "force") == "force") else "output"
+    return "tensions" if (rig.scene == "isometric" and rig.output == "force") else "output"
 
 
-def calibrate(plant_factory, hold_periods: int = 12, n_runs: int | None = None, seed: int = 0,
-              tolerance: float = TOLERANCE, source: str | None = None) -> Calibration:
-    """Drive ``plant_factory(agent_model)`` with contract/relax commands; see module doc.
+def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12, n_runs: int | None = None,
+              seed: int = 0, tolerance: float = TOLERANCE, source: str | None = None) -> Calibration:
+    """Drive an ``n_units`` bundle in ``rig`` (no sensor noise or latency) with contract/relax
+    commands; see the module docstring.
 
     ``source`` (``"tensions"`` or ``"output"``) defaults to :func:`default_source`;
     ``n_runs`` to :data:`DEFAULT_RUNS` of the source.
     """
-    plant = plant_factory(markov.two_state())
-    source = default_source(plant) if source is None else source
+    source = default_source(rig) if source is None else source
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
     n_runs = DEFAULT_RUNS[source] if n_runs is None else n_runs
     if source == "output" and n_runs < 2:
         raise ValueError("calibrating from the measured output needs n_runs >= 2 (its variance is across runs)")
+    plant = PhysicsPlant(markov.two_state(), n_units, rig, n_threads=1)
     plant.reset(run_seeds(seed, range(n_runs)))
     samples = []
     for command in ([1.0, 0.0], [0.0, 1.0]):
@@ -144,13 +152,12 @@ def calibrate(plant_factory, hold_periods: int = 12, n_runs: int | None = None, 
     heating, cooling = samples[:hold_periods], samples[hold_periods:]
     unit_output, cold = heating[-1].mean(), cooling[-1].mean()
     swing = abs(unit_output - cold)
-    output = getattr(plant, "output", "force")
+    output, unit = rig.output, rig.output_unit
     if not swing > MIN_SWING * max(abs(unit_output), abs(cold)):
-        unit = getattr(plant, "output_unit", "")
         raise RuntimeError(f"the {output} output hardly changes between all units contracted "
                            f"({plant.n_units * unit_output:.4g} {unit}) and relaxed ({plant.n_units * cold:.4g} "
-                           f"{unit}) in the {plant.scene} scene: nothing to control; measure another output "
-                           "(PhysicsPlant.output, e.g. 'position' for a hanging load)")
+                           f"{unit}) in the {rig.scene} scene: nothing to control; measure another output "
+                           "(Rig.output, e.g. 'position' for a hanging load)")
     band = tolerance * swing
     n_heat = _first_settled(heating.mean(axis=1), unit_output, band)
     n_cool = _first_settled(cooling.mean(axis=1), cold, band)
@@ -162,7 +169,7 @@ def calibrate(plant_factory, hold_periods: int = 12, n_runs: int | None = None, 
     row = [s.mean() / unit_output for s in stages]
     variance = [per_sample * s.var() / unit_output ** 2 for s in stages]
     return Calibration(
-        scene=plant.scene, control_period_s=plant.control_period_s,
+        scene=rig.scene, control_period_s=rig.control_period_s,
         delay_states_heating=n_heat, delay_states_cooling=n_cool,
         K=max(n_heat, n_cool) + 1,
         force_row=tuple(round(float(f), 6) for f in row),
@@ -170,20 +177,29 @@ def calibrate(plant_factory, hold_periods: int = 12, n_runs: int | None = None, 
         unit_output=float(unit_output), tolerance=tolerance,
         heating_curve=tuple(float(f) for f in heating.mean(axis=1) / unit_output),
         cooling_curve=tuple(float(f) for f in cooling.mean(axis=1) / unit_output),
-        output=output, output_unit=getattr(plant, "output_unit", "N"), source=source,
+        output=output, output_unit=unit, source=source,
     )
 
 
-def _cache_dir() -> Path:
-    return Path(os.environ.get("SMAMUSCLE_CACHE", Path.home() / ".cache" / "smamuscle"))
+def cache_dir() -> Path:
+    """``$SMAMUSCLE_CACHE``, default ``~/.cache/smamuscle``."""
+    return Path(os.environ.get("SMAMUSCLE_CACHE") or Path.home() / ".cache" / "smamuscle")
 
 
-def _physics_fingerprint() -> str:
-    """Hash of every source the calibration depends on, so an edit invalidates the cache."""
-    from . import mjcf
+def cache_key(rig: Rig, n_units: int = CALIBRATION_UNITS) -> str:
+    """What a calibration depends on: the rig's settings, the bundle size and the code
+    (:func:`physics_fingerprint`). Sensor noise, latency and threads do not enter it."""
+    settings = json.dumps({"rig": rig.as_dict(), "n_units": n_units}, sort_keys=True)
+    return hashlib.sha256((settings + physics_fingerprint()).encode()).hexdigest()[:16]
+
+
+@functools.cache
+def physics_fingerprint() -> str:
+    """Hash of the sources a calibration depends on, so an edit invalidates the cache: every
+    module of this folder, the core modules they import, and the MJCF files."""
     here = Path(__file__).parent
-    sources = [here / f for f in ("sma.py", "wire.py", "physics_plant.py", "mjcf.py", "calibrate.py",
-                                  "markov.py", "ensemble.py", "plant.py")]
+    sources = sorted(here.glob("*.py"))
+    sources += sorted({here.parent / f"{name}.py" for source in sources for name in _core_imports(source)})
     sources += sorted(Path(str(mjcf.models_dir())).glob("*.xml"))
     digest = hashlib.sha256()
     for source in sources:
@@ -191,16 +207,33 @@ def _physics_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def cached_calibration(key: str, plant_factory) -> Calibration:
-    """Calibrate once per parameter set and code version: in memory, and on disk
-    under ``$SMAMUSCLE_CACHE`` (default ``~/.cache/smamuscle``)."""
-    key = hashlib.sha256((key + _physics_fingerprint()).encode()).hexdigest()[:16]
-    path = _cache_dir() / f"calibration-{key}.json"
+def _core_imports(source: Path) -> set[str]:
+    """The core modules (``from ..name import`` / ``from .. import name``) a module imports."""
+    found = set()
+    for node in ast.walk(ast.parse(source.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == 2:
+            found |= {node.module} if node.module else {a.name for a in node.names}
+    return {name.split(".")[0] for name in found}
+
+
+_IN_MEMORY: dict[str, Calibration] = {}
+
+
+def cached_calibration(rig: Rig) -> Calibration:
+    """Calibrate once per rig settings and code version (:func:`cache_key`): in memory, and
+    on disk under :func:`cache_dir` (``calibration-<key>.json``)."""
+    key = cache_key(rig)
+    if key not in _IN_MEMORY:
+        _IN_MEMORY[key] = _from_disk_or_calibrate(rig, cache_dir() / f"calibration-{key}.json")
+    return _IN_MEMORY[key]
+
+
+def _from_disk_or_calibrate(rig: Rig, path: Path) -> Calibration:
     try:
         return Calibration.from_dict(json.loads(path.read_text()))
     except (OSError, ValueError, TypeError):
         pass
-    result = calibrate(plant_factory)
+    result = calibrate(rig)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")   # concurrent writers never collide

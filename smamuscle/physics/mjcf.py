@@ -38,6 +38,7 @@ import numpy as np
 SCENES = ("isometric", "isotonic", "spring")
 MUSCLE_MODEL = "muscle"
 PLATE_BODY, HOOK_BODY, LOAD_CELL_SENSOR = "plate", "hook", "load_cell"
+PLATE_GEOM, HOOK_GEOM, POSITION_SENSOR = "plate_geom", "hook_geom", "load_position"
 TEMPLATE_PREFIX = "unit_000_"
 #: The wire length the scene files are written for (their per-unit rig values).
 REFERENCE_WIRE_LENGTH_M = 0.1
@@ -50,13 +51,13 @@ _GLOBAL_SECTIONS = ("compiler", "option", "size", "visual", "statistic")
 def models_dir():
     """The directory holding the MJCF files.
 
-    ``smamuscle/models`` inside an installed package (pyproject maps the repository's
+    The package ``smamuscle.models`` when installed (pyproject maps the repository's
     ``models/`` there), else the repository-level ``models/`` next to the package.
     """
     packaged = importlib.resources.files("smamuscle") / "models"
     if packaged.is_dir():
         return packaged
-    return Path(__file__).resolve().parent.parent / "models"
+    return Path(__file__).resolve().parents[2] / "models"
 
 
 def unit_prefix(unit: int, n_units: int) -> str:
@@ -274,6 +275,7 @@ class BundleIndex:
     tendon_ids : ten_length / ten_velocity columns of the wires (m, m/s).
     length_sensor_adr, force_sensor_adr : sensordata indices of ``unit_*_len`` and
         ``unit_*_frc``.
+    anchor_site_ids, hook_site_ids : the wire end sites ``unit_*_anchor``, ``unit_*_hook``.
     load_cell_adr : sensordata index of the load cell's axial component (component
         ``LOAD_CELL_AXIS`` of sensor ``load_cell``); positive = wires pulling, equal to
         the sum of wire tensions when the load is at rest.
@@ -281,6 +283,8 @@ class BundleIndex:
         the isometric scene).
     load_joint_id, load_qpos_adr, load_dof_adr : the load's slide (-1 if none);
         positive = toward the plate (wire contraction).
+    position_sensor_adr : sensordata index of ``load_position`` (the slide, m), -1 if none.
+    plate_geom_id, hook_geom_id : the two plates' box geoms.
     rest_length_m : wire lengths at the reference configuration (model.tendon_length0).
     timestep_s : the physics step.
     """
@@ -290,17 +294,22 @@ class BundleIndex:
     tendon_ids: np.ndarray
     length_sensor_adr: np.ndarray
     force_sensor_adr: np.ndarray
+    anchor_site_ids: np.ndarray
+    hook_site_ids: np.ndarray
     load_cell_adr: int
     hook_body_id: int
     load_body_id: int
     load_joint_id: int
     load_qpos_adr: int
     load_dof_adr: int
+    position_sensor_adr: int
+    plate_geom_id: int
+    hook_geom_id: int
     rest_length_m: np.ndarray
     timestep_s: float
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> "BundleIndex":
+    def from_model(cls, model: mujoco.MjModel) -> BundleIndex:
         """Resolve the names of a model from :func:`build_model`."""
         pattern = re.compile(r"^unit_(\d+)_act$")
         units = sorted((int(match.group(1)), match.group(0)[:-3])
@@ -308,7 +317,7 @@ class BundleIndex:
                        if (match := pattern.match(model.actuator(i).name)))
         if not units or [k for k, _ in units] != list(range(len(units))):
             raise ValueError("model has no wire units unit_000_act ... numbered 0..n-1; "
-                             "build it with smamuscle.mjcf.build_model")
+                             "build it with smamuscle.physics.mjcf.build_model")
 
         def ids(kind: mujoco.mjtObj, suffix: str) -> list[int]:
             found = [mujoco.mj_name2id(model, kind, prefix + suffix) for _, prefix in units]
@@ -320,8 +329,10 @@ class BundleIndex:
         sensor = mujoco.mjtObj.mjOBJ_SENSOR
         load_cell = mujoco.mj_name2id(model, sensor, LOAD_CELL_SENSOR)
         hook = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, HOOK_BODY)
-        if load_cell < 0 or hook < 0:
-            raise ValueError("model lacks the load_cell sensor or the hook body")
+        geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in (PLATE_GEOM, HOOK_GEOM)]
+        if load_cell < 0 or hook < 0 or min(geoms) < 0:
+            raise ValueError("model lacks the load_cell sensor, the hook body or a plate geom")
+        position = mujoco.mj_name2id(model, sensor, POSITION_SENSOR)
         load = int(model.body_parentid[hook])
         joint = int(model.body_jntadr[load]) if load > 0 and model.body_jntnum[load] else -1
         rest = np.array(model.tendon_length0[tendons])
@@ -332,12 +343,17 @@ class BundleIndex:
             tendon_ids=_frozen(tendons),
             length_sensor_adr=_frozen(model.sensor_adr[ids(sensor, "len")]),
             force_sensor_adr=_frozen(model.sensor_adr[ids(sensor, "frc")]),
+            anchor_site_ids=_frozen(ids(mujoco.mjtObj.mjOBJ_SITE, "anchor")),
+            hook_site_ids=_frozen(ids(mujoco.mjtObj.mjOBJ_SITE, "hook")),
             load_cell_adr=int(model.sensor_adr[load_cell]) + LOAD_CELL_AXIS,
             hook_body_id=hook,
             load_body_id=load,
             load_joint_id=joint,
             load_qpos_adr=int(model.jnt_qposadr[joint]) if joint >= 0 else -1,
             load_dof_adr=int(model.jnt_dofadr[joint]) if joint >= 0 else -1,
+            position_sensor_adr=int(model.sensor_adr[position]) if position >= 0 else -1,
+            plate_geom_id=geoms[0],
+            hook_geom_id=geoms[1],
             rest_length_m=rest,
             timestep_s=float(model.opt.timestep),
         )

@@ -1,7 +1,8 @@
-"""One seeded open-loop run per scene, shared by the golden test and its regeneration script.
+"""One seeded open-loop run per scene: the golden physics traces (``<scene>.npz``).
 
 Every control period a broadcast drawn from a fixed Generator drives an 8-unit bundle;
-the recorded signals are what a physics regression should hold still.
+the recorded signals are what a physics regression should hold still. Shared by
+``tests/physics/test_golden.py`` and ``tests/golden/regenerate.py``.
 """
 from __future__ import annotations
 
@@ -10,12 +11,13 @@ from pathlib import Path
 import numpy as np
 
 from smamuscle import markov
-from smamuscle.physics_plant import PhysicsPlant
+from smamuscle.physics import mjcf
+from smamuscle.physics.plant import PhysicsPlant, Rig
+from smamuscle.physics.wire import WireParams
 from smamuscle.plant import run_seeds
-from smamuscle.wire import WireParams
 
 HERE = Path(__file__).parent
-SCENES = ("isometric", "isotonic", "spring")
+SCENES = mjcf.SCENES
 N_UNITS, N_PERIODS, SEED = 8, 15, 2009
 
 #: per-signal tolerance (absolute, relative) and unit, for the comparison
@@ -33,8 +35,9 @@ def path(scene: str) -> Path:
 
 
 def run(scene: str) -> dict:
-    plant = PhysicsPlant(markov.refractory(), N_UNITS, scene, wire=WireParams(), control_period_s=0.2,
-                         physics_step_s=0.002, heater_current_A=0.17, hold_temperature_C=90.0)
+    rig = Rig(scene, wire=WireParams(), control_period_s=0.2, physics_step_s=0.002, heater_current_A=0.17,
+              hold_temperature_C=90.0)
+    plant = PhysicsPlant(markov.refractory(), N_UNITS, rig)
     plant.reset(run_seeds(SEED, [0]))
     commands = np.random.default_rng(SEED).uniform(0.0, 0.6, size=(N_PERIODS, 1, 2))
     signals = {name: [] for name in TOLERANCES}

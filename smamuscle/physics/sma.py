@@ -1,7 +1,7 @@
 """Lumped SMA wire model, vectorised over any array shape (usually ``(n_runs, n_units)``).
 
 Pure functions of immutable state: ``step(params, state, current_A, strain, dt_s)``
-returns a new :class:`SMAState` and the wire tensions. Equations (PHYSICS.md §2):
+returns a new :class:`SMAState` and the wire tensions. Equations (docs/physics.md §2, §4):
 
 Thermal, per unit length, A = π d²/4 (eq T)::
 
@@ -113,7 +113,7 @@ def initial_state(params: WireParams, shape: tuple[int, ...]) -> SMAState:
 
 
 # Coefficients that depend on params (and dt) only, computed once per params object.
-_CACHE: "weakref.WeakKeyDictionary[WireParams, dict]" = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary[WireParams, dict] = weakref.WeakKeyDictionary()
 
 
 def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:

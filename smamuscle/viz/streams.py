@@ -2,15 +2,17 @@
 
 :class:`Stream` opens a recording with its sinks (an ``.rrd`` file, a spawned native
 viewer, a web viewer served on 127.0.0.1); :func:`record_run` and
-:func:`record_montecarlo` simulate while a :class:`~smamuscle.record.Recorder` observes.
+:func:`record_montecarlo` simulate while a :class:`~smamuscle.viz.recorder.Recorder`
+observes; :func:`viewing_advice` says how to open a file, with or without a display.
 """
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from urllib.parse import quote
@@ -19,8 +21,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .record import APP_ID, PANELS, Recorder, send_properties
-from .simulate import simulate
+from ..simulate import simulate
+from .recorder import APP_ID, PANELS, Recorder, send_properties
 
 SERVE_PORTS = (9876, 9090)  # gRPC, web viewer; both bound to 127.0.0.1
 
@@ -78,6 +80,33 @@ def rerun_executable() -> str:
     return str(binary if binary.exists() else Path(sys.executable).parent / "rerun")
 
 
+def rerun_command() -> str:
+    """How to call the ``rerun`` command from here: ``rerun`` if it is on PATH, else the
+    script installed beside this Python (e.g. ``.venv/bin/rerun``)."""
+    beside = Path(sys.executable).parent / "rerun"
+    on_path = shutil.which("rerun")
+    if on_path and Path(on_path).resolve() == beside.resolve():
+        return "rerun"
+    try:
+        return str(beside.relative_to(Path.cwd()))
+    except ValueError:
+        return str(beside)
+
+
+def has_display() -> bool:
+    """True where a native viewer window can open (macOS, Windows, or X11/Wayland set)."""
+    return sys.platform != "linux" or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def viewing_advice(path) -> list[str]:
+    """Lines saying how to open the recording ``path``, the web viewer first without a display."""
+    rerun = rerun_command()
+    native = f"{rerun} {path}" + ("" if has_display() else "   (native viewer: needs a display)")
+    web = f"{rerun} --web-viewer --bind 127.0.0.1 {path}   (web viewer: open the URL it prints)"
+    check = f"{rerun} rrd verify {path}   (check the file)"
+    return [native, web, check] if has_display() else [web, native, check]
+
+
 def _wait_for_port(port: int, process, timeout_s: float = 15.0) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -113,28 +142,28 @@ def record_run(scenario, seed: int = 0, run_index: int = 0, path=None, spawn: bo
         stream.close(wait=wait, message=summary)
 
 
-def record_montecarlo(summaries, scenario, seed: int, path, example_runs: int = 3,
+def record_montecarlo(results, scenario, seed: int, path, example_runs: int = 3,
                       n_steps: int | None = None) -> list:
-    """Settling histograms of Monte Carlo summaries plus ``example_runs`` recorded runs.
+    """Settling histograms of Monte Carlo results plus ``example_runs`` recorded runs.
 
-    ``summaries`` is one :func:`smamuscle.montecarlo.montecarlo` summary or a dict
-    name -> summary. Example run k is ``simulate(scenario, seed, [k])`` under
+    ``results`` is one :class:`~smamuscle.montecarlo.MonteCarloResult` or a dict
+    name -> result. Example run k is ``simulate(scenario, seed, [k])`` under
     ``examples/run_k/``. Returns the example Traces.
     """
-    if "histogram" in summaries:
-        summaries = {summaries.get("scenario", scenario.name): summaries}
+    if not isinstance(results, dict):
+        results = {results.scenario: results}
     stream = Stream(f"{scenario.name}/seed-{seed}/montecarlo", path)
     send_properties(stream.rec, scenario, seed, range(example_runs), montecarlo=json.dumps(
-        {name: {"runs": s["runs"], "settling_step": s["settling_step"]} for name, s in summaries.items()}))
-    for name, summary in summaries.items():
-        if len(summary["histogram"]):
+        {name: {"runs": r.runs, "horizon_steps": r.horizon_steps, "settling_step": r.settling_statistics}
+         for name, r in results.items()}))
+    for name, result in results.items():
+        if result.histogram:
             stream.rec.log(f"montecarlo/{name}/settling_histogram",
-                           rr.BarChart(np.asarray(summary["histogram"], dtype=float)), static=True)
-        stats = "\n".join(f"- {k}: {v}" for k, v in summary["settling_step"].items())
+                           rr.BarChart(np.asarray(result.histogram, dtype=float)), static=True)
+        stats = "\n".join(f"- {k}: {'n/a' if v is None else v}" for k, v in result.settling_statistics.items())
         stream.rec.log(f"montecarlo/{name}/statistics", rr.TextDocument(
-            f"## {name}\n{summary['runs']} runs, seed {summary.get('seed', seed)}, horizon "
-            f"{summary.get('n_steps')} steps\n\nsettling step:\n{stats}",
-            media_type=rr.MediaType.MARKDOWN), static=True)
+            f"## {name}\n{result.runs} runs, seed {result.seed}, horizon {result.horizon_steps} steps\n\n"
+            f"settling step:\n{stats}", media_type=rr.MediaType.MARKDOWN), static=True)
     traces, recorders = [], []
     try:
         for k in range(example_runs):
@@ -149,7 +178,7 @@ def record_montecarlo(summaries, scenario, seed: int, path, example_runs: int = 
     finally:
         views = [rrb.Vertical(rrb.BarChartView(origin=f"montecarlo/{name}/settling_histogram", name=name),
                               rrb.TextDocumentView(origin=f"montecarlo/{name}/statistics"), row_shares=[3, 1])
-                 for name in summaries]
+                 for name in results]
         started = [r.layout() for r in recorders if r.started]
         if started:
             views.append(rrb.Tabs(*started, name="example runs"))
@@ -157,21 +186,3 @@ def record_montecarlo(summaries, scenario, seed: int, path, example_runs: int = 
                                   make_active=False, make_default=True)
         stream.close()
     return traces
-
-
-def bench_row(scenario_name: str = "paper-kalman", n_steps: int = 1000, repeats: int = 3):
-    """Wall time of one recorded run (to a temporary .rrd) vs the same run unrecorded."""
-    from . import scenario as scenarios
-    scenario = scenarios.load(scenario_name)
-
-    plain, recorded = [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        for _ in range(repeats):  # interleaved, best of each
-            for times, run in ((plain, lambda: simulate(scenario, 0, n_steps=n_steps)),
-                               (recorded, lambda: record_run(scenario, 0, 0, Path(tmp) / "b.rrd", n_steps=n_steps))):
-                started = time.perf_counter()
-                run()
-                times.append(time.perf_counter() - started)
-    t_rec, t_plain = min(recorded), min(plain)
-    return (f"recording overhead, {scenario_name}, {n_steps} steps", f"{t_rec:.2f} s",
-            f"{t_plain:.2f} s (no recording)", f"{100 * (t_rec / t_plain - 1):+.1f} %")

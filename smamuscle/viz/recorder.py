@@ -1,14 +1,17 @@
 """Rerun recordings of the closed loop: the :class:`Recorder` observer.
 
-The record layer (this module and :mod:`smamuscle.recording`, which opens streams,
-viewers and the run/campaign entry points) is the only one that imports ``rerun``.
+The visualisation package (this module, :mod:`smamuscle.viz.streams`, which opens
+streams, viewers and the run/campaign entry points, and :mod:`smamuscle.viz.figures`)
+is the only one that imports ``rerun`` or matplotlib.
 
 :class:`Recorder` is an observer of :func:`smamuscle.simulate.closed_loop`, like
 ``TraceRecorder``: it reads each :class:`~smamuscle.simulate.Step` and never changes
 the loop. It buffers one run's rows and sends them with ``send_columns`` every
 ``flush_every`` steps (one ``log`` per unit per step would cost more than the physics).
-Two timelines: ``step`` (sequence) and ``sim_time`` (duration t × control period);
-the wall-clock ``log_time``/``log_tick`` timelines are off, so files are reproducible.
+Timelines: ``step`` (sequence) and, for a plant with a control period, ``sim_time``
+(duration t × control period); the wall-clock ``log_time``/``log_tick`` timelines are
+off, so files are reproducible. Per-unit physics and the bundle are recorded for plants
+that are :class:`~smamuscle.plant.PhysicalPlant`.
 
 Entity paths (under an optional prefix such as ``examples/run_0``)::
 
@@ -21,8 +24,8 @@ Entity paths (under an optional prefix such as ``examples/run_0``)::
     bundle/{anchor,hook,wires}                       plant.bundle_static()/bundle_geometry()
     log                                              TextLog (INFO summary, ERROR on failure)
 
-``c`` is the policy's ``output_row`` (H[0] one-step, H*[0] K-step, eq 26-28); the
-predicted force is logged at the step whose broadcast it judges.
+``c`` is the policy's output row (H[0] one-step, H*[0] K-step, eq 26-28): the loop's own
+prediction (``Step.prediction``), logged at the step whose broadcast it judges.
 """
 from __future__ import annotations
 
@@ -35,7 +38,8 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .simulate import versions
+from ..plant import PhysicalPlant
+from ..simulate import versions
 
 APP_ID = "smamuscle"
 SIGNALS = ("temperature_C", "martensite_fraction", "tension_N")
@@ -67,11 +71,9 @@ class Recorder:
     stream : rr.RecordingStream
         Explicit stream (no global), e.g. ``Stream(...).rec``.
     scenario, seed
-        For the timelines (``details["control_period_s"]``, default 1 s) and properties.
+        For the recording properties (the scenario's effective parameters).
     run_position : int
         Position of the recorded run in the simulated batch (``Step.active`` values).
-    policy : LookAhead, optional
-        The controller's policy (model H and output row); default ``scenario.make_policy()``.
     run_index : int, optional
         The run's campaign index, for the properties (default ``run_position``).
     prefix : str
@@ -80,21 +82,20 @@ class Recorder:
         Send recording properties now / the default blueprint at the first step.
 
     Rows are buffered: call :meth:`finish` (or :meth:`fail`) after the loop, before
-    closing the stream; :func:`record_run` does this for you.
+    closing the stream; :func:`~smamuscle.viz.streams.record_run` does this for you.
     """
 
-    def __init__(self, stream, scenario, seed: int, run_position: int = 0, *, policy=None,
+    def __init__(self, stream, scenario, seed: int, run_position: int = 0, *,
                  run_index: int | None = None, prefix: str = "", flush_every: int = 500,
                  properties: bool = True, blueprint: bool = True):
         self.stream, self.scenario, self.seed = stream, scenario, int(seed)
         self.position = int(run_position)
         self.run_index = self.position if run_index is None else int(run_index)
-        self.policy = scenario.make_policy() if policy is None else policy
         self.prefix = prefix.strip("/")
-        self.period_s = float(scenario.details.get("control_period_s", 1.0))
         self.flush_every = int(flush_every)
         self.last_step = -1
         self.started = False  # set at the first step, once the plant's names are known
+        self.period_s = None
         self._want_blueprint, self._rows, self._last_states = blueprint, [], None
         if properties:
             send_properties(stream, scenario, seed, [self.run_index])
@@ -110,10 +111,11 @@ class Recorder:
                 return
             i = int(hit[0])
         if not self.started:
-            self._start(step.plant)
+            self._start(step)
         estimate = step.estimate
         row = {"t": step.t, "y": float(step.y[i]), "y_ref": float(step.y_ref),
                "counts": step.counts[i].copy(), "estimate": estimate.counts[i].copy(),
+               "estimated_output": float(step.estimated_output[i]), "prediction": float(step.prediction[i]),
                "broadcast": step.broadcast[i].copy()}
         if estimate.covariance is not None:
             row["variance"] = np.diagonal(estimate.covariance[i]).copy()
@@ -121,33 +123,36 @@ class Recorder:
             states = step.plant.unit_states()
             if states is not None:
                 row["states"] = states[i].copy()
-        if self._has_signals:
-            signals = step.plant.unit_signals()
+        if self._physical:
+            signals, geometry = step.plant.unit_signals(), step.plant.bundle_geometry()
             row.update({k: np.array(signals[k][i], dtype=float) for k in SIGNALS})
-        if self._has_geometry:
-            geometry = step.plant.bundle_geometry()
             row.update({k: np.array(geometry[k][i], dtype=float) for k in GEOMETRY})
         self._rows.append(row)
         self.last_step = step.t
         if len(self._rows) >= self.flush_every:
             self.flush()
 
-    def _start(self, plant) -> None:
+    def _start(self, step) -> None:
         """Names, static styles and the blueprint, once the plant is known."""
         self.started = True
+        plant = step.plant
         units = plant.agent_model
         self.plant_states, self.parameters = list(units.state_names), list(units.parameter_names)
-        self.model_states = list(self.policy.model.state_names)
+        self.model_states = list(step.model.state_names)
+        self.period_s, unit = plant.control_period_s, plant.output_unit
         self._heater = np.asarray(units.heater_mask)
-        self._has_states = getattr(plant, "unit_states", lambda: None)() is not None
-        self._has_signals = callable(getattr(plant, "unit_signals", None))
-        self._has_geometry = callable(getattr(plant, "bundle_geometry", None))
-        self.n_units = int(getattr(plant, "n_units", 0))
+        self._has_states = plant.unit_states() is not None
+        self._physical = isinstance(plant, PhysicalPlant)
+        self.n_units = int(plant.n_units)
         self._digits = len(str(max(self.n_units - 1, 1)))
+        self.stream.send_property("plant", _property_values(
+            {"output_unit": unit, "control_period_s": self.period_s, "plant_states": self.plant_states,
+             "model_states": self.model_states, "n_units": self.n_units}))
         log = self.stream.log
         for k, (name, label) in enumerate((("measured", "measured y"), ("reference", "y_ref"),
                                            ("estimate", "H·N̂"), ("predicted", "c·A(u)·N̂"))):
-            log(self.path("force", name), rr.SeriesLines(names=[label], colors=[_rgba(k)]), static=True)
+            log(self.path("force", name), rr.SeriesLines(names=[f"{label} ({unit})"], colors=[_rgba(k)]),
+                static=True)
         for k, name in enumerate(self.parameters):
             log(self.path("broadcast", name), rr.SeriesLines(names=[name], colors=[_rgba(k)]), static=True)
         for k, name in enumerate(self.model_states):
@@ -160,7 +165,7 @@ class Recorder:
         for name, k in (("true", 7), ("estimated", 0)):
             log(self.path("counts", name), [rr.components.ColorBatch(_rgba(k)).described(
                 rr.BarChart.descriptor_color())], static=True)
-        if self._has_signals:
+        if self._physical:
             names = [f"unit {u}" for u in range(self.n_units)]
             for key in SIGNALS:
                 log(self.path("units", key), rr.SeriesLines(names=names), static=True)
@@ -170,7 +175,7 @@ class Recorder:
                 colors=_state_colors(self._heater)).as_component_batches())
             for u in range(self.n_units):
                 log(self._unit_path(u), config, static=True)
-        if self._has_geometry:
+        if self._physical:
             self._log_bundle_static(plant)
         if self._want_blueprint:
             self.stream.send_blueprint(self.blueprint(), make_active=False, make_default=True)
@@ -178,20 +183,18 @@ class Recorder:
     def _unit_path(self, u: int) -> str:
         return self.path("units", "fsm", f"unit_{u:0{self._digits}d}")
 
-    def _log_bundle_static(self, plant) -> None:
-        static = dict(plant.bundle_static()) if callable(getattr(plant, "bundle_static", None)) else {}
-        self._temperature_range = tuple(static.get("temperature_range_C", (20.0, 90.0)))
-        self.stream.log(self.path("bundle"), rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo z up
-        if "wire_radius_m" in static:
-            self.stream.log(self.path("bundle", "wires"), rr.LineStrips3D.from_fields(
-                radii=[float(static["wire_radius_m"])]), static=True)
-        if "anchor_box_half_size" in static:
-            self.stream.log(self.path("bundle", "anchor"), rr.Boxes3D(
-                centers=[static.get("anchor_position", (0.0, 0.0, 0.0))],
-                half_sizes=[static["anchor_box_half_size"]], colors=[0x888888FF]), static=True)
-        if "hook_box_half_size" in static:
-            self.stream.log(self.path("bundle", "hook"), rr.Boxes3D(
-                half_sizes=[static["hook_box_half_size"]], colors=[0xBBBB44FF]), static=True)
+    def _log_bundle_static(self, plant: PhysicalPlant) -> None:
+        static = plant.bundle_static()
+        self._temperature_range = tuple(static["temperature_range_C"])
+        log = self.stream.log
+        log(self.path("bundle"), rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo z up
+        log(self.path("bundle", "wires"), rr.LineStrips3D.from_fields(radii=[float(static["wire_radius_m"])]),
+            static=True)
+        log(self.path("bundle", "anchor"), rr.Boxes3D(centers=[static["anchor_position"]],
+                                                      half_sizes=[static["anchor_box_half_size"]],
+                                                      colors=[0x888888FF]), static=True)
+        log(self.path("bundle", "hook"), rr.Boxes3D(half_sizes=[static["hook_box_half_size"]],
+                                                    colors=[0xBBBB44FF]), static=True)
 
     def flush(self) -> None:
         """Send the buffered rows (one ``send_columns`` per entity)."""
@@ -202,10 +205,8 @@ class Recorder:
         index = self._index(t)
         stack = {k: np.stack([r[k] for r in rows]) for k in rows[0] if k != "t"}
         est, u = stack["estimate"], stack["broadcast"]
-        model = self.policy.model
-        predicted = np.einsum("j,njk,nk->n", self.policy.output_row, model.transition_matrix(u), est)
         for name, values in (("measured", stack["y"]), ("reference", stack["y_ref"]),
-                             ("estimate", est @ model.H[0]), ("predicted", predicted)):
+                             ("estimate", stack["estimated_output"]), ("predicted", stack["prediction"])):
             self._send(("force", name), index, rr.Scalars.columns(scalars=values))
         for k, name in enumerate(self.parameters):
             self._send(("broadcast", name), index, rr.Scalars.columns(scalars=u[:, k]))
@@ -230,8 +231,10 @@ class Recorder:
         self.stream.send_columns(self.path(*parts), indexes=index, columns=columns)
 
     def _index(self, t: np.ndarray):
-        return [rr.TimeColumn("step", sequence=t),
-                rr.TimeColumn("sim_time", duration=self._sim_time(t))]
+        index = [rr.TimeColumn("step", sequence=t)]
+        if self.period_s is not None:
+            index.append(rr.TimeColumn("sim_time", duration=self._sim_time(t)))
+        return index
 
     def _sim_time(self, t):
         """t control periods as whole nanoseconds (so 3 × 1.2 s is 3.6 s, not 3.599999999)."""
@@ -271,7 +274,8 @@ class Recorder:
         """A TextLog entry at step ``t`` (default: the step after the last recorded one)."""
         t = self.last_step + 1 if t is None else t
         self.stream.set_time("step", sequence=t)
-        self.stream.set_time("sim_time", duration=self._sim_time(t))
+        if self.period_s is not None:
+            self.stream.set_time("sim_time", duration=self._sim_time(t))
         self.stream.log(self.path("log"), rr.TextLog(text, level=level))
         self.stream.reset_time()
 
@@ -314,10 +318,9 @@ class Recorder:
         tabs = [estimates]
         if self._has_states:
             tabs.append(rrb.StateTimelineView(origin=p("units", "fsm"), name="unit states"))
-        if self._has_signals:
+        if self._physical:
             tabs.append(rrb.Vertical(*[rrb.TimeSeriesView(origin=p("units", k), name=k)
                                        for k in SIGNALS], name="unit signals"))
-        if self._has_geometry:
             tabs.append(rrb.Spatial3DView(origin=p("bundle"), name="bundle"))
         return rrb.Horizontal(closed_loop, rrb.Tabs(*tabs), column_shares=[1, 1],
                               name=self.prefix or "run")
@@ -342,7 +345,7 @@ def _bar_column(values: np.ndarray) -> rr.ComponentColumn:
     shape = pa.ListArray.from_arrays(pa.array(offsets), pa.array(np.full(n, m, np.uint64)), type=shape_type)
     array = pa.StructArray.from_arrays([shape, pa.nulls(n, names_type), buffer], fields=list(reference.type))
     if not array.slice(0, 1).equals(reference):
-        raise RuntimeError("Rerun's TensorData layout changed; update record._bar_column")
+        raise RuntimeError("Rerun's TensorData layout changed; update smamuscle.viz.recorder._bar_column")
     descriptor = rr.BarChart.descriptor_values()
     return rr.ComponentColumn(descriptor, _Arrow(array, descriptor))
 
@@ -356,10 +359,11 @@ class _Arrow:
 
 
 def _property_values(mapping: dict) -> rr.AnyValues:
-    """Scalars and strings as they are; anything else as JSON text."""
+    """Scalars and strings as they are, anything else as JSON text; None is left out (a
+    property keeps one type per name)."""
     def plain(v):
         return v if isinstance(v, (bool, int, float, str)) else json.dumps(v, default=str)
-    return rr.AnyValues(**{str(k): plain(v) for k, v in mapping.items()})
+    return rr.AnyValues(**{str(k): plain(v) for k, v in mapping.items() if v is not None})
 
 
 def send_properties(stream, scenario, seed: int, runs, **extra) -> None:
@@ -367,8 +371,8 @@ def send_properties(stream, scenario, seed: int, runs, **extra) -> None:
     runs = [int(k) for k in runs]
     stream.send_recording_name(f"{scenario.name} seed {seed} runs {runs}")
     stream.send_property("scenario", _property_values(
-        {"name": scenario.name, "seed": int(seed), "runs": runs, **extra}))
-    stream.send_property("parameters", _property_values(scenario.describe()))
+        {"name": scenario.name, "description": scenario.description, "seed": int(seed), "runs": runs, **extra}))
+    stream.send_property("parameters", _property_values(scenario.parameters.as_dict()))
     stream.send_property("versions", _property_values(_versions()))
 
 

@@ -1,0 +1,55 @@
+"""The paper's experiment (Odhner & Asada 2009, Sec. V) on its own abstract plant.
+
+The plant is the six-state refractory Markov chain of eq 24-25 (:class:`MarkovPlant`);
+plant and estimator start with every unit relaxed; by default N_total = 50, y_ref = 30
+and no measurement noise. Policy 1 (``paper-two-state``) uses the two-state model, the
+algebraic inverse (eq 6) and the one-step look-ahead (eq 4-5); policy 2
+(``paper-kalman``) the six-state model, the Kalman filter (eq 18-20) and the K-step
+look-ahead (eq 26-28). Neither imports MuJoCo.
+"""
+from __future__ import annotations
+
+from . import control, estimate, markov, reference
+from .params import Param, Parameters
+from .plant import PLANT_MODES, MarkovPlant, Sensor
+from .scenario import N_UNITS, PROCESS_NOISE, SENSOR_NOISE_SD, Y_REF, Scenario, Setup, check_reachable
+
+PLANT_MODE = Param("plant_mode", str, "per-agent", "how the plant moves its units: each with its own "
+                   "stream ('per-agent') or only the counts, one multinomial per state ('aggregate')",
+                   choices=PLANT_MODES)
+#: horizons: one run (a figure), and a Monte Carlo, whose settled runs retire early
+N_STEPS, MONTECARLO_STEPS = 60, 1000
+
+TWO_STATE_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PLANT_MODE))
+KALMAN_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PROCESS_NOISE, PLANT_MODE))
+
+
+def _plant(p: Parameters) -> MarkovPlant:
+    plant_model = markov.refractory()
+    check_reachable(p, max(plant_model.force_row))
+    return MarkovPlant(plant_model, p.n_units, p.plant_mode, Sensor(p.sensor_noise_sd))
+
+
+def build_two_state(p: Parameters) -> Setup:
+    model = markov.two_state()
+    return Setup(_plant(p), estimate.PseudoInverse(model, p.n_units), control.LookAhead(model, "one-step"),
+                 reference.Constant(p.y_ref), N_STEPS, MONTECARLO_STEPS)
+
+
+def build_kalman(p: Parameters) -> Setup:
+    model = markov.refractory()
+    kalman = estimate.Kalman(model, p.n_units, p.process_noise, sensor_variance=p.sensor_noise_sd ** 2)
+    return Setup(_plant(p), kalman, control.LookAhead(model, "K-step"), reference.Constant(p.y_ref),
+                 N_STEPS, MONTECARLO_STEPS)
+
+
+def two_state_scenario() -> Scenario:
+    return Scenario("paper-two-state", "Odhner & Asada 2009, Sec. V, policy 1: two-state model, algebraic "
+                    "inverse (eq 6), one-step look-ahead (eq 4-5), on the six-state Markov plant",
+                    TWO_STATE_PARAMETERS, build_two_state)
+
+
+def kalman_scenario() -> Scenario:
+    return Scenario("paper-kalman", "Odhner & Asada 2009, Sec. V, policy 2: six-state model, Kalman filter "
+                    "(eq 18-20), K-step look-ahead (eq 26-28), on the six-state Markov plant",
+                    KALMAN_PARAMETERS, build_kalman)

@@ -1,0 +1,364 @@
+"""The SMA physics plant: every unit's FSM switches a heater; MuJoCo carries the load.
+
+Per control period (:meth:`PhysicsPlant.advance`):
+
+1. the broadcast is applied: every unit draws its next FSM state (the same per-agent
+   streams as :class:`~smamuscle.plant.MarkovPlant`); the heater is on in the
+   contracting states at ``heater_current_A``, and the driver's resistance feedback
+   holds a heated wire at ``hold_temperature_C``;
+2. ``n_sub = control_period_s / physics_step_s`` physics steps run, each
+   SMA step (thermal + phase + constitutive, :mod:`smamuscle.physics.sma`, strain from
+   the MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
+   runs at once on per-thread shards (:mod:`smamuscle.physics.executor`);
+3. the output is read and passes the sensor (latency, additive Gaussian noise).
+
+The controller sees nothing but that output, chosen by ``Rig.output`` (:data:`OUTPUTS`):
+``"force"`` (default), the load-cell force in N (component along the wires, + when
+they pull); or ``"position"``, the load slide coordinate (sensor ``load_position``)
+in **mm**, + toward the plate (= lift, wire contraction), 0 at the reference where
+every wire has its rest length. Only the isotonic and spring scenes have a slide.
+
+The plant is frozen configuration (``agent_model``, ``n_units``, :class:`Rig`,
+:class:`~smamuscle.plant.Sensor`, ``n_threads``) plus the state of its runs; the
+compiled model is derived from the configuration once and cannot go stale.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from ..markov import AgentModel
+from ..plant import VARIABILITY, MarkovPlant, Sensor, SensorReadings, subsystem_seeds
+from . import mjcf, sma
+from .executor import Shard, Shards
+from .wire import PER_UNIT_FIELDS, ZERO_CELSIUS_K, Variability, WireParams
+
+#: Selectable measured outputs and their units (see the module docstring).
+OUTPUTS = {"force": "N", "position": "mm"}
+#: proportional band of the heater driver's temperature hold (K)
+HOLD_BAND_K = 2.0
+
+
+@dataclass(frozen=True)
+class Rig:
+    """The physical set-up of a plant: scene, output, wire, drive and time steps (validated).
+
+    ``control_period_s`` must be an integer multiple of ``physics_step_s``.
+    """
+
+    scene: str = "isometric"
+    output: str = "force"
+    wire: WireParams = WireParams()
+    control_period_s: float = 1.2
+    physics_step_s: float = 0.002
+    heater_current_A: float = 0.17
+    hold_temperature_C: float = 90.0
+    variability: Variability = Variability()
+
+    def __post_init__(self):
+        if self.scene not in mjcf.SCENES:
+            raise ValueError(f"unknown scene {self.scene!r}; valid scenes: {', '.join(mjcf.SCENES)}")
+        if self.output not in OUTPUTS:
+            raise ValueError(f"output must be one of {', '.join(map(repr, OUTPUTS))}, got {self.output!r}")
+        for name in ("control_period_s", "physics_step_s"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name} must be a finite number > 0 s, got {getattr(self, name)!r}")
+        if not (np.isfinite(self.heater_current_A) and self.heater_current_A >= 0):
+            raise ValueError(f"heater_current_A must be a finite number >= 0, got {self.heater_current_A!r}")
+        ratio = self.control_period_s / self.physics_step_s
+        n_sub = int(round(ratio))
+        if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:
+            raise ValueError(f"control_period_s = {self.control_period_s} s is not an integer multiple "
+                             f"of the physics step {self.physics_step_s} s; choose e.g. "
+                             f"{max(n_sub, 1) * self.physics_step_s:g} s")
+
+    @property
+    def n_sub(self) -> int:
+        """Physics steps per control period."""
+        return int(round(self.control_period_s / self.physics_step_s))
+
+    @property
+    def output_unit(self) -> str:
+        return OUTPUTS[self.output]
+
+    def as_dict(self) -> dict:
+        """Every setting by name (the wire's fields included): a stable, readable key."""
+        return {"scene": self.scene, "output": self.output, "wire": self.wire.as_dict(),
+                "control_period_s": self.control_period_s, "physics_step_s": self.physics_step_s,
+                "heater_current_A": self.heater_current_A, "hold_temperature_C": self.hold_temperature_C,
+                "variability": vars(self.variability)}
+
+
+@dataclass(frozen=True)
+class _Wires:
+    """The wires of a block of runs: parameters (per-unit rows), SMA state and tensions."""
+
+    params: WireParams
+    state: sma.SMAState
+    tension_N: np.ndarray
+
+    @property
+    def n_runs(self) -> int:
+        return self.tension_N.shape[0]
+
+    def take(self, rows) -> _Wires:
+        state = sma.SMAState(*(a[rows] for a in (self.state.temperature_K, self.state.martensite_fraction,
+                                                 self.state.band_progress)))
+        return _Wires(_take(self.params, rows), state, self.tension_N[rows])
+
+
+@dataclass(frozen=True)
+class PhysicsPlant:
+    """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see the module docstring.
+
+    ``n_threads``: the runs are split into this many shards, each stepped by its own thread
+    on its own single-threaded Batch. Results do not depend on it. The shards' NumPy parts
+    share one GIL, so more than two to four threads do not help.
+    """
+
+    agent_model: AgentModel
+    n_units: int = 50
+    rig: Rig = Rig()
+    sensor: Sensor = Sensor()
+    n_threads: int = 2
+    _run: SimpleNamespace = field(default_factory=SimpleNamespace, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if isinstance(self.n_threads, bool) or int(self.n_threads) != self.n_threads or self.n_threads < 1:
+            raise ValueError(f"n_threads must be an integer >= 1 (the number of cores to use), "
+                             f"got {self.n_threads!r}")
+        if self.rig.output == "position" and self.index.position_sensor_adr < 0:
+            raise ValueError(f"output 'position' needs a load slide; scene {self.rig.scene!r} has none "
+                             "(use output='force', or the isotonic or spring scene)")
+
+    # --- derived from the configuration, once -----------------------------------------
+
+    @functools.cached_property
+    def model(self) -> mujoco.MjModel:
+        return mjcf.build_model(self.rig.scene, self.n_units, float(np.mean(self.rig.wire.length_m)),
+                                timestep_s=self.rig.physics_step_s)
+
+    @functools.cached_property
+    def index(self) -> mjcf.BundleIndex:
+        return mjcf.BundleIndex.from_model(self.model)
+
+    @property
+    def output_unit(self) -> str:
+        """Unit of :meth:`measure`: ``"N"`` (force) or ``"mm"`` (position)."""
+        return self.rig.output_unit
+
+    @property
+    def control_period_s(self) -> float:
+        return self.rig.control_period_s
+
+    @property
+    def n_sub(self) -> int:
+        return self.rig.n_sub
+
+    # --- the Plant protocol -------------------------------------------------------
+
+    def reset(self, seeds):
+        run = self._run
+        if getattr(run, "shards", None) is not None:
+            run.shards.close()
+        run.units = MarkovPlant(self.agent_model, self.n_units)
+        run.units.reset(seeds)
+        params = self._draw_wires(seeds)
+        blocks = Shards.split(len(seeds), self.n_threads)
+        run.shards = Shards(self.model, [self._relaxed(_take(params, b)) for b in blocks], self.n_threads)
+        for shard in run.shards.shards:
+            self._settle(shard)
+        run.time_s = 0.0
+        run.sensor = SensorReadings(self.sensor, seeds, self._true_output())
+
+    def advance(self, broadcast_params):
+        run = self._run
+        run.units.advance(broadcast_params)
+        heater_on = self.agent_model.heater_mask[run.units.unit_states()]
+        run.shards.run(lambda shard, first: self._step_shard(shard, heater_on[first:first + shard.active.size],
+                                                             first))
+        run.time_s += self.control_period_s
+        self._check_health()
+        run.sensor.push(self._true_output())
+
+    def measure(self):
+        return self._run.sensor.read()
+
+    def counts(self):
+        return self._run.units.counts()
+
+    def unit_states(self):
+        return self._run.units.unit_states()
+
+    def keep(self, runs):
+        run = self._run
+        n_active = run.shards.n_active
+        runs = np.asarray(runs)
+        if runs.dtype == bool:
+            if runs.shape != (n_active,):
+                raise ValueError(f"PhysicsPlant.keep: a mask needs one entry per run ({n_active}), "
+                                 f"got shape {runs.shape}")
+            runs = np.flatnonzero(runs)
+        runs = runs.astype(np.intp).reshape(-1)
+        if np.any(np.diff(runs) <= 0) or (runs.size and (runs[0] < 0 or runs[-1] >= n_active)):
+            raise ValueError(f"PhysicsPlant.keep: give the runs to keep as increasing positions in "
+                             f"0..{n_active - 1} (a subset in order, e.g. np.flatnonzero(mask))")
+        run.units.keep(runs)
+        run.shards.keep(runs)
+        run.sensor.keep(runs)
+
+    # --- the PhysicalPlant protocol: what observers may read -----------------------
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since :meth:`reset`."""
+        return self._run.time_s
+
+    @property
+    def shards(self) -> Shards:
+        return self._run.shards
+
+    @property
+    def sma_state(self) -> sma.SMAState:
+        """SMA state of every active run's wires, ``(n_runs, n_units)`` per field."""
+        return sma.SMAState(*(self.shards.gather(lambda s, f=f: getattr(s.state.state, f))
+                              for f in ("temperature_K", "martensite_fraction", "band_progress")))
+
+    @property
+    def tension_N(self) -> np.ndarray:
+        """Wire tensions ``(n_runs, n_units)`` (N), as sent to the actuators."""
+        return self.shards.gather(lambda s: s.state.tension_N)
+
+    def period_data(self, name: str) -> np.ndarray:
+        """MjData field ``name`` of every active run at the end of the last control period,
+        ``(n_runs, ...)``; one of :data:`~smamuscle.physics.executor.PERIOD_FIELDS`."""
+        return self.shards.gather(lambda s: s.period_data[name])
+
+    def unit_signals(self) -> dict:
+        """Per-unit physics ``(n_runs, n_units)``: temperature, martensite fraction, tension."""
+        state = self.sma_state
+        return {"temperature_C": state.temperature_K - ZERO_CELSIUS_K,
+                "martensite_fraction": state.martensite_fraction,
+                "tension_N": self.tension_N}
+
+    def bundle_geometry(self) -> dict:
+        """Wire end points ``(n_runs, n_units, 3)`` (m) and the hook pose (``(n_runs, 3)``, wxyz)."""
+        xpos, index = self.period_data("site_xpos"), self.index
+        hook = index.hook_body_id
+        return {"wire_start": xpos[:, index.anchor_site_ids], "wire_end": xpos[:, index.hook_site_ids],
+                "hook_position": self.period_data("xpos")[:, hook],
+                "hook_quat": self.period_data("xquat")[:, hook]}
+
+    def bundle_static(self) -> dict:
+        """Geometry that never moves: the anchor plate, the hook's box, wire radius, colour range."""
+        m, index, wire = self.model, self.index, self.rig.wire
+        data = mujoco.MjData(m)
+        mujoco.mj_forward(m, data)
+        plate, hook = index.plate_geom_id, index.hook_geom_id
+        return {"anchor_position": data.geom_xpos[plate].copy(), "anchor_box_half_size": m.geom_size[plate].copy(),
+                "hook_box_half_size": m.geom_size[hook].copy(),
+                "wire_radius_m": float(np.mean(wire.diameter_m)) / 2,
+                "temperature_range_C": (wire.ambient_temperature_K - ZERO_CELSIUS_K, self.rig.hold_temperature_C)}
+
+    # --- internals ----------------------------------------------------------------
+
+    def _true_output(self) -> np.ndarray:
+        """The selected output now (load cell in N, or load slide in mm), active runs only."""
+        index = self.index
+        if self.rig.output == "force":
+            return self.period_data("sensordata")[:, index.load_cell_adr]
+        return self.period_data("sensordata")[:, index.position_sensor_adr] * 1e3      # m -> mm
+
+    def _draw_wires(self, seeds) -> WireParams:
+        wire = self.rig.wire
+        per_run = [wire.with_variability(np.random.default_rng(s), (self.n_units,), self.rig.variability)
+                   for s in subsystem_seeds(seeds, VARIABILITY)]
+        return wire.replace(**{f: np.stack([getattr(p, f) for p in per_run]) for f in PER_UNIT_FIELDS})
+
+    def _relaxed(self, params: WireParams) -> _Wires:
+        """Wires relaxed at ambient, carrying their installed pre-strain."""
+        n_runs = len(params.length_m)
+        state = sma.initial_state(params, (n_runs, self.n_units))
+        strain = params.pre_strain + (self.index.rest_length_m - params.length_m) / params.length_m
+        return _Wires(params, state, sma.tension_N(params, strain, state.temperature_K, state.martensite_fraction))
+
+    def _settle(self, shard: Shard) -> None:
+        """Write the relaxed tensions and make the outputs consistent with them."""
+        shard.fields["ctrl"][:, _as_slice(self.index.actuator_ids)] = shard.state.tension_N
+        shard.batch.forward()
+        shard.read_period_data()
+
+    def _step_shard(self, shard: Shard, heater_on: np.ndarray, first_row: int) -> None:
+        """The ``n_sub`` physics steps of one shard (called in a worker thread)."""
+        rig, wires = self.rig, shard.state
+        rows, ids = (slice(None), None) if shard.everyone else (shard.active, shard.active)
+        length, ctrl = shard.fields["ten_length"], shard.fields["ctrl"]
+        tendons, actuators = _as_slice(self.index.tendon_ids), _as_slice(self.index.actuator_ids)
+        # strain = pre_strain + (L − ℓ_i) / ℓ_i = L / ℓ_i + offset, ℓ_i each unit's wire length
+        inv_length = 1.0 / np.broadcast_to(wires.params.length_m, heater_on.shape)
+        offset = wires.params.pre_strain - 1.0
+        # the driver's resistance feedback: full current up to HOLD_BAND_K below the hold
+        # temperature, then proportionally less, so a held wire settles smoothly (a
+        # bang-bang hold would jitter and ratchet the hysteresis with every reversal)
+        hold_K = rig.hold_temperature_C + ZERO_CELSIUS_K
+        gain = rig.heater_current_A / HOLD_BAND_K * heater_on
+        current, strain = np.empty(heater_on.shape), np.empty(heater_on.shape)
+
+        def heater_current(temperature_K):
+            np.subtract(hold_K, temperature_K, out=current)
+            np.clip(current, 0.0, HOLD_BAND_K, out=current)
+            np.multiply(current, gain, out=current)
+
+        state, tension = wires.state, wires.tension_N
+        heater_current(state.temperature_K)
+        wires_move = self.model.nv > 0          # with no degree of freedom, lengths never change
+        turn = self.shards.numpy_turn
+        for k in range(rig.n_sub):
+            with turn:                          # one shard's NumPy at a time, the other steps MuJoCo
+                if wires_move or k == 0:
+                    np.multiply(length[rows, tendons], inv_length, out=strain)
+                    strain += offset
+                state, tension = sma.step(wires.params, state, current, strain, rig.physics_step_s)
+                heater_current(state.temperature_K)   # the next step's, while T is in cache
+                ctrl[rows, actuators] = tension
+            try:
+                shard.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
+            except mujoco.batch.SimulationError as failure:
+                run = first_row + int(np.flatnonzero(shard.active == failure.ids[0])[0])
+                raise RuntimeError(f"MuJoCo failed near t = {self.time_s + k * rig.physics_step_s:.3f} s "
+                                   f"in run position {run}: {shard.batch.error(int(failure.ids[0]))}") from None
+        shard.state = _Wires(wires.params, state, tension)
+        shard.read_period_data()
+
+    def _check_health(self):
+        warning = self.shards.first_warning()
+        if warning is not None:
+            run, kind, info = warning
+            where = ""
+            if kind == mujoco.mjtWarning.mjWARN_BADCTRL:   # lastinfo is the actuator
+                where = f", unit {int(np.flatnonzero(self.index.actuator_ids == info)[0])}"
+            raise RuntimeError(f"MuJoCo warning {kind.name} by t = {self.time_s:.3f} s "
+                               f"in run position {run}{where}")
+        bad = ~(np.isfinite(self.tension_N) & np.isfinite(self.sma_state.temperature_K))
+        if bad.any():
+            run, unit = np.argwhere(bad)[0]
+            raise RuntimeError(f"non-finite SMA state at t = {self.time_s:.3f} s in run position {run}, "
+                               f"unit {unit}")
+
+
+def _take(params: WireParams, rows) -> WireParams:
+    """The wires of some runs (rows of the per-unit fields)."""
+    return params.replace(**{f: np.asarray(getattr(params, f))[rows]
+                             for f in PER_UNIT_FIELDS if np.ndim(getattr(params, f))})
+
+
+def _as_slice(ids: np.ndarray) -> slice:
+    """Contiguous ascending ids as a slice (a view instead of a fancy-index copy)."""
+    if not np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
+        raise ValueError("the muscle's tendons and actuators must be numbered contiguously")
+    return slice(int(ids[0]), int(ids[0]) + ids.size)

@@ -1,0 +1,205 @@
+"""The paper's policies closed around the SMA physics, in the three rigs.
+
+Isometric (``sma-two-state``, ``sma-kalman``): N = 50 Flexinol 0.100 mm LT (70 °C)
+wires (:class:`~smamuscle.physics.wire.WireParams`), driven at 0.17 A with the driver's
+resistance feedback holding a heated wire at 90 °C (about 10 K above its stress-shifted
+A_f), 1.2 s control period, 2 ms physics step, per-unit manufacturing variability on
+(:class:`~smamuscle.physics.wire.Variability`: 1.5 % diameter, 0.02 % length, 2 K
+transformation temperatures). With these, calibration finds the paper's structure, two
+delay states on each side. y_ref = 45.5 N is the paper's 30 units of the calibrated
+1.516 N unit force.
+
+Isotonic and spring staircases (``sma-isotonic-staircase``, ``sma-spring-staircase``):
+the same wires and policy 2 (calibrated refractory model, Kalman filter, K-step
+look-ahead) tracking a rising staircase from ``y_ref_start`` to ``y_ref``; the per-rig
+settings are in :data:`RIGS` and explained there. The controller's model (d, K, output
+row, per-state variance r_j of eq 17) always comes from
+:mod:`smamuscle.physics.calibrate`, cached, identified from the same output the
+controller measures.
+
+Every setting is a typed parameter (:func:`rig_parameters`, and the scenario sets below).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .. import control, estimate, markov, reference
+from ..params import Param, Parameters
+from ..plant import Sensor
+from ..scenario import N_UNITS, PROCESS_NOISE, SENSOR_NOISE_SD, Y_REF, Scenario, Setup, check_reachable
+from . import mjcf
+from .calibrate import cached_calibration
+from .plant import PhysicsPlant, Rig
+from .wire import ZERO_CELSIUS_K, Variability, WireParams
+
+#: A wire installed stretched by its bias load (the hanging weight, the bias spring).
+#: In a taut isometric mount the cold wire holds only the 0.16 % transformation strain
+#: it was installed with (the WireParams default). A wire reset by a bias load of about
+#: 70 MPa (here 75 MPa from the weight, 70 MPa from the spring preload; docs/physics.md
+#: §3: "bias ≈ 70 MPa for reset") is detwinned by it and recovers 3-5 % on heating (usable
+#: for long life; 6.7 % at most), so the cold wire holds the long-life
+#: ``max_recoverable_strain`` of 4 %: a 4.0 mm stroke on 0.1 m.
+STRETCHED_WIRE = WireParams(recoverable_strain=0.04)
+
+
+@dataclass(frozen=True)
+class RigDefaults:
+    """What a rig fixes (its wire and measured output) and its parameter defaults."""
+
+    wire: WireParams
+    output: str
+    defaults: dict
+
+
+#: The rigs. All keep the 0.17 A heater (steady state 82-98 °C between martensite and
+#: austenite resistivity, so any hold below ~80 °C is reached, ~2 s after switching on
+#: from cold, latent heat included) and the 2 ms physics step (every control period
+#: below is an integer multiple of it).
+#:
+#: isotonic: output ``"position"``, the load's lift in mm: the load cell reads the
+#:   29.4 N weight whatever the wires do (4e-6 change). Hold 70 °C, 2 K above the
+#:   datasheet A_s: a heated wire starts to transform at 193 MPa and has finished at
+#:   90 MPa (A band shifted by σ/C_A), so lifting the weight needs ~20 heated wires, and
+#:   between ~20 and ~42 heated wires the per-wire stress lies inside that band: the
+#:   wires transform only partly and the lift grows with the count (at 90 °C the lift
+#:   is all or nothing). Period 0.6 s. Calibration finds 3 heating and 4 cooling delay
+#:   states (K = 5). Staircase 0.5-3.5 mm of the 4 mm stroke (relaxed −0.22 mm).
+#: spring: output ``"force"``, the load cell, = the bias-spring force at rest, an affine
+#:   map of the stroke (27.5 N + 10 N/mm), in the same N as the isometric scenarios.
+#:   Hold 70 °C: the force stays near the 25.7 N preload while the first ~16 heated
+#:   wires take it over from the cold ones, then grows with the count up to the 48 N of
+#:   a whole bundle held at 70 °C. Period 1.8 s. Calibration finds 1 heating and 1
+#:   cooling delay state (K = 2). Staircase 28-44 N.
+#: Staircases rise, because SMA hysteresis makes both rigs sticky downward (a wire that
+#: has transformed under load gives its stroke back only in the M band, 165 MPa higher).
+RIGS = {
+    "isometric": RigDefaults(WireParams(), "force", {}),
+    "isotonic": RigDefaults(STRETCHED_WIRE, "position", {"control_period_s": 0.6, "hold_temperature_C": 70.0}),
+    "spring": RigDefaults(STRETCHED_WIRE, "force", {"control_period_s": 1.8, "hold_temperature_C": 70.0}),
+}
+assert set(RIGS) == set(mjcf.SCENES), "every scene needs a rig"
+
+#: the parameters that set up the physics (and so enter the calibration)
+RIG_PARAMETERS = (
+    Param("control_period_s", float, 1.2, "control period: one broadcast, then the physics runs for it; "
+          "an integer multiple of physics_step_s", unit="s", above=0.0, maximum=60.0),
+    Param("physics_step_s", float, 0.002, "physics step of the SMA model and MuJoCo", unit="s",
+          above=0.0, maximum=0.01),
+    Param("heater_current_A", float, 0.17, "heater current of a unit in a contracting state",
+          unit="A", minimum=0.0, maximum=1.0),
+    Param("hold_temperature_C", float, 90.0, "temperature the heater driver holds a heated wire at "
+          "(resistance feedback, 2 K proportional band)", unit="°C", minimum=20.0, maximum=150.0),
+    Param("ambient_temperature_C", float, 20.0, "still-air temperature around the wires", unit="°C",
+          minimum=-40.0, maximum=60.0),
+    Param("diameter_cv", float, Variability.diameter_cv, "unit-to-unit coefficient of variation of "
+          "the wire diameter (log-normal)", minimum=0.0, maximum=0.2),
+    Param("length_cv", float, Variability.length_cv, "unit-to-unit coefficient of variation of the "
+          "installed wire length, i.e. of the pre-strain (log-normal)", minimum=0.0, maximum=0.01),
+    Param("temperature_sd_K", float, Variability.temperature_sd_K, "unit-to-unit standard deviation "
+          "of the transformation temperatures (all four move together)", unit="K", minimum=0.0,
+          maximum=10.0),
+)
+#: the parameters of the measurement and the computation, which calibration ignores
+RUN_PARAMETERS = (
+    Param("sensor_latency_periods", int, 0, "whole control periods by which the measurement lags",
+          unit="control periods", minimum=0, maximum=1000),
+    Param("n_threads", int, 2, "threads that step the runs (results do not depend on it)", minimum=1,
+          maximum=64),
+)
+STAIRCASE_PARAMETERS = (
+    Param("y_ref_start", float, 0.0, "first level of the staircase"),
+    Param("staircase_levels", int, 5, "levels of the staircase, evenly spaced from y_ref_start to "
+          "y_ref", minimum=2, maximum=100),
+    Param("level_steps", int, 24, "control steps each level is held", unit="control steps", minimum=1,
+          maximum=10_000),
+)
+
+
+def rig_parameters(scene: str) -> Parameters:
+    """The physics parameters of ``scene``'s rig, with its defaults (what ``calibrate`` takes)."""
+    if scene not in RIGS:
+        raise ValueError(f"unknown scene {scene!r}; valid scenes: {', '.join(RIGS)}")
+    return Parameters(RIG_PARAMETERS).with_defaults(**RIGS[scene].defaults)
+
+
+def rig(scene: str, p: Parameters) -> Rig:
+    """The :class:`Rig` of ``scene`` set up by parameters ``p``."""
+    defaults = RIGS[scene]
+    wire = defaults.wire.replace(ambient_temperature_K=p.ambient_temperature_C + ZERO_CELSIUS_K)
+    return Rig(scene, defaults.output, wire, p.control_period_s, p.physics_step_s, p.heater_current_A,
+               p.hold_temperature_C, Variability(p.diameter_cv, p.length_cv, p.temperature_sd_K))
+
+
+def scenario_parameters(scene: str, policy: str, y_ref: Param, **defaults) -> Parameters:
+    """The typed parameters of a physics scenario: common, controller, run and rig ones."""
+    unit = y_ref.unit
+    specs = [N_UNITS, y_ref, SENSOR_NOISE_SD.replace(unit=unit)]
+    if "y_ref_start" in defaults:
+        specs += [p.replace(unit=unit) if p.name == "y_ref_start" else p for p in STAIRCASE_PARAMETERS]
+    specs += [PROCESS_NOISE] if policy == "kalman" else []
+    specs += [*RUN_PARAMETERS, *rig_parameters(scene).specs]
+    return Parameters(specs).with_defaults(**defaults)
+
+
+def build(scene: str, policy: str, p: Parameters) -> Setup:
+    """Plant, calibrated controller and reference of a physics scenario."""
+    the_rig = rig(scene, p)
+    cal = cached_calibration(the_rig)
+    units = cal.agent_model()                           # the plant's FSM, output row in N or mm
+    check_reachable(p, max(units.force_row))
+    plant = PhysicsPlant(units, p.n_units, the_rig, Sensor(p.sensor_noise_sd, p.sensor_latency_periods),
+                         p.n_threads)
+    if policy == "two-state":
+        model = markov.two_state((cal.force_row[0] * cal.unit_output, cal.unit_output))
+        estimator, horizon = estimate.PseudoInverse(model, p.n_units), "one-step"
+    else:
+        # eq 17: per-unit variance from the manufacturing spread, plus the sensor noise
+        r = tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance)
+        model, horizon = units, "K-step"
+        estimator = estimate.Kalman(model, p.n_units, p.process_noise, r, sensor_variance=p.sensor_noise_sd ** 2)
+    policy_ = control.LookAhead(model, horizon)
+    if "y_ref_start" in p:
+        rise = (p.y_ref - p.y_ref_start) / (p.staircase_levels - 1)
+        ref = reference.staircase(p.y_ref_start, rise, p.staircase_levels, p.level_steps)
+        return Setup(plant, estimator, policy_, ref, p.staircase_levels * p.level_steps)
+    return Setup(plant, estimator, policy_, reference.Constant(p.y_ref), ISOMETRIC_STEPS, MONTECARLO_STEPS)
+
+
+#: horizon of one isometric run, and of a Monte Carlo: long enough that essentially every
+#: two-state run settles (its slowest of 1,000 took 65 steps); settled runs retire
+ISOMETRIC_STEPS, MONTECARLO_STEPS = 40, 150
+Y_REF_N = Y_REF.replace(default=45.5, unit="N", help="the reference force y_ref (45.5 N: the paper's 30 "
+                        "units of the default rig's calibrated 1.516 N unit force)")
+
+
+def _scenario(name: str, scene: str, policy: str, y_ref: Param, description: str, **defaults) -> Scenario:
+    return Scenario(name, description, scenario_parameters(scene, policy, y_ref, **defaults),
+                    lambda p: build(scene, policy, p))
+
+
+def sma_two_state() -> Scenario:
+    return _scenario("sma-two-state", "isometric", "two-state", Y_REF_N,
+                     "policy 1 on the SMA physics: two-state model, algebraic inverse, one-step look-ahead, "
+                     "isometric load cell")
+
+
+def sma_kalman() -> Scenario:
+    return _scenario("sma-kalman", "isometric", "kalman", Y_REF_N,
+                     "policy 2 on the SMA physics: calibrated refractory model, Kalman filter, K-step "
+                     "look-ahead, isometric load cell")
+
+
+def sma_isotonic_staircase() -> Scenario:
+    y_ref = Y_REF.replace(default=3.5, unit="mm", help="last (highest) level of the staircase: the "
+                          "load's lift")
+    return _scenario("sma-isotonic-staircase", "isotonic", "kalman", y_ref,
+                     "policy 2 lifting a 3 kg hanging load: load position (mm) tracks a rising staircase",
+                     y_ref_start=0.5, level_steps=24)
+
+
+def sma_spring_staircase() -> Scenario:
+    y_ref = Y_REF.replace(default=44.0, unit="N", help="last (highest) level of the staircase: the "
+                          "load-cell force")
+    return _scenario("sma-spring-staircase", "spring", "kalman", y_ref,
+                     "policy 2 against a bias spring: load-cell force (N) tracks a rising staircase",
+                     y_ref_start=28.0, level_steps=16)

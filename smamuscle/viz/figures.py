@@ -1,0 +1,103 @@
+"""PNG figures of traces and Monte Carlo campaigns (the paper's Figs. 5-7)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import metrics
+
+OUTPUT_LABELS = {"N": "load-cell force (N)", "mm": "lift (mm)"}
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def output_label(unit: str | None) -> str:
+    """An axis label with the output's unit: ``load-cell force (N)``, ``lift (mm)``, ..."""
+    return OUTPUT_LABELS.get(unit, f"output ({unit})" if unit else "output")
+
+
+def _time_axes(top, bottom, trace) -> None:
+    """Control steps below, and seconds above when the plant has a control period."""
+    bottom.set_xlabel("control step")
+    period = trace.metadata.get("control_period_s")
+    if period:
+        seconds = top.secondary_xaxis("top", functions=(lambda t: t * period, lambda s: s / period))
+        seconds.set_xlabel(f"time (s), control period {period:g} s")
+
+
+def plot_trace(trace, path, title: str | None = None) -> None:
+    """:func:`trace_figure` as a PNG file."""
+    _save(trace_figure(trace, title), path)
+
+
+def plot_histograms(results: dict, path) -> None:
+    """:func:`histogram_figure` as a PNG file."""
+    _save(histogram_figure(results), path)
+
+
+def _save(fig, path) -> None:
+    fig.savefig(path, format="png", dpi=120)
+    _pyplot().close(fig)
+
+
+def trace_figure(trace, title: str | None = None):
+    """Output, its estimate H·N̂ and y_ref (top), true counts per state (bottom), of run 0 (Figs. 5-6).
+
+    The ±2 % band and the settling marker are drawn for a constant reference only.
+    """
+    plt = _pyplot()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8.5, 5.5), sharex=True, layout="constrained")
+    t = np.arange(trace.n_steps)
+    top.step(t, trace.y[:, 0], where="post", label="measured y")
+    if trace.estimated_output is not None:
+        top.step(t, trace.estimated_output[:, 0], where="post", ls=":", color="C2", label="estimate H·N̂")
+    top.step(t, trace.y_ref, where="post", color="k", ls="--", lw=1, label="y_ref")
+    if not trace.is_tracking:
+        top.fill_between(t, (1 - metrics.TOLERANCE) * trace.y_ref, (1 + metrics.TOLERANCE) * trace.y_ref,
+                         step="post", color="k", alpha=0.1, label="±2 % of y_ref")
+        settling = int(trace.settling_step()[0])
+        if settling >= 0:
+            top.axvline(settling, color="C3", lw=1, label=f"settled at step {settling}")
+    top.set_ylabel(output_label(trace.metadata.get("output_unit")))
+    top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    top.set_title(title or trace.metadata.get("scenario", ""))
+    names = trace.metadata.get("plant_states") or [f"state {i}" for i in range(trace.counts.shape[-1])]
+    for i, name in enumerate(names):
+        bottom.step(t, trace.counts[:, 0, i], where="post", label=name)
+    bottom.set_ylabel("units in state")
+    bottom.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="true counts",
+                  title_fontsize=8)
+    _time_axes(top, bottom, trace)
+    return fig
+
+
+def histogram_figure(results: dict):
+    """Settling-step histograms of Monte Carlo results, name -> MonteCarloResult (Fig. 7).
+
+    Each label gives the median, p90, max and the unsettled runs; a campaign in which no
+    run settled says so instead of drawing an empty curve.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8.5, 4.2), layout="constrained")
+    notes = []
+    for k, (name, result) in enumerate(results.items()):
+        s, counts = result.settling_statistics, np.asarray(result.histogram)
+        if s["median"] is None:
+            notes.append(f"{name}: no run settled within {result.horizon_steps} steps")
+            continue
+        label = (f"{name}: median {s['median']:g}, p90 {s['p90']:g}, max {s['max']}, "
+                 f"unsettled {s['unsettled']} of {result.runs}")
+        ax.step(np.arange(counts.size), counts, where="mid", color=f"C{k}", label=label)
+    if notes:
+        ax.text(0.5, 0.5, "\n".join(notes), transform=ax.transAxes, ha="center", va="center", fontsize=10)
+    ax.set_xlabel("settling step (first of 3 consecutive samples within 2 % of y_ref)")
+    ax.set_ylabel("runs")
+    first = next(iter(results.values()))
+    ax.set_title(f"{first.runs} runs per policy, seed {first.seed}, horizon {first.horizon_steps} steps")
+    if len(notes) < len(results):
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8)
+    return fig

@@ -1,0 +1,40 @@
+"""Known answers for the per-agent SplitMix64 streams (Steele, Lea & Flood 2014).
+
+The published first outputs of the reference generator ``splitmix64.c`` seeded with 0
+pin the mixer and the stream layout: the t-th draw of the stream with key k is
+``mix(k + (t + 1) * 0x9E3779B97F4A7C15)``, its top 53 bits a uniform in [0, 1).
+"""
+import numpy as np
+
+from smamuscle import ensemble
+
+SEED_ZERO = (0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4, 0x06C45D188009454F, 0xF88BB8A8724C81EC,
+             0x1B39896A51A8749B)
+MASK = 2**64 - 1
+
+
+def reference_splitmix64(state: int, n: int) -> list[int]:
+    """The reference algorithm, in plain Python integers."""
+    out = []
+    for _ in range(n):
+        state = (state + 0x9E3779B97F4A7C15) & MASK
+        z = state
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
+        out.append(z ^ (z >> 31))
+    return out
+
+
+def test_seed_zero_gives_the_published_outputs():
+    assert reference_splitmix64(0, 5) == list(SEED_ZERO)
+    keys = np.zeros((1, 1), dtype=np.uint64)
+    for t, word in enumerate(SEED_ZERO):
+        assert ensemble.uniforms(keys, t)[0, 0] == (word >> 11) * 2.0 ** -53
+
+
+def test_every_key_follows_the_reference_stream():
+    keys = np.array([[1, 0x0123456789ABCDEF, MASK, 2**63]], dtype=np.uint64)
+    for k, key in enumerate(keys[0]):
+        words = reference_splitmix64(int(key), 40)
+        got = [ensemble.uniforms(keys, t)[0, k] for t in range(40)]
+        assert got == [(w >> 11) * 2.0 ** -53 for w in words]
