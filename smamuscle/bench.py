@@ -59,8 +59,11 @@ def _timed(fn) -> float:
 def _filterpy_loop(scenario):
     """The same scenario with a per-run filterpy estimator (the plain reference loop)."""
     from dataclasses import replace
-    return replace(scenario, build=lambda p: replace(scenario.build(p),
-                                                     estimator=with_engine(scenario.build(p).estimator, "filterpy")))
+
+    def build(p):
+        setup = scenario.build(p)
+        return replace(setup, estimator=with_engine(setup.estimator, "filterpy"))
+    return replace(scenario, build=build)
 
 
 class Bench:
@@ -174,11 +177,16 @@ def machine() -> dict:
             "python": platform.python_version(), "versions": versions()}
 
 
-def run_benchmarks(row_ids=None, runs: int = 10_000, echo=print) -> list[Row]:
-    """Measure the rows named (default: all, in table order), echoing the table as it fills."""
+def check_row_ids(row_ids) -> None:
+    """Refuse an unknown row id, naming the valid ones."""
     unknown = [r for r in (row_ids or ()) if r not in ROWS]
     if unknown:
         raise ValueError(f"unknown benchmark row {unknown[0]!r}; rows: {', '.join(ROWS)}")
+
+
+def run_benchmarks(row_ids=None, runs: int = 10_000, echo=print) -> list[Row]:
+    """Measure the rows named (default: all, in table order), echoing the table as it fills."""
+    check_row_ids(row_ids)
     bench, rows = Bench(runs), []
     echo("| benchmark | smamuscle | reference | ratio |")
     echo("|---|---|---|---|")

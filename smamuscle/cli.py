@@ -21,6 +21,10 @@ class UsageError(Exception):
     """A problem with the command's input; reported in one line, exit code 2."""
 
 
+class Failure(Exception):
+    """Valid input that the simulation cannot serve (a calibration that fails); one line, exit 1."""
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise UsageError(message)
@@ -115,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--json", type=_output(".json"))
     _add_settings(cal)
 
+    sheet = commands.add_parser("datasheet", help="the default wire model beside its datasheet (Flexinol 0.100 mm LT)")
+    sheet.add_argument("--json", type=_output(".json"), help="write the rows as JSON")
+
     bench = commands.add_parser("bench", help="measure the benchmark rows; print the table")
     bench.add_argument("rows", nargs="*", metavar="ROW_ID", help="only these rows (default: all)")
     bench.add_argument("--runs", type=positive_int, default=10_000, help="runs per paper policy")
@@ -129,16 +136,24 @@ def main(argv=None) -> int:
     except UsageError as problem:
         print(f"smamuscle: error: {problem}", file=sys.stderr)
         return 2
+    except Failure as problem:
+        print(f"smamuscle: {problem}", file=sys.stderr)
+        return 1
 
 
 def _scenario(name: str, settings=()):
     """The scenario with its ``--set`` values applied; any problem is a UsageError."""
-    from .catalog import load
+    from .catalog import CATALOG, load
     try:
         scenario = load(name)
+    except ImportError as problem:
+        if name not in CATALOG:
+            raise UsageError(f"scenario script {name} failed: {type(problem).__name__}: {problem}") from None
+        raise UsageError(f"scenario {name} cannot be loaded here: {problem} (install what it needs, "
+                         "e.g. pip install mujoco)") from None
     except (ValueError, OSError) as problem:
         raise UsageError(str(problem)) from None
-    except Exception as problem:  # a scenario script that fails to import
+    except Exception as problem:  # a scenario script that fails to run
         raise UsageError(f"scenario script {name} failed: {type(problem).__name__}: {problem}") from None
     try:
         return scenario.with_settings(settings)
@@ -147,18 +162,24 @@ def _scenario(name: str, settings=()):
 
 
 def _setup(scenario):
-    """Build the scenario once before any output is opened, so bad parameters exit with 2."""
+    """Build the scenario once, before any output is opened: bad parameters exit with 2, a
+    rig that cannot be calibrated with 1."""
     try:
         return scenario.setup()
     except ValueError as problem:
-        raise UsageError(f"{scenario.name}: {problem}" if not str(problem).startswith(scenario.name)
-                         else str(problem)) from None
+        raise UsageError(f"{scenario.name}: {problem}") from None
+    except RuntimeError as problem:          # the physics could not be calibrated for these values
+        raise Failure(f"{scenario.name}: calibration failed: {problem}") from None
 
 
 def cmd_list(args) -> int:
     from .catalog import load, names
     for name in names():
-        print(f"{name:24s} {load(name).description}")
+        try:
+            description = load(name).description
+        except ImportError as problem:
+            description = f"(cannot be loaded here: {problem})"
+        print(f"{name:24s} {description}")
     return 0
 
 
@@ -186,22 +207,17 @@ def _value_text(value) -> str:
 def cmd_run(args) -> int:
     from .simulate import simulate
     scenario = _scenario(args.scenario, args.settings)
-    _setup(scenario)
+    setup = _setup(scenario)
     if args.rrd or args.spawn or args.serve:
         from .viz.streams import record_run  # written directly: a failed run keeps its partial recording
         trace = record_run(scenario, seed=args.seed, run_index=args.run_index, path=args.rrd,
-                           spawn=args.spawn, serve=args.serve, n_steps=args.steps)
+                           spawn=args.spawn, serve=args.serve, n_steps=args.steps, setup=setup)
     else:
-        trace = simulate(scenario, seed=args.seed, runs=[args.run_index], n_steps=args.steps)
+        trace = simulate(scenario, seed=args.seed, runs=[args.run_index], n_steps=args.steps, setup=setup)
     settling, over, rms = int(trace.settling_step()[0]), float(trace.overshoot()[0]), float(trace.rms_error()[0])
     unit = trace.metadata["output_unit"]
     print(f"{scenario.name}: seed {args.seed}, run {args.run_index}, {trace.n_steps} steps")
-    if trace.is_tracking:
-        print(f"  tracking: RMS error {rms:.4g} {unit}, final y {trace.y[-1, 0]:.4g} {unit} "
-              f"(y_ref {trace.y_ref[-1]:.4g} {unit})")
-    else:
-        print(f"  settling step {settling if settling >= 0 else 'unsettled'}, overshoot {100 * over:.1f} %, "
-              f"final y {trace.y[-1, 0]:.4g} {unit} (y_ref {trace.y_ref[-1]:.4g} {unit})")
+    print(f"  {trace.summary()}")
     if args.json:
         _write_json(args.json, {"scenario": scenario.name, "seed": args.seed, "run": args.run_index,
                                 "reference": "tracking" if trace.is_tracking else "constant",
@@ -223,9 +239,9 @@ def cmd_run(args) -> int:
 def cmd_montecarlo(args) -> int:
     from .montecarlo import montecarlo
     scenario = _scenario(args.scenario, args.settings)
-    _setup(scenario)
+    setup = _setup(scenario)
     result = montecarlo(scenario, args.runs, seed=args.seed, batch_size=args.batch_size,
-                        n_steps=args.steps, progress=True)
+                        n_steps=args.steps, progress=True, setup=setup)
     s = result.settling_statistics
     print(f"{scenario.name}: {args.runs} runs, seed {args.seed}, horizon {result.horizon_steps} steps, "
           f"{result.wall_time_s:.2f} s")
@@ -242,8 +258,9 @@ def cmd_montecarlo(args) -> int:
         _atomic(args.plot, lambda tmp: plot_histograms({scenario.name: result}, tmp))
     if args.rrd:
         from .viz.streams import record_montecarlo, viewing_advice
-        _atomic(args.rrd, lambda tmp: record_montecarlo(result, scenario, args.seed, tmp,
-                                                        example_runs=min(3, args.runs), n_steps=args.steps))
+        examples = min(3, args.runs)
+        _atomic(args.rrd, lambda tmp: record_montecarlo(result, scenario, args.seed, tmp, example_runs=examples,
+                                                        n_steps=args.steps, setup=setup))
         print(f"  recording {args.rrd}; open it with:")
         for line in viewing_advice(args.rrd):
             print(f"    {line}")
@@ -264,8 +281,7 @@ def cmd_calibrate(args) -> int:
     try:
         result = calibrate(the_rig)
     except RuntimeError as problem:
-        print(f"smamuscle: calibration failed: {problem}", file=sys.stderr)
-        return 1
+        raise Failure(f"calibration failed: {problem}") from None
     row = ", ".join(f"{f:.3f}" for f in result.force_row)
     print(f"scene {args.scene}, control period {result.control_period_s} s: "
           f"d_heating {result.delay_states_heating}, d_cooling {result.delay_states_cooling}, K {result.K}")
@@ -276,11 +292,25 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_datasheet(args) -> int:
+    from .physics.datasheet import checks
+    rows = checks()
+    print("| check | model | datasheet | conditions |")
+    print("|---|---|---|---|")
+    for row in rows:
+        sheet = "—" if row.datasheet is None else f"{row.datasheet:.3g} {row.unit}"
+        print(f"| {row.id} | {row.model:.3g} {row.unit} | {sheet} | {row.conditions} |")
+    if args.json:
+        _write_json(args.json, {"rows": [row.to_json() for row in rows]})
+    return 0
+
+
 def cmd_bench(args) -> int:
-    from .bench import ROWS, machine, run_benchmarks
-    unknown = [r for r in args.rows if r not in ROWS]
-    if unknown:
-        raise UsageError(f"unknown benchmark row {unknown[0]!r}; rows: {', '.join(ROWS)}")
+    from .bench import check_row_ids, machine, run_benchmarks
+    try:
+        check_row_ids(args.rows)
+    except ValueError as problem:
+        raise UsageError(str(problem)) from None
     rows = run_benchmarks(args.rows, runs=args.runs)
     if args.json:
         _write_json(args.json, {"machine": machine(), "rows": [r.to_json() for r in rows]})
@@ -288,7 +318,7 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"list": cmd_list, "params": cmd_params, "run": cmd_run, "montecarlo": cmd_montecarlo,
-            "calibrate": cmd_calibrate, "bench": cmd_bench}
+            "calibrate": cmd_calibrate, "datasheet": cmd_datasheet, "bench": cmd_bench}
 
 
 def _fmt(value, spec=".3f"):

@@ -80,17 +80,18 @@ class MonteCarloResult:
         return int(self.settling_steps.size)
 
     @functools.cached_property
+    def _statistics(self) -> dict:
+        return metrics.settling_statistics(self.settling_steps)
+
+    @property
     def settling_statistics(self) -> dict:
         """Median, mean, p90, p99, max over the settled runs (None if none), and unsettled."""
-        stats = metrics.settling_statistics(self.settling_steps)
-        stats.pop("histogram")
-        return stats
+        return {k: v for k, v in self._statistics.items() if k != "histogram"}
 
     @property
     def histogram(self) -> list[int]:
         """Runs per settling step, from step 0 (unsettled runs are not in it)."""
-        settled = self.settling_steps[self.settling_steps != metrics.UNSETTLED]
-        return np.bincount(settled).tolist() if settled.size else []
+        return self._statistics["histogram"]
 
     @property
     def overshoot_statistics(self) -> dict:
@@ -98,29 +99,30 @@ class MonteCarloResult:
         return {"mean": float(np.mean(o)), "p90": float(np.percentile(o, 90)), "max": float(np.max(o))}
 
     def to_json(self) -> dict:
-        """The campaign as strict JSON-ready values (None where a statistic is undefined)."""
-        meta = {k: v for k, v in self.metadata.items() if k not in ("runs", "scenario", "seed")}
-        return {"scenario": self.scenario, "seed": int(self.seed), "runs": self.runs,
+        """The campaign as strict JSON-ready values (None where a statistic is undefined);
+        the metadata's other entries (output unit, states, versions, ...) follow."""
+        head = {"scenario": self.scenario, "seed": int(self.seed), "runs": self.runs,
                 "horizon_steps": int(self.horizon_steps), "definitions": DEFINITIONS,
-                **{k: meta.pop(k) for k in ("description", "parameters") if k in meta},
+                "description": self.metadata.get("description"), "parameters": self.metadata.get("parameters"),
                 "settling_step": self.settling_statistics, "histogram": self.histogram,
                 "overshoot_before_settling": self.overshoot_statistics,
                 "settling_steps": self.settling_steps.tolist(), "overshoots": self.overshoots.tolist(),
-                "wall_time_s": float(self.wall_time_s), **meta}
+                "wall_time_s": float(self.wall_time_s)}
+        return head | {k: v for k, v in self.metadata.items() if k not in head and k != "runs"}
 
 
 def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
-               n_steps: int | None = None, progress: bool = False) -> MonteCarloResult:
+               n_steps: int | None = None, progress: bool = False, setup=None) -> MonteCarloResult:
     """Settling statistics of ``n_runs`` runs (indices 0..n_runs-1) of ``scenario``.
 
     The horizon is ``n_steps``, else the scenario's Monte Carlo horizon. ``progress``
     reports to stderr after each batch (if there are several) and every few seconds
-    within one."""
+    within one. ``setup`` is ``scenario.setup()``, built here unless given."""
     if n_runs < 1:
         raise ValueError(f"runs must be >= 1, got {n_runs}")
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-    setup = scenario.setup()
+    setup = scenario.setup() if setup is None else setup
     n_steps = n_steps or setup.horizon
     y_ref = setup.reference_values(n_steps)
     settled = np.empty(n_runs, dtype=int)

@@ -26,7 +26,7 @@ KALMAN_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PROCESS_NOISE, 
 
 def _plant(p: Parameters) -> MarkovPlant:
     plant_model = markov.refractory()
-    check_reachable(p, max(plant_model.force_row))
+    check_reachable(p, plant_model.force_row)
     return MarkovPlant(plant_model, p.n_units, p.plant_mode, Sensor(p.sensor_noise_sd))
 
 

@@ -100,7 +100,7 @@ class Scenario:
 # --- parameters every scenario has -------------------------------------------------------
 
 N_UNITS = Param("n_units", int, 50, "motor units in the ensemble (N_total): plant, estimator and policy",
-                minimum=1)
+                minimum=1, maximum=10**9)
 Y_REF = Param("y_ref", float, 30.0, "the reference output y_ref", unit="unit forces", minimum=0.0)
 SENSOR_NOISE_SD = Param("sensor_noise_sd", float, 0.0, "standard deviation of additive Gaussian sensor "
                         "noise on the measured output (the Kalman filter's R includes it, eq 17)",
@@ -110,10 +110,14 @@ PROCESS_NOISE = Param("process_noise", str, "estimated", "the Kalman prediction'
                       "corrected)", choices=("estimated", "bound"))
 
 
-def check_reachable(parameters: Parameters, highest_unit_output: float) -> None:
-    """Refuse a y_ref that the units cannot reach: [0, n_units x the highest unit output]."""
-    top = parameters.n_units * highest_unit_output
-    if not parameters.y_ref <= top:
-        unit = parameters.spec("y_ref").unit or ""
-        raise ParameterError(f"parameter y_ref={parameters.y_ref:g} is out of reach: {parameters.n_units} units "
-                             f"give at most {top:.4g} {unit}; lower y_ref or raise n_units")
+def check_reachable(parameters: Parameters, force_row) -> None:
+    """Refuse a reference the units cannot reach: y_ref (and a staircase's y_ref_start) must
+    lie between n_units times the lowest and the highest output of one unit (``force_row``)."""
+    n = parameters.n_units
+    low, high = n * min(force_row), n * max(force_row)
+    unit = parameters.spec("y_ref").unit or ""
+    for name in ("y_ref_start", "y_ref"):
+        value = parameters.get(name)
+        if value is not None and not low - 1e-12 <= value <= high + 1e-12:
+            raise ParameterError(f"parameter {name}={value:g} is out of reach: {n} units give {low:.4g} to "
+                                 f"{high:.4g} {unit}; choose {name} in that range or change n_units")

@@ -134,10 +134,13 @@ class TraceRecorder:
                      estimated_output=a["estimated_output"], prediction=a["prediction"])
 
 
-def simulate(scenario, seed: int = 0, runs=(0,), observers=(), n_steps: int | None = None) -> Trace:
-    """Simulate the given run indices of ``scenario`` and return the full :class:`Trace`."""
+def simulate(scenario, seed: int = 0, runs=(0,), observers=(), n_steps: int | None = None,
+             setup=None) -> Trace:
+    """Simulate the given run indices of ``scenario`` and return the full :class:`Trace`.
+
+    ``setup`` is ``scenario.setup()``, built here unless given."""
     runs = [int(k) for k in runs]
-    setup = scenario.setup()
+    setup = scenario.setup() if setup is None else setup
     y_ref = setup.reference_values(n_steps)
     recorder = TraceRecorder(len(y_ref), len(runs))
     closed_loop(setup.plant, setup.estimator, setup.policy, y_ref, run_seeds(seed, runs),

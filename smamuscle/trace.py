@@ -69,6 +69,17 @@ class Trace:
         """True when y_ref changes over time (then RMS error, not settling, is the metric)."""
         return metrics.is_tracking(self.y_ref)
 
+    def summary(self, index: int = 0) -> str:
+        """The metric that fits the reference, for run ``index``: settling and overshoot for
+        a constant y_ref, the RMS error for a tracking one; and the final output."""
+        unit = self.metadata.get("output_unit", "")
+        final = f"final y {self.y[-1, index]:.4g} {unit} (y_ref {self.y_ref[-1]:.4g} {unit})"
+        if self.is_tracking:
+            return f"tracking: RMS error {self.rms_error()[index]:.4g} {unit}, {final}"
+        settled = int(self.settling_step()[index])
+        return (f"settling step {settled if settled >= 0 else 'unsettled'}, "
+                f"overshoot {100 * self.overshoot()[index]:.1f} %, {final}")
+
     def run(self, index: int) -> Trace:
         """The trace of one run (position ``index`` in this trace), keeping a run axis of 1."""
         pick = slice(index, index + 1)

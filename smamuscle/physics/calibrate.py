@@ -45,6 +45,7 @@ import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from .. import markov
@@ -66,6 +67,15 @@ DEFAULT_RUNS = {"tensions": 2, "output": 8}
 CALIBRATION_UNITS = 50
 
 
+#: outputs that do not grow with the number of wires: every rig scales its load with N
+#: (models/README.md), so a force grows with N at the same fraction contracted, a lift does not
+INTENSIVE_OUTPUTS = ("position",)
+
+
+class CalibrationError(RuntimeError):
+    """The rig gives nothing to identify (no swing, or no settling within the hold)."""
+
+
 @dataclass(frozen=True)
 class Calibration:
     scene: str
@@ -83,6 +93,15 @@ class Calibration:
     output: str = "force"
     output_unit: str = "N"
     source: str = "tensions"
+    n_units: int = CALIBRATION_UNITS
+
+    def for_units(self, n_units: int) -> Calibration:
+        """The same rig with ``n_units`` wires. The row is per unit; a unit's share of an
+        intensive output (:data:`INTENSIVE_OUTPUTS`, the lift) shrinks as 1/n_units, and the
+        per-state variance, in units of the unit output, stays (so Var y ∝ 1/n_units)."""
+        if self.output not in INTENSIVE_OUTPUTS or n_units == self.n_units:
+            return self
+        return dataclasses.replace(self, unit_output=self.unit_output * self.n_units / n_units, n_units=n_units)
 
     @property
     def unit_force_N(self) -> float:
@@ -154,7 +173,7 @@ def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12
     swing = abs(unit_output - cold)
     output, unit = rig.output, rig.output_unit
     if not swing > MIN_SWING * max(abs(unit_output), abs(cold)):
-        raise RuntimeError(f"the {output} output hardly changes between all units contracted "
+        raise CalibrationError(f"the {output} output hardly changes between all units contracted "
                            f"({plant.n_units * unit_output:.4g} {unit}) and relaxed ({plant.n_units * cold:.4g} "
                            f"{unit}) in the {rig.scene} scene: nothing to control; measure another output "
                            "(Rig.output, e.g. 'position' for a hanging load)")
@@ -162,7 +181,7 @@ def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12
     n_heat = _first_settled(heating.mean(axis=1), unit_output, band)
     n_cool = _first_settled(cooling.mean(axis=1), cold, band)
     if n_heat >= hold_periods - 1 or n_cool >= hold_periods - 1:
-        raise RuntimeError(f"the unit {output} did not settle within the calibration hold "
+        raise CalibrationError(f"the unit {output} did not settle within the calibration hold "
                            f"(heating {n_heat}, cooling {n_cool} of {hold_periods} periods); "
                            "raise hold_periods or the control period")
     stages = [cooling[-1]] + list(heating[:n_heat]) + [heating[-1]] + list(cooling[:n_cool])
@@ -177,7 +196,7 @@ def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12
         unit_output=float(unit_output), tolerance=tolerance,
         heating_curve=tuple(float(f) for f in heating.mean(axis=1) / unit_output),
         cooling_curve=tuple(float(f) for f in cooling.mean(axis=1) / unit_output),
-        output=output, output_unit=unit, source=source,
+        output=output, output_unit=unit, source=source, n_units=n_units,
     )
 
 
@@ -195,23 +214,30 @@ def cache_key(rig: Rig, n_units: int = CALIBRATION_UNITS) -> str:
 
 @functools.cache
 def physics_fingerprint() -> str:
-    """Hash of the sources a calibration depends on, so an edit invalidates the cache: every
-    module of this folder, the core modules they import, and the MJCF files."""
+    """Hash of what a calibration's numbers depend on, so that an edit or an upgrade
+    invalidates the cache: every module of this folder, the core modules they import
+    (transitively), the MJCF files, and the MuJoCo version."""
     here = Path(__file__).parent
-    sources = sorted(here.glob("*.py"))
-    sources += sorted({here.parent / f"{name}.py" for source in sources for name in _core_imports(source)})
-    sources += sorted(Path(str(mjcf.models_dir())).glob("*.xml"))
-    digest = hashlib.sha256()
-    for source in sources:
+    sources, queue = set(here.glob("*.py")), list(here.glob("*.py"))
+    while queue:
+        for name in _package_imports(queue.pop()):
+            module = here.parent / f"{name}.py"
+            if module.is_file() and module not in sources:
+                sources.add(module)
+                queue.append(module)
+    digest = hashlib.sha256(mujoco.__version__.encode())
+    for source in sorted(sources) + sorted(Path(str(mjcf.models_dir())).glob("*.xml")):
         digest.update(source.read_bytes())
     return digest.hexdigest()
 
 
-def _core_imports(source: Path) -> set[str]:
-    """The core modules (``from ..name import`` / ``from .. import name``) a module imports."""
+def _package_imports(source: Path) -> set[str]:
+    """The core modules a module imports: ``from ..name``/``from .. import name`` in this
+    folder, ``from .name``/``from . import name`` in the core."""
+    level = 2 if source.parent.name == "physics" else 1
     found = set()
     for node in ast.walk(ast.parse(source.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.level == 2:
+        if isinstance(node, ast.ImportFrom) and node.level == level:
             found |= {node.module} if node.module else {a.name for a in node.names}
     return {name.split(".")[0] for name in found}
 

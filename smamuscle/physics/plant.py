@@ -116,9 +116,11 @@ class _Wires:
 class PhysicsPlant:
     """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see the module docstring.
 
-    ``n_threads``: the runs are split into this many shards, each stepped by its own thread
-    on its own single-threaded Batch. Results do not depend on it. The shards' NumPy parts
-    share one GIL, so more than two to four threads do not help.
+    ``n_threads``: the runs are split into at most this many shards (of at least
+    :data:`~smamuscle.physics.executor.MIN_RUNS_PER_THREAD` runs each), each stepped by its
+    own thread on its own single-threaded Batch; fewer runs share one Batch on MuJoCo's own
+    ``n_threads`` threads. Results do not depend on it. The shards' NumPy parts share one
+    GIL, so more than two to four threads do not help.
     """
 
     agent_model: AgentModel

@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .. import control, estimate, markov, reference
-from ..params import Param, Parameters
+from ..params import Param, ParameterError, Parameters
 from ..plant import Sensor
 from ..scenario import N_UNITS, PROCESS_NOISE, SENSOR_NOISE_SD, Y_REF, Scenario, Setup, check_reachable
 from . import mjcf
@@ -86,7 +86,7 @@ RIG_PARAMETERS = (
     Param("physics_step_s", float, 0.002, "physics step of the SMA model and MuJoCo", unit="s",
           above=0.0, maximum=0.01),
     Param("heater_current_A", float, 0.17, "heater current of a unit in a contracting state",
-          unit="A", minimum=0.0, maximum=1.0),
+          unit="A", above=0.0, maximum=1.0),
     Param("hold_temperature_C", float, 90.0, "temperature the heater driver holds a heated wire at "
           "(resistance feedback, 2 K proportional band)", unit="°C", minimum=20.0, maximum=150.0),
     Param("ambient_temperature_C", float, 20.0, "still-air temperature around the wires", unit="°C",
@@ -124,29 +124,36 @@ def rig_parameters(scene: str) -> Parameters:
 
 def rig(scene: str, p: Parameters) -> Rig:
     """The :class:`Rig` of ``scene`` set up by parameters ``p``."""
+    if not p.hold_temperature_C > p.ambient_temperature_C:
+        raise ParameterError(f"parameter hold_temperature_C={p.hold_temperature_C:g} must lie above "
+                             f"ambient_temperature_C={p.ambient_temperature_C:g} °C: the driver only heats")
     defaults = RIGS[scene]
     wire = defaults.wire.replace(ambient_temperature_K=p.ambient_temperature_C + ZERO_CELSIUS_K)
     return Rig(scene, defaults.output, wire, p.control_period_s, p.physics_step_s, p.heater_current_A,
                p.hold_temperature_C, Variability(p.diameter_cv, p.length_cv, p.temperature_sd_K))
 
 
-def scenario_parameters(scene: str, policy: str, y_ref: Param, **defaults) -> Parameters:
+#: the most wires a physics scenario builds (one MuJoCo tendon each)
+MAX_UNITS = 10_000
+
+
+def scenario_parameters(scene: str, policy: str, y_ref: Param, staircase: bool, **defaults) -> Parameters:
     """The typed parameters of a physics scenario: common, controller, run and rig ones."""
     unit = y_ref.unit
-    specs = [N_UNITS, y_ref, SENSOR_NOISE_SD.replace(unit=unit)]
-    if "y_ref_start" in defaults:
+    specs = [N_UNITS.replace(maximum=MAX_UNITS), y_ref, SENSOR_NOISE_SD.replace(unit=unit)]
+    if staircase:
         specs += [p.replace(unit=unit) if p.name == "y_ref_start" else p for p in STAIRCASE_PARAMETERS]
     specs += [PROCESS_NOISE] if policy == "kalman" else []
     specs += [*RUN_PARAMETERS, *rig_parameters(scene).specs]
     return Parameters(specs).with_defaults(**defaults)
 
 
-def build(scene: str, policy: str, p: Parameters) -> Setup:
+def build(scene: str, policy: str, staircase: bool, p: Parameters) -> Setup:
     """Plant, calibrated controller and reference of a physics scenario."""
     the_rig = rig(scene, p)
-    cal = cached_calibration(the_rig)
+    cal = cached_calibration(the_rig).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
-    check_reachable(p, max(units.force_row))
+    check_reachable(p, units.force_row)
     plant = PhysicsPlant(units, p.n_units, the_rig, Sensor(p.sensor_noise_sd, p.sensor_latency_periods),
                          p.n_threads)
     if policy == "two-state":
@@ -158,23 +165,27 @@ def build(scene: str, policy: str, p: Parameters) -> Setup:
         model, horizon = units, "K-step"
         estimator = estimate.Kalman(model, p.n_units, p.process_noise, r, sensor_variance=p.sensor_noise_sd ** 2)
     policy_ = control.LookAhead(model, horizon)
-    if "y_ref_start" in p:
-        rise = (p.y_ref - p.y_ref_start) / (p.staircase_levels - 1)
-        ref = reference.staircase(p.y_ref_start, rise, p.staircase_levels, p.level_steps)
-        return Setup(plant, estimator, policy_, ref, p.staircase_levels * p.level_steps)
-    return Setup(plant, estimator, policy_, reference.Constant(p.y_ref), ISOMETRIC_STEPS, MONTECARLO_STEPS)
+    if not staircase:
+        return Setup(plant, estimator, policy_, reference.Constant(p.y_ref), ISOMETRIC_STEPS, MONTECARLO_STEPS)
+    if not p.y_ref_start < p.y_ref:
+        raise ParameterError(f"parameter y_ref_start={p.y_ref_start:g} must lie below y_ref={p.y_ref:g}: "
+                             "the staircase rises (SMA hysteresis makes these rigs sticky downward)")
+    rise = (p.y_ref - p.y_ref_start) / (p.staircase_levels - 1)
+    ref = reference.staircase(p.y_ref_start, rise, p.staircase_levels, p.level_steps)
+    return Setup(plant, estimator, policy_, ref, p.staircase_levels * p.level_steps)
 
 
 #: horizon of one isometric run, and of a Monte Carlo: long enough that essentially every
-#: two-state run settles (its slowest of 1,000 took 65 steps); settled runs retire
+#: two-state run settles (its slowest of 1,000 took 83 steps); settled runs retire
 ISOMETRIC_STEPS, MONTECARLO_STEPS = 40, 150
 Y_REF_N = Y_REF.replace(default=45.5, unit="N", help="the reference force y_ref (45.5 N: the paper's 30 "
                         "units of the default rig's calibrated 1.516 N unit force)")
 
 
-def _scenario(name: str, scene: str, policy: str, y_ref: Param, description: str, **defaults) -> Scenario:
-    return Scenario(name, description, scenario_parameters(scene, policy, y_ref, **defaults),
-                    lambda p: build(scene, policy, p))
+def _scenario(name: str, scene: str, policy: str, y_ref: Param, description: str, staircase: bool = False,
+              **defaults) -> Scenario:
+    return Scenario(name, description, scenario_parameters(scene, policy, y_ref, staircase, **defaults),
+                    lambda p: build(scene, policy, staircase, p))
 
 
 def sma_two_state() -> Scenario:
@@ -190,16 +201,14 @@ def sma_kalman() -> Scenario:
 
 
 def sma_isotonic_staircase() -> Scenario:
-    y_ref = Y_REF.replace(default=3.5, unit="mm", help="last (highest) level of the staircase: the "
-                          "load's lift")
+    y_ref = Y_REF.replace(default=3.5, unit="mm", help="last (highest) level of the staircase: the load's lift")
     return _scenario("sma-isotonic-staircase", "isotonic", "kalman", y_ref,
                      "policy 2 lifting a 3 kg hanging load: load position (mm) tracks a rising staircase",
-                     y_ref_start=0.5, level_steps=24)
+                     staircase=True, y_ref_start=0.5, level_steps=24)
 
 
 def sma_spring_staircase() -> Scenario:
-    y_ref = Y_REF.replace(default=44.0, unit="N", help="last (highest) level of the staircase: the "
-                          "load-cell force")
+    y_ref = Y_REF.replace(default=44.0, unit="N", help="last (highest) level of the staircase: the load-cell force")
     return _scenario("sma-spring-staircase", "spring", "kalman", y_ref,
                      "policy 2 against a bias spring: load-cell force (N) tracks a rising staircase",
-                     y_ref_start=28.0, level_steps=16)
+                     staircase=True, y_ref_start=28.0, level_steps=16)

@@ -37,6 +37,7 @@ class FlexinolDatasheet:
     current_A: float = 0.200            # "approximate current for 1 second contraction"
     contraction_time_s: float = 1.0
     off_time_s: float = 1.1             # LT (70 °C) alloy; 0.9 s for HT
+    stroke_percent: float = 4.0         # the middle of the 3-5 % usable for long life
 
 
 FLEXINOL_100_LT = FlexinolDatasheet()

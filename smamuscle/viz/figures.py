@@ -83,21 +83,21 @@ def histogram_figure(results: dict):
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8.5, 4.2), layout="constrained")
-    notes = []
+    settled = 0
     for k, (name, result) in enumerate(results.items()):
         s, counts = result.settling_statistics, np.asarray(result.histogram)
-        if s["median"] is None:
-            notes.append(f"{name}: no run settled within {result.horizon_steps} steps")
+        if s["median"] is None:       # a legend entry without a curve
+            ax.plot([], [], " ", label=f"{name}: no run settled within {result.horizon_steps} steps")
             continue
+        settled += 1
         label = (f"{name}: median {s['median']:g}, p90 {s['p90']:g}, max {s['max']}, "
                  f"unsettled {s['unsettled']} of {result.runs}")
         ax.step(np.arange(counts.size), counts, where="mid", color=f"C{k}", label=label)
-    if notes:
-        ax.text(0.5, 0.5, "\n".join(notes), transform=ax.transAxes, ha="center", va="center", fontsize=10)
+    if not settled:
+        ax.text(0.5, 0.5, "no run settled", transform=ax.transAxes, ha="center", va="center", fontsize=11)
     ax.set_xlabel("settling step (first of 3 consecutive samples within 2 % of y_ref)")
     ax.set_ylabel("runs")
     first = next(iter(results.values()))
     ax.set_title(f"{first.runs} runs per policy, seed {first.seed}, horizon {first.horizon_steps} steps")
-    if len(notes) < len(results):
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8)
     return fig

@@ -284,9 +284,7 @@ class Recorder:
         self.flush()
         if trace is None:
             return ""
-        settled = int(trace.settling_step()[0])
-        text = (f"{self.scenario.name} seed {self.seed} run {self.run_index}: {trace.n_steps} steps, "
-                f"settling step {settled if settled >= 0 else 'unsettled'}")
+        text = f"{self.scenario.name} seed {self.seed} run {self.run_index}: {trace.n_steps} steps, {trace.summary()}"
         self.log_text(text, t=max(self.last_step, 0))
         return text
 

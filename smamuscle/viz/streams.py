@@ -122,7 +122,7 @@ def _wait_for_port(port: int, process, timeout_s: float = 15.0) -> None:
 
 def record_run(scenario, seed: int = 0, run_index: int = 0, path=None, spawn: bool = False,
                serve: bool = False, n_steps: int | None = None, *, wait: bool = True,
-               serve_ports: tuple[int, int] = SERVE_PORTS):
+               serve_ports: tuple[int, int] = SERVE_PORTS, setup=None):
     """Simulate run ``run_index`` of ``scenario`` while recording it; returns the Trace.
 
     If the simulation raises, everything simulated so far is still sent and flushed
@@ -132,7 +132,7 @@ def record_run(scenario, seed: int = 0, run_index: int = 0, path=None, spawn: bo
     stream = Stream(f"{scenario.name}/seed-{seed}/run-{run_index}", path, spawn, serve, serve_ports)
     recorder, summary = Recorder(stream.rec, scenario, seed, 0, run_index=run_index), "simulation failed"
     try:
-        trace = simulate(scenario, seed, runs=[run_index], observers=(recorder,), n_steps=n_steps)
+        trace = simulate(scenario, seed, runs=[run_index], observers=(recorder,), n_steps=n_steps, setup=setup)
         summary = recorder.finish(trace)
         return trace
     except BaseException as error:
@@ -143,7 +143,7 @@ def record_run(scenario, seed: int = 0, run_index: int = 0, path=None, spawn: bo
 
 
 def record_montecarlo(results, scenario, seed: int, path, example_runs: int = 3,
-                      n_steps: int | None = None) -> list:
+                      n_steps: int | None = None, setup=None) -> list:
     """Settling histograms of Monte Carlo results plus ``example_runs`` recorded runs.
 
     ``results`` is one :class:`~smamuscle.montecarlo.MonteCarloResult` or a dict
@@ -169,7 +169,8 @@ def record_montecarlo(results, scenario, seed: int, path, example_runs: int = 3,
         for k in range(example_runs):
             recorders.append(Recorder(stream.rec, scenario, seed, 0, run_index=k, prefix=f"examples/run_{k}",
                                       properties=False, blueprint=False))
-            traces.append(simulate(scenario, seed, runs=[k], observers=(recorders[-1],), n_steps=n_steps))
+            traces.append(simulate(scenario, seed, runs=[k], observers=(recorders[-1],), n_steps=n_steps,
+                                   setup=setup))
             recorders[-1].finish(traces[-1])
     except BaseException as error:
         if recorders:

@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from smamuscle.physics import sma
+from smamuscle.physics import datasheet, sma
 from smamuscle.physics.wire import FLEXINOL_100_LT, PER_UNIT_FIELDS, Variability, WireParams
 
 pytestmark = pytest.mark.physics
@@ -42,15 +42,10 @@ def major_cooling(y):
     return 1 - 0.5 * (1 + np.cos(np.pi * np.clip((M_S0 - y) / (M_S0 - M_F0), 0, 1)))
 
 
-def first_time(mask, dt_s=DT):
-    assert mask.any(), "the level is never reached"
-    return (np.argmax(mask) + 1) * dt_s
-
-
 # --- thermal ------------------------------------------------------------------------------
 
 def test_resistance_matches_datasheet():
-    ohm_per_m = P.resistivity_austenite_ohm_m / P.area_m2
+    ohm_per_m = datasheet.resistance_ohm_per_m(P)
     assert abs(ohm_per_m / FLEXINOL_100_LT.resistance_ohm_per_m - 1) < 0.02, \
         f"{ohm_per_m:.1f} Ω/m vs the datasheet's 126 Ω/m"
 
@@ -181,27 +176,10 @@ def test_band_shape_polynomial_is_the_cosine():
 
 # --- datasheet reality checks ------------------------------------------------------------
 
-def _dead_load_cycle():
+def test_datasheet_contraction_and_off_time_under_rated_load():
     """Wire hanging from the datasheet's 143 g (1.40 N = 178 MPa, ≈ its 172 MPa) load, fully
     detwinned (ε_r = ε_L), heated at the rated 200 mA until fully contracted, then cooled."""
-    params = P.replace(recoverable_strain=P.max_recoverable_strain)
-    sigma = FLEXINOL_100_LT.pull_force_N / P.area_m2
-    state, strain, off = sma.initial_state(params, (1,)), [], None
-    for k in range(8000):
-        eps = sma.strain_for_stress(params, sigma, state.temperature_K, state.martensite_fraction)
-        heating = off is None
-        state, _ = sma.step(params, state, params.rated_current_A if heating else 0.0, eps, DT)
-        strain.append(eps[0])
-        if heating and state.martensite_fraction[0] < 1e-12:
-            off = k + 1
-    return np.array(strain), off
-
-
-def test_datasheet_contraction_and_off_time_under_rated_load():
-    strain, off = _dead_load_cycle()
-    stroke = strain[0] - strain[off - 1]
-    contraction = first_time(strain <= strain[0] - 0.9 * stroke)
-    relaxation = first_time(strain[off:] >= strain[off - 1] + 0.9 * stroke)
+    contraction, relaxation, stroke = datasheet.dead_load_times(P)
     assert stroke > 0.035, f"stroke {stroke:.3%}: the wire must lift its rated load through ~ε_L"
     assert 0.5 <= contraction <= 1.5, \
         f"90 % contraction at 200 mA under 1.40 N took {contraction:.2f} s (datasheet ~1 s)"
@@ -209,23 +187,14 @@ def test_datasheet_contraction_and_off_time_under_rated_load():
         f"90 % relaxation after the current stops took {relaxation:.2f} s (datasheet off time 1.1 s)"
 
 
-def _isometric_cycle(params=P, heat_s=1.5, total_s=6.0):
-    """Wire held at its pre-strain (rigid load cell): rated current for heat_s, then off."""
-    n, n_on = int(round(total_s / DT)), int(round(heat_s / DT))
-    current = np.where(np.arange(n) < n_on, params.rated_current_A, 0.0)
-    force = run(params, current, np.full(n, params.pre_strain))["F"][:, 0]
-    cold = float(sma.tension_N(params, params.pre_strain, params.ambient_temperature_K, 1.0))
-    return force, n_on, cold
-
-
 def test_isometric_pull_force_is_of_the_datasheet_order():
-    force, n_on, cold = _isometric_cycle()
+    force, n_on, cold = datasheet.isometric_cycle(P)
     hot = force[n_on - 1]
     assert 0.0 < cold < 0.15 * hot, f"cold preload {cold:.3f} N should be small against {hot:.2f} N"
     assert 0.5 * FLEXINOL_100_LT.pull_force_N <= hot <= 2.0 * FLEXINOL_100_LT.pull_force_N, \
         f"isometric pull {hot:.2f} N vs the datasheet's 1.40 N"
     assert hot / P.area_m2 < 300e6, "recovery stress must stay well below the ~600 MPa maximum"
-    settled, *_ = _isometric_cycle(heat_s=6.0, total_s=6.0)
+    settled, *_ = datasheet.isometric_cycle(P, heat_s=6.0, total_s=6.0)
     assert settled[-1] < 2.0 * FLEXINOL_100_LT.pull_force_N, f"held on, the force reaches {settled[-1]:.2f} N"
 
 
@@ -233,10 +202,7 @@ def test_isometric_rise_and_fall_times():
     """The rig the plant simulates. Rise is datasheet-like; relaxation is slower than the
     datasheet off time because the stress collapses as martensite forms, which lowers M_s
     and M_f by up to Δσ/C_M ≈ 18 K, towards ambient (a physical effect, not a fit)."""
-    force, n_on, cold = _isometric_cycle()
-    hot = force[n_on - 1]
-    rise = first_time(force >= cold + 0.9 * (hot - cold))
-    fall = first_time(force[n_on:] <= cold + 0.1 * (hot - cold))
+    _, rise, fall = datasheet.isometric_times(P)
     assert 0.5 <= rise <= 1.5, f"isometric 90 % force rise {rise:.2f} s (datasheet contraction ~1 s)"
     assert 1.0 <= fall <= 4.0, f"isometric 90 % force drop {fall:.2f} s after a 1.5 s activation"
 
@@ -348,3 +314,13 @@ def test_params_are_frozen_and_step_is_pure():
     assert new.temperature_K.shape == tension.shape == (2, 3) and not new.temperature_K.flags.writeable
     with pytest.raises(ValueError, match="broadcast to the state shape"):
         sma.step(P, state, np.zeros((4, 3)), P.pre_strain, DT)
+
+
+def test_the_datasheet_table_is_the_checks_above():
+    rows = {row.id: row for row in datasheet.checks()}
+    assert list(rows)[:5] == ["resistance_ohm_per_m", "contraction_time_s", "relaxation_time_s", "pull_force_N",
+                              "stroke_percent"]
+    contraction, relaxation, stroke = datasheet.dead_load_times(P)
+    assert (rows["contraction_time_s"].model, rows["relaxation_time_s"].model) == (contraction, relaxation)
+    assert rows["stroke_percent"].model == 100 * stroke and rows["pull_force_N"].datasheet == 1.40
+    assert all(row.conditions for row in rows.values())

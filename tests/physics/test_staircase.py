@@ -107,3 +107,37 @@ def test_staircase_parameters_shape_the_reference():
     assert setup.reference_values().tolist() == [1.0, 1.0, 2.0, 2.0, 3.0, 3.0] and setup.n_steps == 6
     spring = catalog.load("sma-spring-staircase").setup()
     assert spring.reference_values()[::16].tolist() == [28.0, 32.0, 36.0, 40.0, 44.0]
+
+
+@pytest.mark.parametrize("n_units", [25, 100])
+def test_the_lift_model_holds_for_any_bundle_size(n_units):
+    """The rig scales its load with N, so the lift does not grow with N: the calibrated
+    (50-unit) row, rescaled, predicts the relaxed and contracted lift of 25 or 100 wires."""
+    setup = catalog.load("sma-isotonic-staircase").with_parameters(n_units=n_units).setup()
+    plant, row = setup.plant, np.array(setup.estimator.model.force_row)
+    d_h = setup.estimator.model.state_names.index("C")
+    plant.reset(run_seeds(0, range(2)))
+    for command, periods, state in (([0.0, 0.0], 3, 0), ([1.0, 0.0], 12, d_h)):
+        for _ in range(periods):
+            plant.advance(np.tile(command, (2, 1)))
+        np.testing.assert_allclose(plant.measure(), n_units * row[state], atol=0.06)   # mm
+
+
+def test_staircases_must_rise_within_reach(tmp_path):
+    from smamuscle.cli import main
+    assert main(["run", "sma-isotonic-staircase", "--set", "y_ref_start=3.5"]) == 2
+    assert main(["run", "sma-isotonic-staircase", "--set", "y_ref_start=-5"]) == 2
+    assert main(["run", "sma-kalman", "--set", "y_ref=2"]) == 2          # 50 relaxed wires pull 5.3 N
+    assert main(["run", "sma-kalman", "--set", "ambient_temperature_C=50", "--set", "hold_temperature_C=45"]) == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_rig_that_cannot_be_calibrated_exits_1_with_one_line(tmp_path):
+    import subprocess
+    import sys
+    result = subprocess.run([sys.executable, "-m", "smamuscle.cli", "run", "sma-kalman", "--set",
+                             "heater_current_A=0.0005", "--json", "out.json"], capture_output=True, text=True)
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert "calibration failed" in line and "hardly changes" in line
+    assert list(tmp_path.iterdir()) == []

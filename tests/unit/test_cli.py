@@ -105,7 +105,7 @@ def _cli(*argv, cwd):
     ("y_ref=-3", ["y_ref=-3", ">= 0", "unit forces"]),
     ("process_noise=exact", ["process_noise=exact", "one of estimated, bound"]),
     ("sensor_noise_sd=nan", ["sensor_noise_sd=nan", "finite"]),
-    ("y_ref=60", ["y_ref=60", "at most 50 unit forces"]),
+    ("y_ref=60", ["y_ref=60", "out of reach", "0 to 50 unit forces"]),
     ("n_units", ["NAME=VALUE"]),
 ])
 def test_bad_settings_exit_2_with_one_line_naming_the_problem(command, setting, needles, tmp_path):
@@ -136,7 +136,8 @@ def test_params_lists_and_writes_the_typed_parameters(tmp_path, capsys):
     data = json.loads(path.read_text())
     assert data["scenario"] == "paper-kalman"
     assert data["parameters"]["n_units"] == {"default": 50, "unit": None, "type": "int", "minimum": 1,
-                                             "help": data["parameters"]["n_units"]["help"], "value": 50}
+                                             "maximum": 10**9, "help": data["parameters"]["n_units"]["help"],
+                                             "value": 50}
     assert data["parameters"]["process_noise"]["choices"] == ["estimated", "bound"]
     assert set(data["parameters"]) == {"n_units", "y_ref", "sensor_noise_sd", "process_noise", "plant_mode"}
     for info in data["parameters"].values():
@@ -198,10 +199,16 @@ def test_the_paper_path_runs_where_mujoco_cannot_be_imported(tmp_path):
     (blocker / "mujoco").mkdir(parents=True)
     (blocker / "mujoco" / "__init__.py").write_text("raise ImportError('mujoco is blocked for this test')\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(blocker), *sys.path]))
+    def cli(*argv):
+        return subprocess.run([sys.executable, "-m", "smamuscle.cli", *argv], capture_output=True, text=True,
+                              cwd=tmp_path, env=env)
     for argv in (["run", "paper-kalman", "--set", "n_units=20", "--set", "y_ref=10"],
-                 ["montecarlo", "paper-two-state", "--runs", "20"], ["params", "paper-kalman"]):
-        result = subprocess.run([sys.executable, "-m", "smamuscle.cli", *argv], capture_output=True, text=True,
-                                cwd=tmp_path, env=env)
+                 ["montecarlo", "paper-two-state", "--runs", "20"], ["params", "paper-kalman"], ["list"]):
+        result = cli(*argv)
         assert result.returncode == 0, result.stderr
+    assert "sma-kalman               (cannot be loaded here: mujoco is blocked" in cli("list").stdout
+    physics = cli("run", "sma-kalman")
+    assert physics.returncode == 2 and physics.stderr.count("\n") == 1
+    assert "scenario sma-kalman cannot be loaded here: mujoco is blocked" in physics.stderr
     probe = subprocess.run([sys.executable, "-c", "import mujoco"], capture_output=True, text=True, env=env)
     assert "mujoco is blocked" in probe.stderr        # the blocker really blocks

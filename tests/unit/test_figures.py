@@ -62,7 +62,11 @@ def test_histograms_state_the_unsettled_and_survive_a_campaign_where_none_settle
     assert f"unsettled {some.settling_statistics['unsettled']} of 200" in label
     _legends_clear_of_the_data(fig)
     empty = histogram_figure({"none": none})
-    assert "none: no run settled within 2 steps" in [t.get_text() for t in empty.axes[0].texts]
+    assert _labels(empty.axes[0]) == ["none: no run settled within 2 steps"]
+    assert "no run settled" in [t.get_text() for t in empty.axes[0].texts]
+    both = histogram_figure({"short": some, "none": none})
+    assert len(_labels(both.axes[0])) == 2 and not both.axes[0].texts
+    _legends_clear_of_the_data(both)
     plot_histograms({"none": none}, tmp_path / "none.png")
     plot_trace(_trace([1.0, 2.0]), tmp_path / "t.png")
     assert (tmp_path / "none.png").read_bytes()[:4] == (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,113 @@
+"""The wire model beside its datasheet: Dynalloy Flexinol 0.100 mm LT (F1140), in still air.
+
+Each check runs the pure wire model (:mod:`smamuscle.physics.sma`) under the datasheet's
+conditions, at a 1 ms step, and returns a :class:`Check`. ``smamuscle datasheet`` prints
+them; the physics tests hold them to their bounds.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import sma
+from .wire import FLEXINOL_100_LT, WireParams
+
+DT_S = 1e-3
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row: the model's value against the datasheet's (None where it gives none)."""
+
+    id: str
+    model: float
+    datasheet: float | None
+    unit: str
+    conditions: str
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def first_time(mask: np.ndarray, dt_s: float = DT_S) -> float:
+    """Time at the end of the first step where ``mask`` holds."""
+    if not mask.any():
+        raise ValueError("the level is never reached")
+    return (int(np.argmax(mask)) + 1) * dt_s
+
+
+def resistance_ohm_per_m(params: WireParams) -> float:
+    """Austenite resistance per metre, ρ_A / A."""
+    return float(params.resistivity_austenite_ohm_m / params.area_m2)
+
+
+def dead_load_cycle(params: WireParams, load_N: float = FLEXINOL_100_LT.pull_force_N, steps: int = 8000):
+    """A fully detwinned wire (ε_r = ε_L) hanging from ``load_N``, heated at the rated current
+    until fully contracted, then cooled. Returns the strain per step and the step the
+    current stopped."""
+    params = params.replace(recoverable_strain=params.max_recoverable_strain)
+    sigma = load_N / params.area_m2
+    state, strain, off = sma.initial_state(params, (1,)), [], None
+    for k in range(steps):
+        eps = sma.strain_for_stress(params, sigma, state.temperature_K, state.martensite_fraction)
+        heating = off is None
+        state, _ = sma.step(params, state, params.rated_current_A if heating else 0.0, eps, DT_S)
+        strain.append(eps[0])
+        if heating and state.martensite_fraction[0] < 1e-12:
+            off = k + 1
+    return np.array(strain), off
+
+
+def dead_load_times(params: WireParams) -> tuple[float, float, float]:
+    """(90 % contraction time, 90 % relaxation time after the current stops, stroke) under
+    the datasheet's pull."""
+    strain, off = dead_load_cycle(params)
+    stroke = strain[0] - strain[off - 1]
+    contraction = first_time(strain <= strain[0] - 0.9 * stroke)
+    relaxation = first_time(strain[off:] >= strain[off - 1] + 0.9 * stroke)
+    return contraction, relaxation, float(stroke)
+
+
+def isometric_cycle(params: WireParams, heat_s: float = 1.5, total_s: float = 6.0):
+    """A wire held at its pre-strain (rigid load cell): rated current for ``heat_s``, then off.
+    Returns the tension per step, the steps heated and the cold tension."""
+    n, n_on = int(round(total_s / DT_S)), int(round(heat_s / DT_S))
+    state, force = sma.initial_state(params, (1,)), []
+    for k in range(n):
+        state, tension = sma.step(params, state, params.rated_current_A if k < n_on else 0.0,
+                                  params.pre_strain, DT_S)
+        force.append(tension[0])
+    cold = float(sma.tension_N(params, params.pre_strain, params.ambient_temperature_K, 1.0))
+    return np.array(force), n_on, cold
+
+
+def isometric_times(params: WireParams) -> tuple[float, float, float]:
+    """(pull after 1.5 s at the rated current, 90 % rise time, 90 % fall time after it stops)."""
+    force, n_on, cold = isometric_cycle(params)
+    hot = force[n_on - 1]
+    rise = first_time(force >= cold + 0.9 * (hot - cold))
+    fall = first_time(force[n_on:] <= cold + 0.1 * (hot - cold))
+    return float(hot), rise, fall
+
+
+def checks(params: WireParams | None = None) -> list[Check]:
+    """Every row, for ``params`` (default: the default wire)."""
+    p = WireParams() if params is None else params
+    sheet = FLEXINOL_100_LT
+    contraction, relaxation, stroke = dead_load_times(p)
+    pull, rise, fall = isometric_times(p)
+    air = f"still air at {p.ambient_temperature_K - 273.15:g} °C"
+    load = f"{p.rated_current_A * 1e3:g} mA, hanging {sheet.pull_force_N:.2f} N (143 g), detwinned, {air}"
+    return [
+        Check("resistance_ohm_per_m", resistance_ohm_per_m(p), sheet.resistance_ohm_per_m, "Ω/m",
+              "0.100 mm wire, austenite resistivity"),
+        Check("contraction_time_s", contraction, sheet.contraction_time_s, "s", f"90 % of the stroke, {load}"),
+        Check("relaxation_time_s", relaxation, sheet.off_time_s, "s",
+              f"90 % back after the current stops, {load}"),
+        Check("pull_force_N", pull, sheet.pull_force_N, "N",
+              f"isometric (held at its pre-strain), after 1.5 s at {p.rated_current_A * 1e3:g} mA, {air}"),
+        Check("stroke_percent", 100 * stroke, sheet.stroke_percent, "%", f"full contraction, {load}"),
+        Check("isometric_rise_time_s", rise, None, "s", "90 % of the isometric pull, same conditions"),
+        Check("isometric_fall_time_s", fall, None, "s", "90 % back after the current stops, isometric"),
+    ]
