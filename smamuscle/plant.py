@@ -111,7 +111,8 @@ class SensorReadings:
 
     def __init__(self, sensor: Sensor, seeds, output: np.ndarray):
         self.sensor = sensor
-        self.keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2)
+        noisy = sensor.noise_sd > 0          # drawing keys for 10,000 runs costs ~0.1 s
+        self.keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2) if noisy else None
         self.history = [output] * (sensor.latency_periods + 1)
         self.period = 0
 
@@ -128,7 +129,7 @@ class SensorReadings:
         return y
 
     def keep(self, runs) -> None:
-        self.keys = self.keys[runs]
+        self.keys = None if self.keys is None else self.keys[runs]
         self.history = [h[runs] for h in self.history]
 
 
