@@ -30,6 +30,7 @@ class Param:
 
     ``minimum``/``maximum`` are inclusive bounds; ``above`` is an exclusive lower bound
     (for values that must be > 0). ``choices`` lists the allowed values of a string.
+    ``aliases`` are old names that still set (and read) this parameter.
     """
 
     name: str
@@ -41,6 +42,7 @@ class Param:
     maximum: float | None = None
     above: float | None = None
     choices: tuple | None = None
+    aliases: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.type not in TYPE_NAMES:
@@ -94,10 +96,10 @@ class Param:
         """JSON-ready: default, unit, help, type and the allowed range or choices."""
         info = {"default": self.default, "unit": self.unit, "help": self.help,
                 "type": self.type.__name__}
-        for key in ("minimum", "maximum", "above", "choices"):
+        for key in ("minimum", "maximum", "above", "choices", "aliases"):
             value = getattr(self, key)
-            if value is not None:
-                info[key] = list(value) if key == "choices" else value
+            if value is not None and value != ():
+                info[key] = list(value) if key in ("choices", "aliases") else value
         return info
 
     def replace(self, **changes) -> Param:
@@ -125,15 +127,17 @@ class Parameters(Mapping):
     """An immutable, validated set of parameter values (a read-only mapping; values are
     also attributes: ``parameters.n_units``). Equal sets hash equal."""
 
-    __slots__ = ("_specs", "_values")
+    __slots__ = ("_specs", "_values", "_aliases")
 
     def __init__(self, specs: Iterable[Param], values: Mapping | None = None):
         specs = {p.name: p for p in specs}
-        values = dict(values or {})
+        aliases = {old: p.name for p in specs.values() for old in p.aliases}
+        values = _canonical(dict(values or {}), aliases)
         unknown = sorted(set(values) - set(specs))
         if unknown:
             raise ParameterError(_unknown_message(unknown[0], specs))
         object.__setattr__(self, "_specs", specs)
+        object.__setattr__(self, "_aliases", aliases)
         object.__setattr__(self, "_values", {
             name: spec.convert(values[name]) if name in values else spec.default
             for name, spec in specs.items()})
@@ -142,7 +146,7 @@ class Parameters(Mapping):
         if name.startswith("_"):
             raise AttributeError(name)
         try:
-            return self._values[name]
+            return self._values[self._aliases.get(name, name)]
         except KeyError:
             raise AttributeError(f"no parameter {name!r}; parameters are {', '.join(self._values)}") from None
 
@@ -175,13 +179,14 @@ class Parameters(Mapping):
         return tuple(self._specs.values())
 
     def spec(self, name: str) -> Param:
+        name = self._aliases.get(name, name)
         if name not in self._specs:
             raise ParameterError(_unknown_message(name, self._specs))
         return self._specs[name]
 
     def with_values(self, **values) -> Parameters:
         """A new set with some values changed (validated)."""
-        return Parameters(self.specs, {**self._values, **values})
+        return Parameters(self.specs, {**self._values, **_canonical(values, self._aliases)})
 
     def with_settings(self, settings: Iterable[str]) -> Parameters:
         """A new set from ``NAME=VALUE`` strings (the CLI's ``--set``), parsed by type."""
@@ -196,6 +201,7 @@ class Parameters(Mapping):
 
     def with_defaults(self, **defaults) -> Parameters:
         """The same parameters with other defaults (and these as values)."""
+        defaults = _canonical(defaults, self._aliases)
         specs = [p.replace(default=p.convert(defaults[p.name])) if p.name in defaults else p
                  for p in self.specs]
         unknown = sorted(set(defaults) - set(self._specs))
@@ -213,6 +219,18 @@ class Parameters(Mapping):
     def describe(self) -> dict:
         """``{NAME: {"default", "unit", "help", ...}}`` for ``smamuscle params``."""
         return {name: spec.describe() for name, spec in self._specs.items()}
+
+
+def _canonical(values: dict, aliases: Mapping) -> dict:
+    """``values`` under the parameters' current names (an old name gives way to the new one)."""
+    out = {}
+    for name, value in values.items():
+        new = aliases.get(name, name)
+        if new in out and out[new] != value:
+            raise ParameterError(f"parameter {new} is set twice with different values ({name} is its old "
+                                 f"name); set it once, as {new}")
+        out[new] = value
+    return out
 
 
 def _unknown_message(name: str, specs: Mapping) -> str:

@@ -82,9 +82,28 @@ def test_every_scenario_declares_the_common_parameters_with_help(name):
         assert p.spec("process_noise").choices == ("estimated", "bound")
     if name.startswith("sma-"):
         assert {"control_period_s", "physics_step_s", "heater_current_A", "hold_temperature_C",
-                "ambient_temperature_C", "sensor_latency_periods", "diameter_cv", "length_cv",
+                "ambient_temperature_C", "latency_periods", "diameter_cv", "length_cv",
                 "temperature_sd_K", "n_threads"} <= set(p)
     assert all(spec.help for spec in p.specs)
+
+
+def test_an_old_name_still_sets_and_reads_its_parameter():
+    specs = (Param("latency_periods", int, 0, "lag", minimum=0, aliases=("sensor_latency_periods",)),)
+    p = Parameters(specs)
+    for changed in (p.with_settings(["sensor_latency_periods=2"]), p.with_values(sensor_latency_periods=2),
+                    p.with_defaults(sensor_latency_periods=2), Parameters(specs, {"sensor_latency_periods": 2})):
+        assert changed.latency_periods == changed.sensor_latency_periods == 2
+        assert changed.as_dict() == {"latency_periods": 2}
+    assert p.spec("sensor_latency_periods").name == "latency_periods"
+    assert p.describe()["latency_periods"]["aliases"] == ["sensor_latency_periods"]
+    with pytest.raises(ParameterError, match="set twice"):
+        Parameters(specs, {"sensor_latency_periods": 2, "latency_periods": 1})
+
+
+def test_physics_scenarios_take_the_common_latency_name_and_the_old_one():
+    sma = catalog.load("sma-kalman")
+    assert sma.with_settings(["sensor_latency_periods=1"]).parameters == \
+        sma.with_settings(["latency_periods=1"]).parameters
 
 
 def test_with_parameters_names_the_scenario_in_errors():
