@@ -7,6 +7,7 @@ observes; :func:`viewing_advice` says how to open a file, with or without a disp
 """
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -14,12 +15,14 @@ import socket
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 from urllib.parse import quote
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.chunk import RrdReader
 
 from ..files import current_umask
 from ..simulate import simulate
@@ -59,19 +62,21 @@ class Stream:
             sinks.append(rr.GrpcSink(url))
         self.rec.set_sinks(*sinks)
 
-    def _finish_file(self) -> None:
-        """Rename the flushed partial file onto the path (an existing file is replaced only now)."""
+    def _finish_file(self, closed: bool = True) -> None:
+        """Check the flushed partial file and rename it onto the path (an existing file is
+        replaced only now); ``closed``: the sink has written its footer too."""
         if self.path is not None and self.partial.exists():
+            check_complete(self.partial, self.path, closed)
             os.chmod(self.partial, 0o666 & ~current_umask())
             os.replace(self.partial, self.path)
 
     def close(self, wait: bool = True, message: str = "") -> None:
-        """Flush everything (and move the file into place); with a web viewer, keep serving
-        until Ctrl-C if ``wait``."""
+        """Flush everything and move the file into place (before serving, so a web viewer's
+        user has the file); with a web viewer, keep serving until Ctrl-C if ``wait``."""
         try:
             self.rec.flush()
-            self._finish_file()
             if self.server is not None:
+                self._finish_file(closed=False)       # its footer follows at disconnect
                 print(f"smamuscle: {message + '; ' if message else ''}Rerun web viewer at "
                       f"{self.web_url}", file=sys.stderr)
                 if wait:
@@ -81,10 +86,40 @@ class Stream:
             pass
         finally:
             self.rec.disconnect()
-            self._finish_file()
-            if self.server is not None and self.server.poll() is None:
-                self.server.terminate()
-                self.server.wait(timeout=10)
+            try:
+                self._finish_file()
+            finally:
+                if self.server is not None and self.server.poll() is None:
+                    self.server.terminate()
+                    self.server.wait(timeout=10)
+
+
+#: below this much free space, an incomplete recording is put down to a full disk
+FULL_DISK_BYTES = 1 << 20
+
+
+def check_complete(partial: Path, path: Path, closed: bool = True) -> None:
+    """Read the recording ``partial`` back; if a write failed (a full disk), it is truncated:
+    delete it and raise OSError (ENOSPC if the disk is full), keeping any old ``path``.
+
+    Rerun's file sink writes in a background thread and reports no error, so the file
+    itself is the only witness. A closed file must also end with its footer."""
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for _ in RrdReader(str(partial)).stream().collect().stream():
+                pass
+        damage = "it has no footer" if closed and any("footer" in str(w.message) for w in caught) else None
+    except RuntimeError as problem:
+        damage = str(problem).split(": ", 1)[-1]
+    if damage is None:
+        return
+    partial.unlink(missing_ok=True)
+    full = shutil.disk_usage(partial.parent).free < FULL_DISK_BYTES
+    cause = "no space left on the device" if full else "a write failed (a full disk or a file size limit?)"
+    kept = "the old file is kept" if path.exists() else "no file was written"
+    raise OSError(errno.ENOSPC if full else errno.EIO,
+                  f"the recording could not be written completely: {cause} ({damage}); {kept}", str(path))
 
 
 def _partial_name(path: Path) -> Path:
@@ -113,8 +148,51 @@ def rerun_command() -> str:
 
 
 def has_display() -> bool:
-    """True where a native viewer window can open (macOS, Windows, or X11/Wayland set)."""
-    return sys.platform != "linux" or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    """True where a native viewer window can open (macOS, Windows, or an X11/Wayland
+    server that answers)."""
+    return display_problem() is None
+
+
+def display_problem(timeout_s: float = 1.0) -> str | None:
+    """Why no native viewer window can open here, or None if one can: on Linux, a Wayland
+    or X11 server must accept a connection on the socket that WAYLAND_DISPLAY or DISPLAY
+    names (a stale DISPLAY would make the viewer hang)."""
+    if sys.platform != "linux":
+        return None
+    wayland, x11 = os.environ.get("WAYLAND_DISPLAY"), os.environ.get("DISPLAY")
+    if not (wayland or x11):
+        return "neither DISPLAY nor WAYLAND_DISPLAY is set"
+    tried = []
+    if wayland:
+        path = wayland if os.path.isabs(wayland) else os.path.join(os.environ.get("XDG_RUNTIME_DIR", ""), wayland)
+        if _answers(socket.AF_UNIX, path, timeout_s):
+            return None
+        tried.append(f"WAYLAND_DISPLAY={wayland} does not answer (no server at {path})")
+    if x11:
+        host, _, rest = x11.rpartition(":")
+        number = rest.split(".")[0]
+        if host in ("", "unix") and number.isdigit():
+            path = f"/tmp/.X11-unix/X{number}"
+            if _answers(socket.AF_UNIX, path, timeout_s) or _answers(socket.AF_UNIX, "\0" + path, timeout_s):
+                return None                                   # a socket file, or Linux's abstract one
+            tried.append(f"DISPLAY={x11} does not answer (no X server at {path})")
+        elif number.isdigit():
+            if _answers(socket.AF_INET, (host, 6000 + int(number)), timeout_s):
+                return None
+            tried.append(f"DISPLAY={x11} does not answer (no X server at {host}:{6000 + int(number)})")
+        else:
+            tried.append(f"DISPLAY={x11} is not a display name like :0 or host:0")
+    return "; ".join(tried)
+
+
+def _answers(family, address, timeout_s: float) -> bool:
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.settimeout(timeout_s)
+        try:
+            s.connect(address)
+        except (OSError, ValueError):
+            return False
+    return True
 
 
 def viewing_advice(path) -> list[str]:

@@ -309,3 +309,51 @@ def test_spawn_without_a_display_exits_2_at_once(monkeypatch, capsys):
     assert main(["run", "paper-kalman", "--spawn"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--serve" in err and "--rrd" in err
+
+
+def test_a_recording_cut_short_by_a_failed_write_is_refused_and_the_old_file_kept(tmp_path):
+    """A full disk, approximated by a file size limit (RLIMIT_FSIZE, SIGXFSZ ignored so the write
+    fails with EFBIG like ENOSPC): Rerun's sink truncates the file silently in its thread,
+    the read-back finds it, and the command fails in one line, keeping the old recording."""
+    old = tmp_path / "run.rrd"
+    old.write_bytes(b"an old good recording")
+    code = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+            "resource.setrlimit(resource.RLIMIT_FSIZE, (50_000, 50_000)); from smamuscle.cli import main; "
+            "sys.exit(main(['run', 'paper-kalman', '--rrd', sys.argv[1]]))")
+    done = subprocess.run([sys.executable, "-c", code, str(old)], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 1, done.stderr
+    assert "could not be written completely" in done.stderr and "the old file is kept" in done.stderr
+    ours = [line for line in done.stderr.splitlines() if line.startswith("smamuscle")]
+    assert len(ours) == 1 and "Traceback" not in done.stderr        # (Rerun logs the failed write too)
+    assert old.read_bytes() == b"an old good recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_a_complete_recording_passes_the_read_back(recorded):
+    path = recorded[0]
+    recording.check_complete(path, path)          # no error: the file has every frame and its footer
+
+
+@pytest.mark.parametrize("display", [":987", "127.0.0.1:987", "unix:987.0", "nonsense"])
+def test_spawn_with_a_stale_display_exits_2_at_once(display, monkeypatch, capsys):
+    """A DISPLAY that names no running X server would make the native viewer hang."""
+    from smamuscle.cli import main
+    monkeypatch.setenv("DISPLAY", display)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    assert main(["run", "paper-kalman", "--spawn"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"DISPLAY={display}" in err and "--serve" in err
+
+
+def test_a_display_that_answers_counts_as_one(tmp_path, monkeypatch):
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    server.bind(str(tmp_path / "wayland-0"))
+    server.listen(1)
+    monkeypatch.setenv("WAYLAND_DISPLAY", "wayland-0")
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    monkeypatch.setattr("sys.platform", "linux")
+    try:
+        assert recording.display_problem() is None and recording.has_display()
+    finally:
+        server.close()

@@ -12,14 +12,14 @@ from smamuscle.cli import build_parser
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "smamuscle"
 #: what a user reads: docs, models, the package's docstrings, scripts, the golden regeneration
-READ_BY_USERS = sorted({*ROOT.glob("*.md"), *ROOT.glob("docs/*"), *ROOT.glob("models/*"), *ROOT.glob("scenarios/*"),
+READ_BY_USERS = sorted({*ROOT.glob("*.md"), *ROOT.glob("docs/*"), *ROOT.glob("models/*"), *ROOT.rglob("scenarios/**/*"),
                         *PACKAGE.rglob("*.py"), *ROOT.glob("tests/golden/*.py"), ROOT / "pyproject.toml",
                         ROOT / ".ci" / "run"})
 TEXT = [p for p in READ_BY_USERS if p.suffix in {".md", ".py", ".xml", ".toml", ""} and p.is_file()]
 DOCUMENT = re.compile(r"[\w./-]*\w\.md\b")
 REPO_PATH = re.compile(r"(?<![\w/.])(?:models|docs|tests|scenarios|smamuscle|\.ci)/[\w./-]*[\w/]")
-#: paths every Linux machine has (kernel interfaces), not paths of this machine
-KERNEL_INTERFACES = ("/proc/", "/sys/", "/dev/")
+#: paths every Linux machine has (kernel interfaces, X11's socket folder), not paths of this machine
+KERNEL_INTERFACES = ("/proc/", "/sys/", "/dev/", "/tmp/.X11-unix")
 ABSOLUTE = re.compile(r"(?:^|[\s`\"'(=])(/(?:[A-Za-z_][\w.-]*/)+[\w.-]*)|[A-Za-z]:\\\\[\w\\]")
 
 
