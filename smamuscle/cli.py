@@ -163,6 +163,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("smamuscle: interrupted", file=sys.stderr)
         return 130
+    except OSError as problem:               # the machine refused a write at run time (a full disk)
+        if "--debug" in argv:
+            raise
+        where = f" ({problem.filename})" if problem.filename else ""
+        print(f"smamuscle: {_one_line(problem.strerror or problem)}{where}", file=sys.stderr)
+        return 1
     except Exception as problem:
         if "--debug" in argv:
             raise
@@ -290,10 +296,11 @@ def _value_text(value) -> str:
 def cmd_run(args) -> int:
     from .simulate import simulate
     if args.spawn:
-        from .viz.streams import has_display
-        if not has_display():
-            raise UsageError("--spawn needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set); "
-                             "use --serve to watch in a browser, or --rrd FILE to record")
+        from .viz.streams import display_problem
+        problem = display_problem()
+        if problem:
+            raise UsageError(f"--spawn needs a display ({problem}); use --serve to watch in a browser, "
+                             "or --rrd FILE to record")
     if args.serve:
         from .viz.streams import busy_port
         taken = busy_port()
@@ -322,6 +329,8 @@ def cmd_run(args) -> int:
                                 "y": trace.true_output[:, 0].tolist(), "y_measured": trace.y[:, 0].tolist(),
                                 "nis": None if trace.nis is None else trace.nis[:, 0].tolist(),
                                 "nis_mean": None if trace.nis is None else _nan_mean(trace.nis[1:, 0]),
+                                "dead_fraction_estimate": None if trace.dead_fraction is None
+                                else float(trace.dead_fraction[-1, 0]),
                                 "y_ref": trace.y_ref.tolist(),
                                 "metadata": trace.metadata})
     if args.rrd:

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .ensemble import transition_covariance
-from .markov import AgentModel, with_broadcast_loss
+from .markov import AgentModel, dead_mask, with_broadcast_loss
 
 PINV_RTOL = 1e-9
 PROCESS_NOISE_CHOICES = ("estimated", "bound")
@@ -128,6 +128,11 @@ class Kalman:
     broadcast_loss : float
         A known per-unit probability q of missing a broadcast: the prediction uses
         A_eff = (1 − q) A + q I.
+    dead_prior_sd : float
+        For a model with dead twins (:func:`~smamuscle.markov.with_dead_units`): the prior
+        standard deviation of the dead fraction. The prior mean is no dead unit; P(0)
+        moves units between the relaxed state and its dead twin, so the filter learns
+        the dead count from the force the recruited units fail to give.
     """
 
     model: AgentModel
@@ -137,6 +142,7 @@ class Kalman:
     sensor_variance: float = 0.0
     engine: str = "numpy"
     broadcast_loss: float = 0.0
+    dead_prior_sd: float = 0.0
 
     def __post_init__(self):
         if self.process_noise not in PROCESS_NOISE_CHOICES:
@@ -149,10 +155,18 @@ class Kalman:
             raise ValueError(f"unit_output_variance needs {self.model.n_states} values >= 0")
         if self.sensor_variance < 0:
             raise ValueError("sensor_variance must be >= 0")
+        if self.dead_prior_sd < 0 or (self.dead_prior_sd and not dead_mask(self.model).any()):
+            raise ValueError("dead_prior_sd must be >= 0, and needs a model with dead twins "
+                             "(smamuscle.markov.with_dead_units)")
 
     def initial(self, n_runs: int) -> EstimatorState:
         m = self.model.n_states
-        return EstimatorState(_all_relaxed(self.model, self.n_total, n_runs), np.zeros((n_runs, m, m)))
+        P = np.zeros((n_runs, m, m))
+        if self.dead_prior_sd:              # the relaxed state (0) and its dead twin (m/2) share N_total
+            twin, v = m // 2, (self.dead_prior_sd * self.n_total) ** 2
+            P[:, 0, 0] = P[:, twin, twin] = v
+            P[:, 0, twin] = P[:, twin, 0] = -v
+        return EstimatorState(_all_relaxed(self.model, self.n_total, n_runs), P)
 
     def pinv(self, S: np.ndarray) -> np.ndarray:
         """The innovation covariance's pseudo-inverse, scaled to this model's output range."""
@@ -293,6 +307,15 @@ def _all_relaxed(model: AgentModel, n_total: int, n_runs: int) -> np.ndarray:
     counts = np.zeros((n_runs, model.n_states))
     counts[:, 0] = n_total
     return counts
+
+
+def dead_fraction(model: AgentModel, counts: np.ndarray) -> np.ndarray | None:
+    """The estimated fraction of dead units ``(...,)`` from counts ``(..., m)`` of a model
+    with dead twins (:func:`~smamuscle.markov.with_dead_units`); None for other models."""
+    dead = dead_mask(model)
+    if not dead.any():
+        return None
+    return counts[..., dead].sum(axis=-1) / counts.sum(axis=-1)
 
 
 def with_engine(estimator, engine: str):

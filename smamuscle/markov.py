@@ -149,6 +149,34 @@ def with_broadcast_loss(A: np.ndarray, q: float) -> np.ndarray:
     return A if not q else (1.0 - q) * A + q * np.eye(A.shape[-1])
 
 
+#: the suffix of a dead twin's state name (:func:`with_dead_units`)
+DEAD_SUFFIX = "_dead"
+
+
+def with_dead_units(model: AgentModel) -> AgentModel:
+    """``model`` for an ensemble with an unknown number of broken units: every state gets a
+    dead twin (``R`` → ``R_dead``) that moves under the same broadcast in the same way but
+    gives no output. A filter on this model estimates the dead count online (its counts
+    are [working; dead], and their sum is N_total)."""
+    def twin(state: str) -> str:
+        return state + DEAD_SUFFIX
+    return AgentModel(
+        state_names=model.state_names + tuple(map(twin, model.state_names)),
+        controlled=model.controlled + tuple((k, twin(a), twin(b)) for k, a, b in model.controlled),
+        forced=model.forced + tuple((twin(a), twin(b)) for a, b in model.forced),
+        force_row=tuple(model.force_row) + (0.0,) * model.n_states,
+        heater_states=model.heater_states + tuple(map(twin, model.heater_states)),
+        name=model.name + DEAD_SUFFIX,
+    )
+
+
+def dead_mask(model: AgentModel) -> np.ndarray:
+    """Boolean (m,): True for the dead twins of :func:`with_dead_units` (all False otherwise)."""
+    names, half = model.state_names, model.n_states // 2
+    twins = model.n_states % 2 == 0 and names[half:] == tuple(s + DEAD_SUFFIX for s in names[:half])
+    return (np.arange(model.n_states) >= half) & twins
+
+
 def validate_transition_matrix(A: np.ndarray, n_states: int) -> np.ndarray:
     """Check that ``A`` (..., m, m) is a valid broadcast matrix and return it.
 

@@ -46,6 +46,17 @@ class _InnovationSum:
         self.count[rows] += finite
 
 
+class _LastDeadFraction:
+    """Observer: per run, the estimator's dead fraction at the run's last step."""
+
+    def __init__(self, last: np.ndarray, offset: int):
+        self.last, self.offset = last, offset
+
+    def __call__(self, step):
+        if step.dead_fraction_estimate is not None:
+            self.last[self.offset + step.active] = step.dead_fraction_estimate
+
+
 class _Progress:
     """Observer: at most every ``every_s`` seconds, how far the campaign is, to stderr."""
 
@@ -73,6 +84,9 @@ DEFINITIONS = {
                  "at its settling step + 2), as a fraction of y_ref",
     "nis": "the Kalman filter's normalised innovation squared, each run's mean over its steps 1.. up to "
            "settling, then summarised over the runs; about 1 when the filter's model is right",
+    "dead_fraction_estimate": "the Kalman filter's online estimate of the dead fraction at each run's last "
+                              "step (settling + 2, or the horizon), summarised over the runs; null unless "
+                              "estimate_dead_fraction is set",
 }
 
 
@@ -92,6 +106,16 @@ class MonteCarloResult:
     wall_time_s: float
     metadata: dict = field(default_factory=dict)
     nis_means: np.ndarray | None = None     # (runs,) each run's mean NIS (Kalman filters), NaN if none
+    dead_fractions: np.ndarray | None = None  # (runs,) the estimated dead fraction at each run's last step
+
+    @property
+    def dead_fraction_statistics(self) -> dict | None:
+        """Mean, standard deviation, p10 and p90 of the estimated dead fraction, or None."""
+        d = self.dead_fractions
+        if d is None:
+            return None
+        return {"mean": float(np.mean(d)), "sd": float(np.std(d)), "p10": float(np.percentile(d, 10)),
+                "p90": float(np.percentile(d, 90))}
 
     @property
     def nis_statistics(self) -> dict | None:
@@ -132,6 +156,7 @@ class MonteCarloResult:
                 "description": self.metadata.get("description"), "parameters": self.metadata.get("parameters"),
                 "settling_step": self.settling_statistics, "histogram": self.histogram,
                 "overshoot_before_settling": self.overshoot_statistics, "nis": self.nis_statistics,
+                "dead_fraction_estimate": self.dead_fraction_statistics,
                 "settling_steps": self.settling_steps.tolist(), "overshoots": self.overshoots.tolist(),
                 "wall_time_s": float(self.wall_time_s)}
         return head | {k: v for k, v in self.metadata.items() if k not in head and k != "runs"}
@@ -154,10 +179,12 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
     settled = np.empty(n_runs, dtype=int)
     peak = np.full(n_runs, -np.inf)
     nis_total, nis_count = np.zeros(n_runs), np.zeros(n_runs)
+    dead = np.full(n_runs, np.nan)
     started = time.perf_counter()
     for first in range(0, n_runs, batch_size):
         runs = np.arange(first, min(first + batch_size, n_runs))
-        observers = (_PeakExcess(peak, first), _InnovationSum(nis_total, nis_count, first)) + (
+        observers = (_PeakExcess(peak, first), _InnovationSum(nis_total, nis_count, first),
+                     _LastDeadFraction(dead, first)) + (
             (_Progress(runs, started),) if progress else ())
         settled[runs] = closed_loop(setup.plant, setup.estimator, setup.policy, y_ref,
                                     run_seeds(seed, runs), observers=observers, retire_settled=True)
@@ -169,7 +196,8 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
         nis_means = _read_only(np.divide(nis_total, nis_count, out=np.full(n_runs, np.nan), where=nis_count > 0))
     return MonteCarloResult(scenario.name, int(seed), int(n_steps), _read_only(settled),
                             _read_only(metrics.relative_overshoot(peak, y_ref)), time.perf_counter() - started,
-                            run_metadata(scenario, setup, seed, []), nis_means)
+                            run_metadata(scenario, setup, seed, []), nis_means,
+                            _read_only(dead) if np.isfinite(dead).all() else None)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from . import control, estimate, markov, reference
 from .params import Param, Parameters
 from .plant import PLANT_MODES, MarkovPlant
 from .scenario import (
+    DEAD_ESTIMATE,
     LATENCY_PERIODS,
     N_UNITS,
     PROCESS_NOISE,
@@ -23,6 +24,7 @@ from .scenario import (
     Scenario,
     Setup,
     check_reachable,
+    dead_aware,
     known_broadcast_loss,
     known_latency,
     sensor,
@@ -36,7 +38,8 @@ N_STEPS, MONTECARLO_STEPS = 60, 1000
 
 FAULTS = (*SENSOR_FAULTS, LATENCY_PERIODS, *UNIT_FAULTS)
 TWO_STATE_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PLANT_MODE, *FAULTS))
-KALMAN_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PROCESS_NOISE, PLANT_MODE, *FAULTS))
+KALMAN_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PROCESS_NOISE, PLANT_MODE, *FAULTS,
+                                *DEAD_ESTIMATE))
 
 
 def _plant(p: Parameters) -> MarkovPlant:
@@ -56,9 +59,9 @@ def build_two_state(p: Parameters) -> Setup:
 
 
 def build_kalman(p: Parameters) -> Setup:
-    model = markov.refractory()
+    model, _, dead_sd = dead_aware(p, markov.refractory())
     kalman = estimate.Kalman(model, p.n_units, p.process_noise, sensor_variance=p.sensor_noise_sd ** 2,
-                             broadcast_loss=known_broadcast_loss(p))
+                             broadcast_loss=known_broadcast_loss(p), dead_prior_sd=dead_sd)
     kalman = estimate.compensating(kalman, known_latency(p, p.latency_periods))
     return Setup(_plant(p), kalman, control.LookAhead(model, "K-step", known_broadcast_loss(p)),
                  reference.Constant(p.y_ref), N_STEPS, MONTECARLO_STEPS)

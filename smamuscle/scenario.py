@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import markov
 from .params import Param, ParameterError, Parameters
 from .plant import Sensor
 
@@ -126,6 +127,24 @@ UNIT_FAULTS = (
 )
 LATENCY_PERIODS = Param("latency_periods", int, 0, "whole control periods by which the measurement lags",
                         unit="control periods", minimum=0, maximum=1000)
+
+#: the Kalman scenarios' online estimate of an unknown dead fraction
+DEAD_ESTIMATE = (
+    Param("estimate_dead_fraction", bool, False, "whether the Kalman filter estimates the dead fraction "
+          "online: every state of its model gets a dead twin that gives no output (the run JSON and "
+          "recordings report the estimate)"),
+    Param("dead_fraction_prior_sd", float, 0.2, "the filter's prior standard deviation of the dead "
+          "fraction (prior mean 0)", minimum=0.0, maximum=1.0),
+)
+
+
+def dead_aware(p: Parameters, model: markov.AgentModel, unit_output_variance=None):
+    """The Kalman filter's model, its r_j (eq 17) and dead-fraction prior sd: ``model`` itself,
+    or, with ``estimate_dead_fraction``, ``model`` with dead twins (zero output, zero variance)."""
+    if not p.estimate_dead_fraction:
+        return model, unit_output_variance, 0.0
+    r = None if unit_output_variance is None else tuple(unit_output_variance) + (0.0,) * model.n_states
+    return markov.with_dead_units(model), r, p.dead_fraction_prior_sd
 
 
 def known_latency(p: Parameters, latency_periods: int) -> int:

@@ -22,7 +22,7 @@ from importlib import metadata as importlib_metadata
 import numpy as np
 
 from . import metrics
-from .estimate import EstimatorState
+from .estimate import EstimatorState, dead_fraction
 from .markov import AgentModel
 from .plant import Plant, run_seeds
 from .trace import Trace
@@ -57,6 +57,11 @@ class Step:
     def estimated_output(self) -> np.ndarray:
         """H[0]·N̂ ``(n_active,)``: the estimator's view of y."""
         return (self.estimate.counts * np.asarray(self.model.force_row, dtype=float)).sum(axis=-1)
+
+    @functools.cached_property
+    def dead_fraction_estimate(self) -> np.ndarray | None:
+        """The estimator's dead fraction ``(n_active,)``, None unless its model has dead twins."""
+        return dead_fraction(self.model, self.estimate.counts)
 
     @functools.cached_property
     def prediction(self) -> np.ndarray:
@@ -126,6 +131,8 @@ class TraceRecorder:
             a["covariances"][t, i] = step.estimate.covariance
         if "nis" in a:
             a["nis"][t, i] = step.estimate.nis
+        if "dead_fraction" in a:
+            a["dead_fraction"][t, i] = step.dead_fraction_estimate
 
     def _allocate(self, step: Step):
         def empty(*shape):
@@ -137,13 +144,15 @@ class TraceRecorder:
             self._arrays["covariances"] = empty(*step.estimate.covariance.shape[-2:])
         if step.estimate.nis is not None:
             self._arrays["nis"] = empty()
+        if step.dead_fraction_estimate is not None:
+            self._arrays["dead_fraction"] = empty()
 
     def trace(self, y_ref: np.ndarray, metadata: dict) -> Trace:
         a = self._arrays
         return Trace(a["y"], np.asarray(y_ref, dtype=float), a["counts"], a["estimates"],
                      a.get("covariances"), a["broadcast"], metadata,
                      estimated_output=a["estimated_output"], prediction=a["prediction"], y_true=a["y_true"],
-                     nis=a.get("nis"))
+                     nis=a.get("nis"), dead_fraction=a.get("dead_fraction"))
 
 
 def simulate(scenario, seed: int = 0, runs=(0,), observers=(), n_steps: int | None = None,

@@ -8,6 +8,7 @@ field                   shape                               meaning
 ``y``                   (n_steps, n_runs)                   measured output y(t) (NaN: dropped)
 ``y_true``              (n_steps, n_runs)                   the plant's true output (metrics)
 ``nis``                 (n_steps, n_runs)                   Kalman NIS of each update, or None
+``dead_fraction``       (n_steps, n_runs)                   estimated dead fraction, or None
 ``y_ref``               (n_steps,)                          reference y_ref(t)
 ``counts``              (n_steps, n_runs, m_plant)          true counts N(t)
 ``estimates``           (n_steps, n_runs, m_model)          N̂(t|t)
@@ -35,7 +36,7 @@ import numpy as np
 from . import metrics
 
 ARRAYS = ("y", "y_ref", "counts", "estimates", "covariances", "broadcast", "estimated_output", "prediction",
-          "y_true", "nis")
+          "y_true", "nis", "dead_fraction")
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class Trace:
     prediction: np.ndarray | None = None
     y_true: np.ndarray | None = None
     nis: np.ndarray | None = None
+    dead_fraction: np.ndarray | None = None
 
     @property
     def true_output(self) -> np.ndarray:

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 from .. import control, estimate, markov, reference
 from ..params import Param, ParameterError, Parameters
 from ..scenario import (
+    DEAD_ESTIMATE,
+    LATENCY_PERIODS,
     N_UNITS,
     PROCESS_NOISE,
     SENSOR_FAULTS,
@@ -37,6 +39,7 @@ from ..scenario import (
     Scenario,
     Setup,
     check_reachable,
+    dead_aware,
     known_broadcast_loss,
     known_latency,
     sensor,
@@ -124,8 +127,7 @@ LOAD_FAULTS = (
           maximum=10**6),
 )
 RUN_PARAMETERS = (
-    Param("sensor_latency_periods", int, 0, "whole control periods by which the measurement lags",
-          unit="control periods", minimum=0, maximum=1000),
+    LATENCY_PERIODS.replace(aliases=("sensor_latency_periods",)),
     Param("n_threads", int, 2, "threads that step the runs (results do not depend on it)", minimum=1,
           maximum=64),
 )
@@ -168,7 +170,7 @@ def scenario_parameters(scene: str, policy: str, y_ref: Param, staircase: bool, 
     specs += list(LOAD_FAULTS) if scene == "isotonic" else []
     if staircase:
         specs += [p.replace(unit=unit) if p.name == "y_ref_start" else p for p in STAIRCASE_PARAMETERS]
-    specs += [PROCESS_NOISE] if policy == "kalman" else []
+    specs += [PROCESS_NOISE, *DEAD_ESTIMATE] if policy == "kalman" else []
     specs += [*RUN_PARAMETERS, *rig_parameters(scene).specs]
     return Parameters(specs).with_defaults(**defaults)
 
@@ -179,7 +181,7 @@ def build(scene: str, policy: str, staircase: bool, p: Parameters) -> Setup:
     cal = cached_calibration(the_rig).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
     check_reachable(p, units.force_row)
-    plant = PhysicsPlant(units, p.n_units, the_rig, sensor(p, p.sensor_latency_periods), p.n_threads,
+    plant = PhysicsPlant(units, p.n_units, the_rig, sensor(p, p.latency_periods), p.n_threads,
                          p.dead_fraction, p.broadcast_loss, p.stuck_on_fraction, p.ambient_step_C, p.ambient_step_at,
                          p.get("load_step_kg") or 0.0, p.get("load_step_at") or 0)
     if policy == "two-state":
@@ -187,11 +189,11 @@ def build(scene: str, policy: str, staircase: bool, p: Parameters) -> Setup:
         estimator, horizon = estimate.PseudoInverse(model, p.n_units, known_broadcast_loss(p)), "one-step"
     else:
         # eq 17: per-unit variance from the manufacturing spread, plus the sensor noise
-        r = tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance)
-        model, horizon = units, "K-step"
+        model, r, dead_sd = dead_aware(p, units, tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance))
+        horizon = "K-step"
         estimator = estimate.Kalman(model, p.n_units, p.process_noise, r, sensor_variance=p.sensor_noise_sd ** 2,
-                                    broadcast_loss=known_broadcast_loss(p))
-    estimator = estimate.compensating(estimator, known_latency(p, p.sensor_latency_periods))
+                                    broadcast_loss=known_broadcast_loss(p), dead_prior_sd=dead_sd)
+    estimator = estimate.compensating(estimator, known_latency(p, p.latency_periods))
     policy_ = control.LookAhead(model, horizon, known_broadcast_loss(p))
     if not staircase:
         return Setup(plant, estimator, policy_, reference.Constant(p.y_ref), ISOMETRIC_STEPS, MONTECARLO_STEPS)

@@ -16,6 +16,7 @@ that are :class:`~smamuscle.plant.PhysicalPlant`.
 Entity paths (under an optional prefix such as ``examples/run_0``)::
 
     force/{measured,reference,estimate,predicted,true}   y, y_ref, H[0]·N̂, c·A(u)·N̂, true y
+    filter/{nis,dead_fraction}                       Kalman NIS; estimated dead fraction (if estimated)
     counts/{true,estimated}                          BarChart per step
     state/true/<plant state>, state/estimated/<model state>  ([N̂, N̂−2σ, N̂+2σ])
     broadcast/<parameter>
@@ -121,6 +122,8 @@ class Recorder:
             row["variance"] = np.diagonal(estimate.covariance[i]).copy()
         if estimate.nis is not None:
             row["nis"] = float(estimate.nis[i])
+        if step.dead_fraction_estimate is not None:
+            row["dead_fraction"] = float(step.dead_fraction_estimate[i])
         if self._has_states:
             states = step.plant.unit_states()
             if states is not None:
@@ -145,6 +148,7 @@ class Recorder:
         self._heater = np.asarray(units.heater_mask)
         self._has_states = plant.unit_states() is not None
         self._physical = isinstance(plant, PhysicalPlant)
+        self._filtered = step.estimate.nis is not None
         self.n_units = int(plant.n_units)
         self._digits = len(str(max(self.n_units - 1, 1)))
         self.stream.send_property("plant", _property_values(
@@ -222,8 +226,9 @@ class Recorder:
             self._send(("state", "estimated", name), index, rr.Scalars.columns(scalars=values))
         for name, values in (("true", stack["counts"]), ("estimated", est)):
             self._send(("counts", name), index, [_bar_column(values)])
-        if "nis" in stack:
-            self._send(("filter", "nis"), index, rr.Scalars.columns(scalars=stack["nis"]))
+        for key in ("nis", "dead_fraction"):
+            if key in stack:
+                self._send(("filter", key), index, rr.Scalars.columns(scalars=stack[key]))
         for key in SIGNALS:
             if key in stack:
                 self._send(("units", key), index, rr.Scalars.columns(scalars=stack[key]))
@@ -319,6 +324,8 @@ class Recorder:
             origin=p("state"), contents=[f"$origin/estimated/{s}", f"$origin/true/{s}"], name=s)
             for s in self.model_states], name="estimates ±2σ")
         tabs = [estimates]
+        if self._filtered:
+            tabs.append(rrb.TimeSeriesView(origin=p("filter"), name="filter (NIS, dead fraction)"))
         if self._has_states:
             tabs.append(rrb.StateTimelineView(origin=p("units", "fsm"), name="unit states"))
         if self._physical:

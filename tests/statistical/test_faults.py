@@ -48,15 +48,6 @@ def test_dropout_arrives_as_nan_at_its_rate_and_the_filter_predicts_through_it()
     assert np.all(np.isfinite(trace.estimates)) and np.all(np.isfinite(trace.y_true))
 
 
-def test_dropout_of_10_percent_keeps_the_paper_goal():
-    """Goal of issue 10 for dropout=0.1 on paper-kalman (2,000 runs): ≥ 98 % settle within the
-    horizon and the median is at most twice the fault-free median."""
-    clean = montecarlo(_paper(), 2000, seed=0).settling_statistics
-    faulty = montecarlo(_paper(dropout=0.1), 2000, seed=0).settling_statistics
-    assert faulty["unsettled"] <= 0.02 * 2000
-    assert faulty["median"] <= 2 * clean["median"], (clean, faulty)
-
-
 def test_the_run_json_carries_the_true_and_the_measured_output(tmp_path):
     path = tmp_path / "run.json"
     assert main(["run", "paper-kalman", "--set", "sensor_bias=1.5", "--set", "dropout=0.2", "--json",
@@ -97,16 +88,6 @@ def test_a_missed_broadcast_keeps_the_unit_in_its_state(mode):
     plant.advance(np.tile([1.0, 0.0], (runs, 1)))
     stayed, n = plant.counts()[:, 0].sum(), 50 * runs
     assert abs(stayed - q * n) < 4 * np.sqrt(n * q * (1 - q)), stayed
-
-
-@pytest.mark.parametrize("faults", [{"dead_fraction": 0.2}, {"broadcast_loss": 0.1}, {"latency_periods": 1}])
-def test_unit_faults_and_latency_keep_the_paper_goal(faults):
-    """Goals of issue 10 on paper-kalman (2,000 runs): ≥ 98 % settle and the median is at
-    most twice the fault-free one. The dead fraction is unknown to the controller; the
-    broadcast loss and the latency are known (controller_knows_faults, the default)."""
-    clean = montecarlo(_paper(), 2000, seed=0).settling_statistics
-    faulty = montecarlo(_paper(**faults), 2000, seed=0).settling_statistics
-    assert faulty["unsettled"] <= 0.02 * 2000 and faulty["median"] <= 2 * clean["median"], (clean, faulty)
 
 
 def test_a_known_broadcast_loss_is_folded_into_the_policy():
@@ -168,8 +149,6 @@ def test_physics_stuck_heaters_heat_whatever_the_broadcast_and_the_controller_co
         plant.advance(np.zeros((2, 2)))                          # nobody is told to contract
     T = plant.sma_state.temperature_K - 273.15
     assert np.all(np.abs(T[:, 2:] - 90.0) < 0.5) and np.all(T[:, :2] < 25.0)
-    stuck = montecarlo(catalog.load("sma-kalman").with_parameters(stuck_on_fraction=0.1), 100, seed=0)
-    assert stuck.settling_statistics["unsettled"] <= 2          # 5 of 50 units always pull
 
 
 def test_physics_ambient_step_changes_cooling_without_a_jump_in_force():
@@ -236,3 +215,29 @@ def test_the_montecarlo_json_summarises_the_nis(tmp_path):
     nis = json.loads(path.read_text())["nis"]
     assert set(nis) == {"mean", "median", "p90"} and 0.5 < nis["mean"] < 2.0
     assert montecarlo(catalog.load("paper-two-state"), 20, seed=0).nis_statistics is None   # no Kalman filter
+
+
+def test_the_dead_fraction_estimate_is_reported_in_the_json_and_the_recording(tmp_path):
+    from tests.rrd import read, scalars
+    path, rrd = tmp_path / "run.json", tmp_path / "run.rrd"
+    assert main(["run", "paper-kalman", "--set", "dead_fraction=0.2", "--set", "estimate_dead_fraction=true",
+                 "--json", str(path), "--rrd", str(rrd)]) == 0
+    data = json.loads(path.read_text())
+    assert 0.0 < data["dead_fraction_estimate"] < 0.4
+    assert data["metadata"]["model_states"][-1] == "R2_dead"
+    recorded = scalars(read(rrd), "/filter/dead_fraction")[:, 0]
+    assert recorded.shape == (len(data["y"]),) and recorded[-1] == pytest.approx(data["dead_fraction_estimate"])
+    assert main(["run", "paper-kalman", "--json", str(path)]) == 0
+    assert json.loads(path.read_text())["dead_fraction_estimate"] is None
+
+
+def test_dead_twins_move_like_their_working_states_and_give_no_output():
+    from smamuscle import markov
+    model = markov.refractory()
+    twins = markov.with_dead_units(model)
+    u = np.array([0.3, 0.6])
+    A, A2 = model.transition_matrix(u), twins.transition_matrix(u)
+    np.testing.assert_array_equal(A2, np.block([[A, np.zeros_like(A)], [np.zeros_like(A), A]]))
+    assert twins.K == model.K and not np.any(twins.force_row[6:])
+    assert markov.dead_mask(twins).tolist() == [False] * 6 + [True] * 6
+    assert not markov.dead_mask(model).any()

@@ -141,7 +141,8 @@ def test_params_lists_and_writes_the_typed_parameters(tmp_path, capsys):
     assert data["parameters"]["process_noise"]["choices"] == ["estimated", "bound"]
     assert set(data["parameters"]) == {"n_units", "y_ref", "sensor_noise_sd", "process_noise", "plant_mode",
                                        "sensor_bias", "sensor_drift_per_step", "dropout", "latency_periods",
-                                       "dead_fraction", "broadcast_loss", "controller_knows_faults"}
+                                       "dead_fraction", "broadcast_loss", "controller_knows_faults",
+                                       "estimate_dead_fraction", "dead_fraction_prior_sd"}
     for info in data["parameters"].values():
         assert {"default", "unit", "help"} <= set(info) and info["help"]
 
@@ -157,7 +158,8 @@ def test_montecarlo_json_has_one_horizon_every_overshoot_and_the_parameters(tmp_
     assert data["parameters"] == {"n_units": 40, "y_ref": 20.0, "sensor_noise_sd": 0.0,
                                   "process_noise": "estimated", "plant_mode": "per-agent", "sensor_bias": 0.0,
                                   "sensor_drift_per_step": 0.0, "dropout": 0.0, "latency_periods": 0,
-                                  "dead_fraction": 0.0, "broadcast_loss": 0.0, "controller_knows_faults": True}
+                                  "dead_fraction": 0.0, "broadcast_loss": 0.0, "controller_knows_faults": True,
+                                  "estimate_dead_fraction": False, "dead_fraction_prior_sd": 0.2}
     assert "None" not in capsys.readouterr().out
 
 
