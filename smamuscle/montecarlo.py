@@ -9,7 +9,6 @@ run). The overshoot reported is therefore the overshoot *before settling*.
 from __future__ import annotations
 
 import functools
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from . import metrics
 from .plant import run_seeds
+from .progress import ProgressBar
 from .simulate import closed_loop, run_metadata
 
 
@@ -55,23 +55,6 @@ class _LastDeadFraction:
     def __call__(self, step):
         if step.dead_fraction_estimate is not None:
             self.last[self.offset + step.active] = step.dead_fraction_estimate
-
-
-class _Progress:
-    """Observer: at most every ``every_s`` seconds, how far the campaign is, to stderr."""
-
-    every_s = 5.0
-
-    def __init__(self, runs: np.ndarray, started: float):
-        self.runs, self.started = runs, started
-        self.last = time.perf_counter()
-
-    def __call__(self, step):
-        now = time.perf_counter()
-        if now - self.last >= self.every_s:
-            self.last = now
-            print(f"  runs {self.runs[0]}-{self.runs[-1]}: step {step.t}, {step.active.size} not settled "
-                  f"yet, {now - self.started:.0f} s", file=sys.stderr, flush=True)
 
 
 #: what the numbers of a campaign mean (written into its JSON)
@@ -162,13 +145,42 @@ class MonteCarloResult:
         return head | {k: v for k, v in self.metadata.items() if k not in head and k != "runs"}
 
 
+class _SquaredError:
+    """Observer: per run, the sum of (true y − y_ref)² and the steps simulated."""
+
+    def __init__(self, total: np.ndarray, count: np.ndarray):
+        self.total, self.count = total, count
+
+    def __call__(self, step):
+        self.total[step.active] += (step.y_true - step.y_ref) ** 2
+        self.count[step.active] += 1
+
+
+def run_batch(setup, y_ref: np.ndarray, seed: int, runs: np.ndarray, retire: bool = True,
+              observers=()) -> dict:
+    """Runs ``runs`` of seed ``seed`` through ``setup``'s loop; per run (arrays in run order):
+    ``settling_step``, ``overshoot`` (up to settling if ``retire``), ``rms_error`` and
+    ``steps`` (over the steps simulated), ``nis_mean`` and ``dead_fraction`` (NaN without)."""
+    n = len(runs)
+    peak, squared, steps = np.full(n, -np.inf), np.zeros(n), np.zeros(n, dtype=int)
+    nis_total, nis_count, dead = np.zeros(n), np.zeros(n), np.full(n, np.nan)
+    watch = (_PeakExcess(peak, 0), _SquaredError(squared, steps), _InnovationSum(nis_total, nis_count, 0),
+             _LastDeadFraction(dead, 0), *observers)
+    settled = closed_loop(setup.plant, setup.estimator, setup.policy, y_ref, run_seeds(seed, runs),
+                          observers=watch, retire_settled=retire)
+    return {"settling_step": settled, "overshoot": metrics.relative_overshoot(peak, y_ref),
+            "rms_error": np.sqrt(squared / steps), "steps": steps,
+            "nis_mean": np.divide(nis_total, nis_count, out=np.full(n, np.nan), where=nis_count > 0),
+            "dead_fraction": dead}
+
+
 def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
                n_steps: int | None = None, progress: bool = False, setup=None) -> MonteCarloResult:
     """Settling statistics of ``n_runs`` runs (indices 0..n_runs-1) of ``scenario``.
 
     The horizon is ``n_steps``, else the scenario's Monte Carlo horizon. ``progress``
-    reports to stderr after each batch (if there are several) and every few seconds
-    within one. ``setup`` is ``scenario.setup()``, built here unless given."""
+    shows a progress bar on stderr (when it is a terminal). ``setup`` is
+    ``scenario.setup()``, built here unless given."""
     if n_runs < 1:
         raise ValueError(f"runs must be >= 1, got {n_runs}")
     if batch_size < 1:
@@ -176,27 +188,19 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
     setup = scenario.setup() if setup is None else setup
     n_steps = n_steps or setup.horizon
     y_ref = setup.reference_values(n_steps)
-    settled = np.empty(n_runs, dtype=int)
-    peak = np.full(n_runs, -np.inf)
-    nis_total, nis_count = np.zeros(n_runs), np.zeros(n_runs)
-    dead = np.full(n_runs, np.nan)
     started = time.perf_counter()
-    for first in range(0, n_runs, batch_size):
-        runs = np.arange(first, min(first + batch_size, n_runs))
-        observers = (_PeakExcess(peak, first), _InnovationSum(nis_total, nis_count, first),
-                     _LastDeadFraction(dead, first)) + (
-            (_Progress(runs, started),) if progress else ())
-        settled[runs] = closed_loop(setup.plant, setup.estimator, setup.policy, y_ref,
-                                    run_seeds(seed, runs), observers=observers, retire_settled=True)
-        if progress and n_runs > batch_size:
-            print(f"  {runs[-1] + 1}/{n_runs} runs, {time.perf_counter() - started:.1f} s",
-                  file=sys.stderr)
-    nis_means = None
-    if nis_count.any():
-        nis_means = _read_only(np.divide(nis_total, nis_count, out=np.full(n_runs, np.nan), where=nis_count > 0))
-    return MonteCarloResult(scenario.name, int(seed), int(n_steps), _read_only(settled),
-                            _read_only(metrics.relative_overshoot(peak, y_ref)), time.perf_counter() - started,
-                            run_metadata(scenario, setup, seed, []), nis_means,
+    parts = []
+    with ProgressBar(n_runs, "runs", enabled=progress) as bar:
+        for first in range(0, n_runs, batch_size):
+            runs = np.arange(first, min(first + batch_size, n_runs))
+            parts.append(run_batch(setup, y_ref, seed, runs, observers=(bar.retirements(),)))
+            bar.set_done(int(runs[-1]) + 1)
+    result = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    nis, dead = result["nis_mean"], result["dead_fraction"]
+    return MonteCarloResult(scenario.name, int(seed), int(n_steps), _read_only(result["settling_step"]),
+                            _read_only(result["overshoot"]), time.perf_counter() - started,
+                            run_metadata(scenario, setup, seed, []),
+                            _read_only(nis) if np.isfinite(nis).any() else None,
                             _read_only(dead) if np.isfinite(dead).all() else None)
 
 

@@ -52,6 +52,7 @@ from .. import markov
 from ..files import write_json
 from ..markov import PAPER_FORCE_ROW
 from ..plant import run_seeds
+from ..progress import ProgressBar
 from . import mjcf
 from .plant import PhysicsPlant, Rig
 
@@ -197,13 +198,15 @@ def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12
     plant = PhysicsPlant(markov.two_state(), n_units, rig, n_threads=1)
     plant.reset(run_seeds(seed, range(n_runs)))
     samples = []
-    for command in ([1.0, 0.0], [0.0, 1.0]):
-        for _ in range(hold_periods):
-            plant.advance(np.tile(command, (n_runs, 1)))
-            if source == "tensions":
-                samples.append(plant.unit_signals()["tension_N"].ravel())
-            else:
-                samples.append(np.asarray(plant.measure(), dtype=float) / plant.n_units)
+    with ProgressBar(2 * hold_periods, "periods", description=f"calibrating the {rig.scene} rig") as bar:
+        for command in ([1.0, 0.0], [0.0, 1.0]):
+            for _ in range(hold_periods):
+                plant.advance(np.tile(command, (n_runs, 1)))
+                if source == "tensions":
+                    samples.append(plant.unit_signals()["tension_N"].ravel())
+                else:
+                    samples.append(np.asarray(plant.measure(), dtype=float) / plant.n_units)
+                bar.set_done(len(samples))
     samples = np.array(samples)                         # (2 * hold, n_runs * n_units) or (2 * hold, n_runs)
     per_sample = 1 if source == "tensions" else plant.n_units   # units behind one sample
     heating, cooling = samples[:hold_periods], samples[hold_periods:]

@@ -1,3 +1,6 @@
+import io
+import sys
+
 import numpy as np
 import pytest
 
@@ -45,14 +48,20 @@ def test_aggregate_mode_is_batch_invariant_too():
     np.testing.assert_array_equal(alone.y[:, 0], batch.y[:, 4])
 
 
-def test_montecarlo_progress_goes_to_stderr_and_changes_nothing(capsys, monkeypatch):
-    from smamuscle import montecarlo as mc
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal, to see the progress bar."""
+
+    def isatty(self):
+        return True
+
+
+def test_montecarlo_progress_goes_to_a_terminal_stderr_only_and_changes_nothing(capsys, monkeypatch):
     sc = catalog.load("paper-kalman")
     quiet = montecarlo(sc, 40, seed=3, batch_size=20).settling_steps.tolist()
-    capsys.readouterr()
-    monkeypatch.setattr(mc._Progress, "every_s", 0.0)
     assert montecarlo(sc, 40, seed=3, batch_size=20, progress=True).settling_steps.tolist() == quiet
-    out, err = capsys.readouterr()
-    assert out == ""
-    assert "runs 0-19: step 0, 20 not settled yet" in err and "runs 20-39: step" in err
-    assert "40/40 runs" in err
+    assert capsys.readouterr() == ("", "")                 # stderr is not a terminal: nothing shown
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    assert montecarlo(sc, 40, seed=3, batch_size=20, progress=True).settling_steps.tolist() == quiet
+    shown = terminal.getvalue()
+    assert "/40 [" in shown and "runs" in shown and capsys.readouterr().out == ""     # a bar with ETA
