@@ -136,6 +136,16 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--json", type=_output(".json"))
     _add_settings(cal)
 
+    camp = commands.add_parser("campaign", help="run a parameter sweep from a TOML file into a folder")
+    camp.add_argument("file", type=Path, help="the campaign file (.toml)")
+    camp.add_argument("--out", type=Path, required=True, help="the output folder (created; see --resume)")
+    camp.add_argument("--resume", action="store_true", help="finish the campaign already in --out")
+    where = camp.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=positive_int, help="local worker processes (default: one per core)")
+    where.add_argument("--dask-workers", type=positive_int, metavar="N",
+                       help="start a Dask LocalCluster of N workers (the dask extra)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="join an existing Dask cluster")
+
     sheet = commands.add_parser("datasheet", help="the default wire model beside its datasheet (Flexinol 0.100 mm LT)")
     sheet.add_argument("--json", type=_output(".json"), help="write the rows as JSON")
 
@@ -436,8 +446,60 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_campaign(args) -> int:
+    from . import campaign as campaigns
+    from . import executors
+    try:
+        spec = campaigns.load(args.file)
+        if args.out.exists() and not args.out.is_dir():
+            raise UsageError(f"--out {args.out} is a file; give a folder")
+        executor = _executor(args, len(spec.chunks()))
+    except campaigns.CampaignError as problem:
+        raise UsageError(str(problem)) from None
+    resume = f"resume with: smamuscle campaign {args.file} --out {args.out} --resume"
+    print(f"{args.file}: {len(spec.cells)} cells × {spec.runs} runs, seed {spec.seed}, "
+          f"{len(spec.chunks())} chunks on {executor.name}", flush=True)
+    try:
+        summary = campaigns.run(spec, args.out, executor, resume=args.resume)
+    except campaigns.CampaignError as problem:
+        raise UsageError(str(problem)) from None
+    except KeyboardInterrupt:
+        executor.close()
+        print(f"smamuscle: interrupted; {campaigns.chunks_saved(args.out)} of {len(spec.chunks())} chunks are saved "
+              f"in {args.out}; {resume}", file=sys.stderr)
+        return 130
+    except executors.WorkerLost as problem:
+        executor.close()
+        raise Failure(f"{problem}; {campaigns.chunks_saved(args.out)} of {len(spec.chunks())} chunks are saved; "
+                      f"{resume}") from None
+    executor.close()
+    from .viz.figures import campaign_figures
+    campaign_figures(spec, args.out, summary, campaigns.read_runs(args.out))
+    for cell in summary["cells"]:
+        s = cell["settling_step"]
+        shown = ", ".join(f"{k}={v}" for k, v in cell["parameters"].items() if k in spec.axes)
+        shown = f" ({shown})" if shown else ""
+        print(f"  cell {cell['cell']}{shown}: settling median {_fmt(s['median'], 'g')}, mean {_fmt(s['mean'])}, "
+              f"p90 {_fmt(s['p90'], '.4g')}, unsettled {s['unsettled']}")
+    print(f"  results in {args.out}: runs/ (Parquet), summary.json, summary.parquet, overview.png, figures/")
+    return 0
+
+
+def _executor(args, n_chunks: int):
+    from . import executors
+    if args.dask_workers or args.scheduler:
+        try:
+            return executors.Dask(args.dask_workers, args.scheduler)
+        except ImportError as problem:
+            raise UsageError(str(problem)) from None
+        except OSError as problem:
+            raise UsageError(f"cannot reach the Dask scheduler {args.scheduler}: {problem}") from None
+    workers = min(args.workers or executors.cores(), n_chunks)
+    return executors.InProcess() if workers <= 1 else executors.Processes(workers)
+
+
 COMMANDS = {"list": cmd_list, "params": cmd_params, "run": cmd_run, "montecarlo": cmd_montecarlo,
-            "calibrate": cmd_calibrate, "datasheet": cmd_datasheet, "bench": cmd_bench}
+            "calibrate": cmd_calibrate, "campaign": cmd_campaign, "datasheet": cmd_datasheet, "bench": cmd_bench}
 
 
 def _fmt(value, spec=".3f"):

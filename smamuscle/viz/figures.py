@@ -1,6 +1,8 @@
 """PNG figures of traces and Monte Carlo campaigns (the paper's Figs. 5-7)."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from .. import metrics
@@ -100,4 +102,72 @@ def histogram_figure(results: dict):
     first = next(iter(results.values()))
     ax.set_title(f"{first.runs} runs per policy, seed {first.seed}, horizon {first.horizon_steps} steps")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8)
+    return fig
+
+
+def campaign_figures(campaign, out, summary: dict, runs) -> None:
+    """One settling histogram per cell (``figures/cell-NNNN.png``) and ``overview.png``: the
+    median and p90 settling step against the first axis, one line per other combination."""
+    from ..files import replace_atomically
+    folder = Path(out) / "figures"
+    folder.mkdir(exist_ok=True)
+    cell_of, settling = runs.column("cell").to_numpy(), runs.column("settling_step").to_numpy()
+    for c in summary["cells"]:
+        fig = _cell_histogram(c, settling[cell_of == c["cell"]])
+        replace_atomically(folder / f"cell-{c['cell']:04d}.png", lambda tmp, fig=fig: _save(fig, tmp))
+    fig = _overview(campaign, summary)
+    replace_atomically(Path(out) / "overview.png", lambda tmp: _save(fig, tmp))
+
+
+def _label(parameters: dict) -> str:
+    return ", ".join(f"{k}={Path(v).name if k == 'scenario' else v}" for k, v in parameters.items())
+
+
+def _cell_histogram(cell: dict, settling: np.ndarray):
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 3.6), layout="constrained")
+    settled = settling[settling >= 0]
+    s = cell["settling_step"]
+    if settled.size:
+        ax.hist(settled, bins=np.arange(settled.max() + 2) - 0.5, color="C0")
+        ax.set_title(f"median {s['median']:g}, p90 {s['p90']:g}, max {s['max']}, unsettled {s['unsettled']} "
+                     f"of {cell['runs']}", fontsize=9)
+    else:
+        ax.text(0.5, 0.5, "no run settled", transform=ax.transAxes, ha="center", va="center")
+    ax.set_xlabel("settling step")
+    ax.set_ylabel("runs")
+    fig.suptitle(f"cell {cell['cell']}: {_label(cell['parameters'])}", fontsize=9)
+    return fig
+
+
+def _overview(campaign, summary: dict):
+    """Median (solid) and p90 (dashed) settling step against the first axis."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8.5, 4.5), layout="constrained")
+    axes = list(campaign.axes) or ["scenario"]
+    first, others = axes[0], axes[1:]
+    groups = {}
+    for c in summary["cells"]:
+        key = tuple((k, c["parameters"].get(k)) for k in others)
+        groups.setdefault(key, []).append(c)
+    numeric = all(isinstance(c["parameters"].get(first), (int, float)) for c in summary["cells"])
+    names = sorted({str(c["parameters"].get(first)) for c in summary["cells"]})
+    for k, (key, cells) in enumerate(groups.items()):
+        cells = sorted(cells, key=lambda c: c["parameters"].get(first) if numeric else str(c["parameters"].get(first)))
+        x = [c["parameters"].get(first) if numeric else names.index(str(c["parameters"].get(first))) for c in cells]
+        median = [c["settling_step"]["median"] for c in cells]
+        p90 = [c["settling_step"]["p90"] for c in cells]
+        label = _label(dict(key)) or "settling step"
+        ax.plot(x, [np.nan if v is None else v for v in median], "o-", color=f"C{k % 10}", label=label)
+        ax.plot(x, [np.nan if v is None else v for v in p90], "o--", color=f"C{k % 10}", alpha=0.6)
+    if numeric and len({c["parameters"].get(first) for c in summary["cells"]}) > 2:
+        values = [c["parameters"].get(first) for c in summary["cells"]]
+        if min(values) > 0 and max(values) / min(values) >= 20:
+            ax.set_xscale("log")
+    if not numeric:
+        ax.set_xticks(range(len(names)), [Path(n).name for n in names])
+    ax.set_xlabel(first)
+    ax.set_ylabel("settling step: median (solid), p90 (dashed)")
+    ax.set_title(f"{campaign.path.name}: {campaign.runs} runs per cell, seed {campaign.seed}", fontsize=10)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig

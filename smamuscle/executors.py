@@ -1,0 +1,111 @@
+"""Where a campaign's chunks run: in this process, in local processes, or on Dask.
+
+Every executor runs the same pure task (:func:`smamuscle.campaign.run_chunk`) and yields
+``(task, result)`` as tasks finish, in any order; the caller writes each result. A run's
+numbers depend only on the campaign, the cell and the run index, so they are the same
+on every executor and worker count. Workers build their own scenario, and so compile
+their own MuJoCo model, from the cell's parameters: no simulation state is pickled.
+
+- :class:`InProcess`: one task after another (one worker, or one task).
+- :class:`Processes`: a process per core; processes × physics threads never exceed the
+  cores (each worker's ``n_threads`` is cores // workers). Workers ignore Ctrl-C: the
+  parent stops them, so an interrupt prints one line, not a traceback per worker.
+- :class:`Dask`: ``dask.distributed`` (the ``dask`` extra), on a new ``LocalCluster``
+  or an existing scheduler; one thread per worker.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+
+
+class WorkerLost(RuntimeError):
+    """A worker died (killed, out of memory) and took its task with it."""
+
+
+def cores() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:               # not Linux
+        return os.cpu_count() or 1
+
+
+class InProcess:
+    name = "in-process"
+    threads = None                       # the scenario's own n_threads
+
+    def results(self, function, tasks):
+        for task in tasks:
+            yield task, function(task, self.threads)
+
+    def close(self) -> None:
+        pass
+
+
+def _ignore_interrupts() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Processes:
+    """Local worker processes (spawned: no state inherited from the parent)."""
+
+    name = "local processes"
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self.threads = max(1, cores() // workers)
+        self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_ignore_interrupts)
+
+    def results(self, function, tasks):
+        futures = {self.pool.submit(function, task, self.threads): task for task in tasks}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        except BrokenProcessPool:
+            raise WorkerLost("a worker process died (killed, or out of memory)") from None
+
+    def close(self) -> None:
+        """Stop at once: the chunks in flight are lost (they are simply run again on resume)."""
+        for process in list(getattr(self.pool, "_processes", {}).values()):
+            if process.is_alive():
+                process.terminate()
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class Dask:
+    """``dask.distributed``: a LocalCluster of ``workers`` processes, or ``scheduler``'s cluster."""
+
+    name = "dask"
+    threads = 1
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None):
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise ImportError("Dask is an optional extra: pip install '.[dask]' (or 'smamuscle[dask]')") from None
+        if scheduler:
+            self.cluster, self.client = None, Client(scheduler, timeout="10s")
+        else:
+            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                        dashboard_address=None)
+            self.client = Client(self.cluster)
+
+    def results(self, function, tasks):
+        from dask.distributed import as_completed as dask_completed
+        futures = [self.client.submit(function, task, self.threads, pure=False) for task in tasks]
+        index = {future.key: task for future, task in zip(futures, tasks)}
+        try:
+            for future, result in dask_completed(futures, with_results=True):
+                yield index[future.key], result
+        finally:
+            self.client.cancel(futures)
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
