@@ -4,7 +4,8 @@ A campaign file names a scenario (a registered name or a scenario script), ``run
 cell, a root ``seed``, an optional horizon ``steps`` and the cells: fixed parameters in
 ``[set]``, a ``[grid]`` (every combination of its lists is a cell; ``scenario`` may be
 an axis) and/or explicit ``[[cells]]`` tables (each combined with every grid combination,
-for values that go together, such as n_units and a reachable y_ref). Every cell uses the campaign's seed, so
+for values that go together, such as n_units and a reachable y_ref; a table's ``label``
+names its series in the overview figure and is a column of the results). Every cell uses the campaign's seed, so
 run k of a cell is ``smamuscle run SCENARIO --set ... --seed SEED --run-index k`` in
 every cell (common random numbers, which pair the comparisons between cells).
 
@@ -56,6 +57,7 @@ class Cell:
     scenario: str
     values: tuple[tuple[str, object], ...]
     line: int
+    label: str = ""                   # a [[cells]] table's ``label``: its series in the overview
 
     @property
     def parameters(self) -> dict:
@@ -86,7 +88,8 @@ class Campaign:
     seed: int
     steps: int | None
     chunk_runs: int
-    axes: tuple[str, ...]
+    axes: tuple[str, ...]             # what varies between cells (a column each), "label" included
+    grid_axes: tuple[str, ...]        # the [grid]'s
     cells: tuple[Cell, ...]
     fixed: tuple[tuple[str, object], ...]
     axis_types: tuple[tuple[str, str], ...]        # axis -> "int", "float", "bool" or "str"
@@ -148,18 +151,21 @@ def load(path) -> Campaign:
         twice = sorted(set(fixed) & set(combo))
         if twice:
             raise where.error(twice[0], "set", f"{twice[0]} is set in [set] and varied too; keep one")
-        values = {**fixed, **{k: v for k, v in combo.items() if k != "scenario"}}
-        cells.append(Cell(index, _scenario_reference(name, path), tuple(values.items()), line))
+        label = combo.get("label", "")
+        if not isinstance(label, str):
+            raise where.error("label", "", "a cell's label must be a string, e.g. label = \"1 % noise\"", line=line)
+        values = {**fixed, **{k: v for k, v in combo.items() if k not in ("scenario", "label")}}
+        cells.append(Cell(index, _scenario_reference(name, path), tuple(values.items()), line, label))
     per_table = max(1, len(cells) // (len(listed) if listed else 1))
     for cell in cells:
         _check_cell(cell, where, f"cells[{cell.index // per_table}]" if listed else "grid")
-    return Campaign(path, hashlib.sha256(raw).hexdigest(), runs, seed, steps, chunk_runs, axes, tuple(cells),
-                    tuple(fixed.items()), tuple((a, _axis_type(cells, a)) for a in axes))
+    return Campaign(path, hashlib.sha256(raw).hexdigest(), runs, seed, steps, chunk_runs, axes, tuple(grid),
+                    tuple(cells), tuple(fixed.items()), tuple((a, _axis_type(cells, a)) for a in axes))
 
 
 def _axis_type(cells, axis: str) -> str:
     """The type of an axis's column: its parameter's, or text if the scenarios disagree."""
-    if axis == "scenario":
+    if axis in ("scenario", "label"):
         return "str"
     types = {catalog.load(c.scenario).parameters.spec(axis).type.__name__ for c in cells}
     return types.pop() if len(types) == 1 else "str"
@@ -318,8 +324,8 @@ ARROW_TYPES = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "st
 
 def axis_value(cell: Cell, axis: str):
     """The cell's value of an axis: its scenario, or the (typed) parameter value."""
-    if axis == "scenario":
-        return cell.scenario
+    if axis in ("scenario", "label"):
+        return getattr(cell, axis)
     return catalog.load(cell.scenario).parameters.with_values(**dict(cell.values))[axis]
 
 
@@ -378,7 +384,7 @@ def summarise(campaign: Campaign, out: Path) -> dict:
         rows = cell_of == cell.index
         settling = table.column("settling_step").to_numpy()[rows]
         stats = {k: v for k, v in metrics.settling_statistics(settling).items() if k != "histogram"}
-        cells.append({"cell": cell.index, "parameters": cell.parameters, "runs": int(rows.sum()),
+        cells.append({"cell": cell.index, "label": cell.label, "parameters": cell.parameters, "runs": int(rows.sum()),
                       "settling_step": stats,
                       "overshoot": _statistics(table.column("overshoot").to_numpy()[rows]),
                       "rms_error": _statistics(table.column("rms_error").to_numpy()[rows])})

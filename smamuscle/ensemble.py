@@ -10,12 +10,16 @@ Two exact samplers of the same process:
   the number of agents, runs, batches or workers, and the whole ensemble advances
   in a handful of vectorised NumPy operations with no loop over agents or runs.
 - **Aggregate mode** moves only the counts: each column j of A sends its N_j agents
-  to the next states as one multinomial draw (eq 10-11), so its cost is independent
-  of N. It takes a ``numpy.random.Generator``.
+  to the next states as one multinomial draw (eq 10-11), as conditional binomials drawn
+  by an exact vectorised sampler (inversion, or BTRS) from one SplitMix64 stream per
+  run, column and split. Its cost is independent of N, every run of a batch is drawn in
+  the same NumPy operations, and a run's counts never depend on the batch.
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -70,6 +74,34 @@ def next_states(states: np.ndarray, A: np.ndarray, u: np.ndarray,
     return support.ravel()[states * width + slot].astype(states.dtype)
 
 
+#: below this many agents in a batch, one thread moves them all (a hand-off costs more)
+THREADED_AGENTS = 1 << 17
+
+
+@functools.cache
+def _pool(n_threads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(n_threads, thread_name_prefix="smamuscle-agents")
+
+
+def advance_agents(states: np.ndarray, keys: np.ndarray, step: int, A: np.ndarray, n_states: int,
+                   support: np.ndarray | None = None, n_threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """One period of per-agent mode: the new states and their counts ``(n_runs, m)``.
+
+    Large batches are split along the agent axis into ``n_threads`` slices moved in
+    parallel (NumPy releases the GIL); every operation is per agent, so the result is the
+    same bit for bit on any number of threads."""
+    def move(part):
+        moved = next_states(states[:, part], A, uniforms(keys[:, part], step), support)
+        return moved, counts_of(moved, n_states)
+
+    n_units = states.shape[1]
+    if n_threads <= 1 or states.size < THREADED_AGENTS:
+        return move(slice(None))
+    edges = np.linspace(0, n_units, n_threads + 1).astype(int)
+    parts = list(_pool(n_threads).map(move, [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]))
+    return np.concatenate([p[0] for p in parts], axis=1), sum(p[1] for p in parts)
+
+
 def counts_of(states: np.ndarray, n_states: int) -> np.ndarray:
     """Counts per state ``(n_runs, m)`` of a state array ``(n_runs, n_units)``."""
     n_runs = states.shape[0]
@@ -77,17 +109,115 @@ def counts_of(states: np.ndarray, n_states: int) -> np.ndarray:
     return np.bincount(flat.ravel(), minlength=n_runs * n_states).reshape(n_runs, n_states)
 
 
-def step_counts(counts: np.ndarray, A: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Aggregate mode: N(t+1)_i = sum_j T_ij with T_.j ~ Multinomial(N_j, A_.j) (eq 10-11).
+#: uniforms a stream may use per period (two per rejection attempt: at most 63 attempts,
+#: which BTRS, accepting ≥ 0.75 of its attempts, exceeds with probability < 1e-37)
+UNIFORMS_PER_PERIOD = 128
+#: below this mean, a binomial is drawn by inversion (sequential search), above by BTRS
+INVERSION_MEAN = 10.0
+_LOG_FACTORIAL_TABLE = np.array([0.0, 0.0, 0.6931471805599453, 1.791759469228055, 3.1780538303479458,
+                                 4.787491742782046, 6.579251212010101, 8.525161361065415, 10.60460290274525,
+                                 12.801827480081469])
 
-    ``counts`` is ``(..., m)`` and ``A`` broadcasts to ``(..., m, m)``. The cost is
-    independent of the number of agents.
+
+def log_factorial(k: np.ndarray) -> np.ndarray:
+    """log k! for integer-valued ``k`` ≥ 0: a table below 10, else Stirling's series to
+    the k⁻⁵ term (relative error < 1e-11 for k ≥ 10)."""
+    k = np.asarray(k, dtype=float)
+    small = k < 10
+    x = np.where(small, 10.0, k) + 1.0
+    series = (x - 0.5) * np.log(x) - x + 0.5 * np.log(2 * np.pi) + 1 / (12 * x) - 1 / (360 * x ** 3) \
+        + 1 / (1260 * x ** 5)
+    return np.where(small, _LOG_FACTORIAL_TABLE[np.where(small, k, 0).astype(int)], series)
+
+
+def binomial(n: np.ndarray, p: np.ndarray, keys: np.ndarray, step: int) -> np.ndarray:
+    """Binomial(n, p) draws, elementwise, each from its own SplitMix64 stream in ``keys``
+    (the uniforms of period ``step`` only), so a draw never depends on the others in the
+    batch. Inversion below a mean of :data:`INVERSION_MEAN`, else BTRS (Hörmann 1993,
+    "The generation of binomial random variates"), on min(p, 1 − p)."""
+    n, p = np.asarray(n, dtype=np.int64), np.clip(np.asarray(p, dtype=float), 0.0, 1.0)
+    flip = p > 0.5
+    q = np.where(flip, 1.0 - p, p)
+    out = np.zeros(n.shape, dtype=np.int64)
+    small = n * q < INVERSION_MEAN
+    first = step * UNIFORMS_PER_PERIOD
+    if small.any():
+        out[small] = _inversion(n[small], q[small], keys[small], first)
+    if (~small).any():
+        out[~small] = _btrs(n[~small], q[~small], keys[~small], first)
+    return np.where(flip, n - out, out)
+
+
+def _inversion(n, p, keys, first):
+    """Sequential search of the CDF from 0 (mean n·p < 10: a few dozen terms at most)."""
+    u = uniforms(keys, first)
+    k = np.zeros(n.shape, dtype=np.int64)
+    pmf = np.exp(n * np.log1p(-p))                        # P(0) = (1 − p)^n
+    cdf, ratio = pmf.copy(), p / np.where(p < 1.0, 1.0 - p, 1.0)
+    pending = (u > cdf) & (k < n)
+    while pending.any():
+        k = np.where(pending, k + 1, k)
+        pmf = np.where(pending, pmf * (n - k + 1) / np.maximum(k, 1) * ratio, pmf)
+        cdf = np.where(pending, cdf + pmf, cdf)
+        pending &= (u > cdf) & (k < n) & (pmf > 0)
+    return k
+
+
+def _btrs(n, p, keys, first):
+    """BTRS: transformed rejection with squeeze, for n·p ≥ 10 and p ≤ 0.5."""
+    spq = np.sqrt(n * p * (1 - p))
+    b = 1.15 + 2.53 * spq
+    a = -0.0873 + 0.0248 * b + 0.01 * p
+    c = n * p + 0.5
+    v_r = 0.92 - 4.2 / b
+    alpha = (2.83 + 5.1 / b) * spq
+    lpq = np.log(p / (1 - p))
+    mode = np.floor((n + 1) * p)
+    h = log_factorial(mode) + log_factorial(n - mode)
+    out = np.full(n.shape, -1, dtype=np.int64)
+    for attempt in range(UNIFORMS_PER_PERIOD // 2):
+        pending = out < 0
+        if not pending.any():
+            return out
+        u = uniforms(keys, first + 2 * attempt) - 0.5
+        v = uniforms(keys, first + 2 * attempt + 1)
+        us = 0.5 - np.abs(u)
+        k = np.floor((2 * a / us + b) * u + c)
+        inside = (k >= 0) & (k <= n)
+        quick = inside & (us >= 0.07) & (v <= v_r)
+        kk = np.clip(k, 0, n)
+        log_v = np.log(v * alpha / (a / (us * us) + b))
+        accept = quick | (inside & (log_v <= h - log_factorial(kk) - log_factorial(n - kk) + (kk - mode) * lpq))
+        out = np.where(pending & accept, kk.astype(np.int64), out)
+    raise RuntimeError("binomial sampling rejected 63 times in a row (probability < 1e-37): a broken stream")
+
+
+def step_counts(counts: np.ndarray, A: np.ndarray, keys: np.ndarray, step: int,
+                support: np.ndarray) -> np.ndarray:
+    """Aggregate mode: N(t+1)_i = Σ_j T_ij with T_.j ~ Multinomial(N_j, A_.j) (eq 10-11),
+    each multinomial as conditional binomials along ``support[j]`` (the stay first, kept
+    as the remainder), vectorised over the runs.
+
+    ``counts`` ``(n_runs, m)``, ``A`` ``(n_runs, m, m)``, ``keys`` ``(n_runs, m, D − 1)``:
+    one stream per run, column and split, so a run's counts never depend on the batch.
+    The cost is independent of the number of agents.
     """
-    counts = np.asarray(counts)
-    A = np.broadcast_to(A, counts.shape + counts.shape[-1:])
-    pvals = np.swapaxes(A, -1, -2)  # pvals[..., j, :] = column j of A
-    moved = rng.multinomial(counts, np.clip(pvals, 0.0, 1.0))
-    return moved.sum(axis=-2)
+    n_runs, m = counts.shape
+    columns = np.arange(m)
+    remaining = counts.astype(np.int64)
+    left = np.ones((n_runs, m))                          # probability not yet assigned in each column
+    moved = np.zeros((n_runs, m), dtype=np.int64)
+    for s in range(1, support.shape[1]):
+        destination = support[:, s]
+        fresh = destination != support[:, s - 1]          # padding repeats the last state
+        p = A[:, destination, columns]
+        share = np.divide(p, left, out=np.zeros_like(p), where=left > 1e-300)
+        draw = binomial(remaining, np.where(fresh, np.minimum(share, 1.0), 0.0), keys[..., s - 1], step)
+        np.add.at(moved, (slice(None), destination), draw)  # into destination, from each column
+        remaining -= draw
+        left = left - np.where(fresh, p, 0.0)
+    np.add.at(moved, (slice(None), support[:, 0]), remaining)
+    return moved
 
 
 def transition_covariance(counts: np.ndarray, A: np.ndarray) -> np.ndarray:

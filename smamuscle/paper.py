@@ -33,20 +33,22 @@ from .scenario import (
 PLANT_MODE = Param("plant_mode", str, "per-agent", "how the plant moves its units: each with its own "
                    "stream ('per-agent') or only the counts, one multinomial per state ('aggregate')",
                    choices=PLANT_MODES)
+N_THREADS = Param("n_threads", int, 2, "threads that move the agents in per-agent mode, for large "
+                  "ensembles (results do not depend on it)", minimum=1, maximum=64)
 #: horizons: one run (a figure), and a Monte Carlo, whose settled runs retire early
 N_STEPS, MONTECARLO_STEPS = 60, 1000
 
 FAULTS = (*SENSOR_FAULTS, LATENCY_PERIODS, *UNIT_FAULTS)
-TWO_STATE_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PLANT_MODE, *FAULTS))
+TWO_STATE_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PLANT_MODE, *FAULTS, N_THREADS))
 KALMAN_PARAMETERS = Parameters((N_UNITS, Y_REF, SENSOR_NOISE_SD, PROCESS_NOISE, PLANT_MODE, *FAULTS,
-                                *DEAD_ESTIMATE))
+                                *DEAD_ESTIMATE, N_THREADS))
 
 
 def _plant(p: Parameters) -> MarkovPlant:
     plant_model = markov.refractory()
     check_reachable(p, plant_model.force_row)
     return MarkovPlant(plant_model, p.n_units, p.plant_mode, sensor(p, p.latency_periods),
-                       dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss)
+                       dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss, n_threads=p.n_threads)
 
 
 def build_two_state(p: Parameters) -> Setup:

@@ -170,8 +170,10 @@ class MarkovPlant:
     """The abstract plant of the paper (Sec. V): units run ``agent_model`` and output
     its force row exactly, with no physics (in :data:`UNIT_FORCES`).
 
-    ``mode="per-agent"`` moves every unit with its own stream;
-    ``mode="aggregate"`` moves only the counts (eq 10-11), one Generator per run.
+    ``mode="per-agent"`` moves every unit with its own stream (on ``n_threads`` threads
+    for large batches; results do not depend on it);
+    ``mode="aggregate"`` moves only the counts (eq 10-11), vectorised over the runs, from
+    streams of each run's own (:func:`~smamuscle.ensemble.step_counts`).
 
     Unit faults: ``dead_fraction`` of the units (the first round(f·N); units are
     exchangeable) are broken: their FSM runs but they give no output. Each unit misses a
@@ -187,6 +189,7 @@ class MarkovPlant:
     control_period_s: float | None = None
     dead_fraction: float = 0.0
     broadcast_loss: float = 0.0
+    n_threads: int = 1
     _run: SimpleNamespace = field(default_factory=SimpleNamespace, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -195,6 +198,8 @@ class MarkovPlant:
         if isinstance(self.n_units, bool) or int(self.n_units) != self.n_units or self.n_units < 1:
             raise ValueError(f"n_units must be an integer >= 1, got {self.n_units!r}")
         check_unit_faults(self.dead_fraction, self.broadcast_loss)
+        if isinstance(self.n_threads, bool) or int(self.n_threads) != self.n_threads or self.n_threads < 1:
+            raise ValueError(f"n_threads must be an integer >= 1, got {self.n_threads!r}")
 
     @property
     def n_dead(self) -> int:
@@ -218,7 +223,8 @@ class MarkovPlant:
             run.states = np.zeros((len(seeds), self.n_units), dtype=np.int8)
             run.counts = ensemble.counts_of(run.states, m)
         else:
-            run.rngs = [np.random.default_rng(s) for s in streams]
+            splits = self._support.shape[1] - 1              # one stream per run, block, column and split
+            run.keys = ensemble.stream_keys(streams, 2 * m * splits).reshape(len(seeds), 2, m, splits)
             run.counts = np.zeros((len(seeds), m), dtype=np.int64)
             run.counts[:, 0] = self.n_units - self.n_dead
             run.dead = np.zeros((len(seeds), m), dtype=np.int64)        # the broken units' counts
@@ -229,14 +235,12 @@ class MarkovPlant:
         run = self._run
         A = with_broadcast_loss(self.agent_model.transition_matrix(broadcast_params), self.broadcast_loss)
         if self.mode == "per-agent":
-            u = ensemble.uniforms(run.keys, run.step)
-            run.states = ensemble.next_states(run.states, A, u, self._support)
-            run.counts = ensemble.counts_of(run.states, self.agent_model.n_states)
+            run.states, run.counts = ensemble.advance_agents(run.states, run.keys, run.step, A,
+                                                             self.agent_model.n_states, self._support, self.n_threads)
         else:
-            run.counts = np.stack([ensemble.step_counts(c, a, rng)
-                                   for c, a, rng in zip(run.counts, A, run.rngs)])
+            run.counts = ensemble.step_counts(run.counts, A, run.keys[:, 0], run.step, self._support)
             if self.n_dead:
-                run.dead = np.stack([ensemble.step_counts(c, a, rng) for c, a, rng in zip(run.dead, A, run.rngs)])
+                run.dead = ensemble.step_counts(run.dead, A, run.keys[:, 1], run.step, self._support)
         run.step += 1
         run.sensor.push(self.true_output())
 
@@ -265,7 +269,6 @@ class MarkovPlant:
         if self.mode == "aggregate":
             run.dead = run.dead[runs]
         run.sensor.keep(runs)
+        run.keys = run.keys[runs]
         if self.mode == "per-agent":
-            run.keys, run.states = run.keys[runs], run.states[runs]
-        else:
-            run.rngs = [run.rngs[i] for i in runs]
+            run.states = run.states[runs]

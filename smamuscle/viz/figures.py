@@ -120,7 +120,7 @@ def campaign_figures(campaign, out, summary: dict, runs) -> None:
 
 
 def _label(parameters: dict) -> str:
-    return ", ".join(f"{k}={Path(v).name if k == 'scenario' else v}" for k, v in parameters.items())
+    return ", ".join(v if k == "" else f"{k}={Path(v).name if k == 'scenario' else v}" for k, v in parameters.items())
 
 
 def _cell_histogram(cell: dict, settling: np.ndarray):
@@ -144,11 +144,14 @@ def _overview(campaign, summary: dict):
     """Median (solid) and p90 (dashed) settling step against the first axis."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8.5, 4.5), layout="constrained")
-    axes = list(campaign.axes) or ["scenario"]
-    first, others = axes[0], axes[1:]
+    axes = [a for a in campaign.axes if a != "label"] or ["scenario"]
+    first = axes[0]
+    # one line per label (if the [[cells]] have them) and combination of the other grid axes
+    others = [a for a in campaign.grid_axes if a != first] if "label" in campaign.axes else axes[1:]
     groups = {}
     for c in summary["cells"]:
         key = tuple((k, c["parameters"].get(k)) for k in others)
+        key = ((("", c["label"]),) if c["label"] else ()) + key
         groups.setdefault(key, []).append(c)
     numeric = all(isinstance(c["parameters"].get(first), (int, float)) for c in summary["cells"])
     names = sorted({str(c["parameters"].get(first)) for c in summary["cells"]})

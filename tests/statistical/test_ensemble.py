@@ -1,5 +1,8 @@
 """Seeded statistical checks of the ensemble; bounds come from the sampling statistics."""
+import math
+
 import numpy as np
+import pytest
 
 from smamuscle import ensemble, markov
 from smamuscle.plant import MarkovPlant, run_seeds
@@ -85,3 +88,29 @@ def test_uniform_streams_are_uniform_and_independent():
     assert chi2 < 19 * (1 - 2 / 171 + Z * np.sqrt(2 / 171)) ** 3
     lag = np.corrcoef(u[:-1].ravel(), u[1:].ravel())[0, 1]
     assert abs(lag) < Z / np.sqrt(n)
+
+
+@pytest.mark.parametrize("n, p", [(25, 0.45), (40, 0.1), (1000, 0.37), (300, 0.96)])
+def test_the_vectorised_binomial_sampler_has_the_exact_distribution(n, p):
+    """Chi-square of 200,000 draws against the exact pmf (cells with ≥ 20 expected), for
+    inversion (n·p < 10) and BTRS; the 99.9 % quantile of χ²(dof) is below dof + 4.5·√(2·dof)."""
+    draws = 200_000
+    keys = np.random.default_rng(n).integers(0, 2**63, size=draws, dtype=np.uint64)
+    d = ensemble.binomial(np.full(draws, n), np.full(draws, p), keys, 5)
+    k = np.arange(n + 1)
+    pmf = np.exp([math.lgamma(n + 1) - math.lgamma(j + 1) - math.lgamma(n - j + 1) + j * math.log(p)
+                  + (n - j) * math.log1p(-p) for j in k])
+    expected, observed = pmf * draws, np.bincount(d, minlength=n + 1)
+    keep = expected >= 20
+    chi2, dof = (((observed - expected)[keep]) ** 2 / expected[keep]).sum(), keep.sum() - 1
+    assert chi2 < dof + 4.5 * np.sqrt(2 * dof), (chi2, dof)
+
+
+def test_binomials_of_a_billion_have_the_right_mean_and_variance():
+    draws, n, p = 100_000, 10**9, 0.2
+    keys = np.random.default_rng(1).integers(0, 2**63, size=draws, dtype=np.uint64)
+    d = ensemble.binomial(np.full(draws, n), np.full(draws, p), keys, 0)
+    var = n * p * (1 - p)
+    assert abs(d.mean() - n * p) < 4 * np.sqrt(var / draws)
+    assert abs(d.var() / var - 1) < 4 * np.sqrt(2 / draws)
+    assert ensemble.binomial(np.array([0, 7, 7]), np.array([0.5, 0.0, 1.0]), keys[:3], 0).tolist() == [0, 0, 7]

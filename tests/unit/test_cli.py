@@ -142,7 +142,7 @@ def test_params_lists_and_writes_the_typed_parameters(tmp_path, capsys):
     assert set(data["parameters"]) == {"n_units", "y_ref", "sensor_noise_sd", "process_noise", "plant_mode",
                                        "sensor_bias", "sensor_drift_per_step", "dropout", "latency_periods",
                                        "dead_fraction", "broadcast_loss", "controller_knows_faults",
-                                       "estimate_dead_fraction", "dead_fraction_prior_sd"}
+                                       "estimate_dead_fraction", "dead_fraction_prior_sd", "n_threads"}
     for info in data["parameters"].values():
         assert {"default", "unit", "help"} <= set(info) and info["help"]
 
@@ -159,7 +159,7 @@ def test_montecarlo_json_has_one_horizon_every_overshoot_and_the_parameters(tmp_
                                   "process_noise": "estimated", "plant_mode": "per-agent", "sensor_bias": 0.0,
                                   "sensor_drift_per_step": 0.0, "dropout": 0.0, "latency_periods": 0,
                                   "dead_fraction": 0.0, "broadcast_loss": 0.0, "controller_knows_faults": True,
-                                  "estimate_dead_fraction": False, "dead_fraction_prior_sd": 0.2}
+                                  "estimate_dead_fraction": False, "dead_fraction_prior_sd": 0.2, "n_threads": 2}
     assert "None" not in capsys.readouterr().out
 
 

@@ -65,3 +65,18 @@ def test_montecarlo_progress_goes_to_a_terminal_stderr_only_and_changes_nothing(
     assert montecarlo(sc, 40, seed=3, batch_size=20, progress=True).settling_steps.tolist() == quiet
     shown = terminal.getvalue()
     assert "/40 [" in shown and "runs" in shown and capsys.readouterr().out == ""     # a bar with ETA
+
+
+def test_per_agent_threads_change_nothing():
+    """2^18 agents are split across threads; one thread gives the same bits."""
+    sc = catalog.load("paper-kalman").with_parameters(n_units=2**18, y_ref=0.6 * 2**18)
+    one, two = (simulate(sc.with_parameters(n_threads=k), seed=5, runs=[0], n_steps=8) for k in (1, 2))
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(one, f), getattr(two, f))
+
+
+def test_aggregate_mode_is_the_same_alone_or_in_a_batch_at_a_billion_units():
+    sc = catalog.load("paper-kalman").with_parameters(n_units=10**9, y_ref=6e8, plant_mode="aggregate")
+    batch = simulate(sc, seed=2, runs=range(6), n_steps=12)
+    alone = simulate(sc, seed=2, runs=[4], n_steps=12)
+    np.testing.assert_array_equal(batch.counts[:, 4], alone.counts[:, 0])
