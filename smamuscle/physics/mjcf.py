@@ -71,7 +71,7 @@ def _digits(n_units: int) -> int:
 
 def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float = 0.1, *,
                wire_pitch_m: float = 0.002, timestep_s: float | None = None,
-               load_mass_kg: float | None = None) -> mujoco.MjSpec:
+               load_mass_kg: float | None = None, n_wires: int | None = None) -> mujoco.MjSpec:
     """The MjSpec of an ``n_units``-wire muscle in rig ``scene``.
 
     Parameters
@@ -90,7 +90,11 @@ def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float
     timestep_s : float, optional
         Physics step; default the scene file's (1 ms, see models/README.md).
     load_mass_kg : float, optional
-        Moving mass of the isotonic/spring load; default 60 g per unit.
+        Moving mass of the isotonic/spring load; default 60 g per wire.
+    n_wires : int, optional
+        Wires the rig is sized for (its load scales with them), when each of the
+        ``n_units`` tendons is a fascicle of several parallel wires; default ``n_units``
+        (one tendon per wire).
 
     Returns
     -------
@@ -102,6 +106,9 @@ def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float
     if isinstance(n_units, bool) or not isinstance(n_units, (int, np.integer)) or n_units < 1:
         raise ValueError(f"n_units must be an integer >= 1, got {n_units!r}")
     n_units = int(n_units)
+    n_wires = n_units if n_wires is None else int(n_wires)
+    if n_wires < n_units:
+        raise ValueError(f"n_wires={n_wires} must be at least the n_units={n_units} tendons it is grouped into")
     for name, value in (("wire_length_m", wire_length_m), ("wire_pitch_m", wire_pitch_m),
                         ("timestep_s", timestep_s), ("load_mass_kg", load_mass_kg)):
         if value is not None and not (math.isfinite(value) and value > 0):
@@ -111,18 +118,18 @@ def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float
     spec = mujoco.MjSpec.from_string(xml)
     if timestep_s is not None:
         spec.option.timestep = timestep_s
-    _place_units(spec, n_units, wire_pitch_m)
+    _place_units(spec, n_units, wire_pitch_m, n_wires)
     spec.body(PLATE_BODY).pos[2] = wire_length_m
-    _scale_load(spec, n_units, wire_length_m / REFERENCE_WIRE_LENGTH_M, load_mass_kg)
+    _scale_load(spec, n_wires, wire_length_m / REFERENCE_WIRE_LENGTH_M, load_mass_kg)
     return spec
 
 
 def build_model(scene: str = "isometric", n_units: int = 50, wire_length_m: float = 0.1, *,
                 wire_pitch_m: float = 0.002, timestep_s: float | None = None,
-                load_mass_kg: float | None = None) -> mujoco.MjModel:
+                load_mass_kg: float | None = None, n_wires: int | None = None) -> mujoco.MjModel:
     """Compile :func:`build_spec` (same arguments) and check every wire's rest length."""
     model = build_spec(scene, n_units, wire_length_m, wire_pitch_m=wire_pitch_m,
-                       timestep_s=timestep_s, load_mass_kg=load_mass_kg).compile()
+                       timestep_s=timestep_s, load_mass_kg=load_mass_kg, n_wires=n_wires).compile()
     index = BundleIndex.from_model(model)
     if not np.allclose(index.rest_length_m, wire_length_m, rtol=1e-9, atol=0.0):
         raise ValueError(f"scene {scene!r} is malformed: wire rest lengths "
@@ -210,7 +217,8 @@ def grid_offsets(n_units: int, wire_pitch_m: float) -> np.ndarray:
                      np.zeros(n_units)], axis=1)
 
 
-def _place_units(spec: mujoco.MjSpec, n_units: int, wire_pitch_m: float) -> None:
+def _place_units(spec: mujoco.MjSpec, n_units: int, wire_pitch_m: float, n_wires: int) -> None:
+    """Tendons on the grid; plates sized for the grid of all ``n_wires`` (their mass with them)."""
     offsets = grid_offsets(n_units, wire_pitch_m)
     prefixes = [unit_prefix(k, n_units) for k in range(n_units)]
     unit_of = {p: k for k, p in enumerate(prefixes)}
@@ -219,8 +227,8 @@ def _place_units(spec: mujoco.MjSpec, n_units: int, wire_pitch_m: float) -> None
         k = unit_of.get(site.name[:width])
         if k is not None:
             site.pos = site.pos + offsets[k]
-    # Plates cover the grid with a margin of 1.5 pitches.
-    half = np.abs(offsets[:, :2]).max(axis=0) + 1.5 * wire_pitch_m
+    # Plates cover the grid of every wire with a margin of 1.5 pitches.
+    half = np.abs(grid_offsets(n_wires, wire_pitch_m)[:, :2]).max(axis=0) + 1.5 * wire_pitch_m
     for body in (spec.body(PLATE_BODY), spec.body(HOOK_BODY)):
         for geom in body.geoms:
             if geom.type == mujoco.mjtGeom.mjGEOM_BOX:
@@ -275,15 +283,19 @@ def wire_jacobian(model: mujoco.MjModel) -> np.ndarray:
     return jacobian
 
 
-def bias_tension_N(model: mujoco.MjModel) -> float:
+def bias_tension_N(model: mujoco.MjModel, wires_per_tendon=1) -> float:
     """The tension each wire carries when the bundle holds the load at the reference,
-    at rest (the hanging weight, the bias spring's preload); 0 in the isometric rig."""
+    at rest (the hanging weight, the bias spring's preload); 0 in the isometric rig.
+    ``wires_per_tendon`` (one value per tendon, or one for all): the wires of each
+    fascicle, which share its tendon's length and add their tensions."""
     if model.nv == 0:
         return 0.0
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     load = data.qfrc_bias - data.qfrc_passive            # what the wires must supply
-    per_tension = -wire_jacobian(model).sum(axis=0)      # a tension t in every wire pulls t·Σ(−J_i)
+    jacobian = wire_jacobian(model)
+    weights = np.broadcast_to(np.asarray(wires_per_tendon, dtype=float), jacobian.shape[:1])
+    per_tension = -(weights[:, None] * jacobian).sum(axis=0)   # a tension t in every wire pulls t·Σ n_f(−J_f)
     return float(np.linalg.lstsq(per_tension[:, None], load, rcond=None)[0][0])
 
 

@@ -53,6 +53,9 @@ DRIVER_RESPONSE_S = 0.1
 MUJOCO_WARNINGS: collections.deque[str] = collections.deque(maxlen=16)
 if mujoco.get_mju_user_warning() is None:
     mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
+#: above this many wires, the MuJoCo model has this many tendons, each a fascicle of parallel
+#: wires (every wire keeps its own thermal and phase state; a fascicle's share its length)
+FASCICLES_AUTO = 100
 #: NiTi's ultimate tensile strength (~1,400 MPa, F1140): a wire past it has diverged
 ULTIMATE_STRESS_PA = 1.4e9
 
@@ -151,10 +154,15 @@ class PhysicsPlant:
     ambient_step_at: int = 0        # ... at the start of this control step: cooling changes
     load_step_kg: float = 0.0       # mass added to the isotonic load (kg; < 0 removes) ...
     load_step_at: int = 0           # ... at the start of this control step
+    fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: FASCICLES_AUTO)
     _run: SimpleNamespace = field(default_factory=SimpleNamespace, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         check_unit_faults(self.dead_fraction, self.broadcast_loss)
+        if isinstance(self.fascicles, bool) or int(self.fascicles) != self.fascicles or self.fascicles < 0 \
+                or self.fascicles > self.n_units:
+            raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={self.n_units}, "
+                             f"got {self.fascicles!r}")
         if self.load_step_kg and self.rig.scene != "isotonic":
             raise ValueError(f"load_step_kg needs the isotonic rig's hanging load; scene {self.rig.scene!r} has none")
         if self.load_step_kg and self.model.body_mass[self.index.load_body_id] + self.load_step_kg <= 0:
@@ -182,9 +190,25 @@ class PhysicsPlant:
     # --- derived from the configuration, once -----------------------------------------
 
     @functools.cached_property
+    def n_tendons(self) -> int:
+        """The MuJoCo tendons: one per wire up to :data:`FASCICLES_AUTO` wires, else that many
+        fascicles (or ``fascicles`` if set)."""
+        return self.fascicles or min(self.n_units, FASCICLES_AUTO)
+
+    @functools.cached_property
+    def fascicle_of(self) -> np.ndarray:
+        """``(n_units,)`` the tendon of each wire: contiguous groups whose sizes differ by ≤ 1.
+        The wires of a fascicle share its length; its tendon pulls with their summed tension."""
+        return (np.arange(self.n_units) * self.n_tendons) // self.n_units
+
+    @functools.cached_property
+    def _fascicle_starts(self) -> np.ndarray:
+        return np.searchsorted(self.fascicle_of, np.arange(self.n_tendons))
+
+    @functools.cached_property
     def model(self) -> mujoco.MjModel:
-        return mjcf.build_model(self.rig.scene, self.n_units, float(np.mean(self.rig.wire.length_m)),
-                                timestep_s=self.rig.physics_step_s)
+        return mjcf.build_model(self.rig.scene, self.n_tendons, float(np.mean(self.rig.wire.length_m)),
+                                timestep_s=self.rig.physics_step_s, n_wires=self.n_units)
 
     @functools.cached_property
     def index(self) -> mjcf.BundleIndex:
@@ -205,14 +229,14 @@ class PhysicsPlant:
     @functools.cached_property
     def bias_tension_N(self) -> float:
         """Per-wire tension of the load at rest at the reference (0: isometric)."""
-        return mjcf.bias_tension_N(self.model)
+        return mjcf.bias_tension_N(self.model, np.bincount(self.fascicle_of))
 
     @functools.cached_property
     def fastest_mode_rad_s(self) -> float:
         """The scene's fastest mechanical mode with austenite (stiffest) wires; 0 if none."""
         wire = self.rig.wire
         stiffness = wire.modulus_austenite_Pa * np.mean(wire.area_m2) / np.mean(wire.length_m)
-        return mjcf.fastest_mode_rad_s(self.model, stiffness)
+        return mjcf.fastest_mode_rad_s(self.model, stiffness * np.bincount(self.fascicle_of))
 
     @property
     def stable_step_s(self) -> float:
@@ -331,7 +355,8 @@ class PhysicsPlant:
         """Wire end points ``(n_runs, n_units, 3)`` (m) and the hook pose (``(n_runs, 3)``, wxyz)."""
         xpos, index = self.period_data("site_xpos"), self.index
         hook = index.hook_body_id
-        return {"wire_start": xpos[:, index.anchor_site_ids], "wire_end": xpos[:, index.hook_site_ids],
+        wires = self.fascicle_of                        # a fascicle's wires are drawn along its tendon
+        return {"wire_start": xpos[:, index.anchor_site_ids[wires]], "wire_end": xpos[:, index.hook_site_ids[wires]],
                 "hook_position": self.period_data("xpos")[:, hook],
                 "hook_quat": self.period_data("xquat")[:, hook]}
 
@@ -383,7 +408,7 @@ class PhysicsPlant:
     def _relaxed(self, params: WireParams) -> _Wires:
         """Wires relaxed at ambient at the reference, as installed."""
         n_runs = len(params.length_m)
-        strain = params.pre_strain + (self.index.rest_length_m - params.length_m) / params.length_m
+        strain = params.pre_strain + (self.index.rest_length_m[self.fascicle_of] - params.length_m) / params.length_m
         # a loaded wire is oriented by its bias; a wire held at fixed length was trained
         # there (one heating and cooling cycle, as actuators are before use)
         installed = sma.installed_detwinned_fraction if self.bias_tension_N else sma.trained_detwinned_fraction
@@ -395,7 +420,7 @@ class PhysicsPlant:
 
     def _settle(self, shard: Shard) -> None:
         """Write the relaxed tensions and make the outputs consistent with them."""
-        shard.fields["ctrl"][:, _as_slice(self.index.actuator_ids)] = shard.state.tension_N
+        shard.fields["ctrl"][:, _as_slice(self.index.actuator_ids)] = self._tendon_tension(shard.state.tension_N)
         shard.batch.forward()
         shard.read_period_data()
 
@@ -410,7 +435,7 @@ class PhysicsPlant:
         offset = wires.params.pre_strain - 1.0
         hold_K = rig.hold_temperature_C + ZERO_CELSIUS_K
         max_current = rig.heater_current_A * heater_on
-        strain = np.multiply(length[rows, tendons], inv_length)
+        strain = np.multiply(self._wire_lengths(length[rows, tendons]), inv_length)
         strain += offset
         state, tension = wires.state, wires.tension_N
         wires_move = self.model.nv > 0          # with no degree of freedom, lengths never change
@@ -419,7 +444,7 @@ class PhysicsPlant:
         for k in range(rig.n_sub):
             with turn:                          # one shard's NumPy at a time, the other steps MuJoCo
                 if wires_move and k:
-                    np.multiply(length[rows, tendons], inv_length, out=strain)
+                    np.multiply(self._wire_lengths(length[rows, tendons]), inv_length, out=strain)
                     strain += offset
                 current = sma.driver_current_A(wires.params, state.temperature_K, state.martensite_fraction,
                                                hold_K, max_current, DRIVER_RESPONSE_S, rig.physics_step_s)
@@ -427,14 +452,24 @@ class PhysicsPlant:
                 if n_dead:
                     tension[:, :n_dead] = 0.0       # broken wires carry nothing
                 if wires_move:
-                    ctrl[rows, actuators] = tension
+                    ctrl[rows, actuators] = self._tendon_tension(tension)
             if wires_move:
                 self._mujoco_step(shard, ids, first_row, k)
         if not wires_move:                      # the outputs of the final tensions
-            ctrl[rows, actuators] = tension
+            ctrl[rows, actuators] = self._tendon_tension(tension)
             shard.batch.forward(ids=ids)
         shard.state = _Wires(wires.params, state, tension)
         shard.read_period_data()
+
+    def _wire_lengths(self, tendon_lengths: np.ndarray) -> np.ndarray:
+        """``(n_runs, n_units)`` wire lengths from the tendons' (a fascicle's wires share its)."""
+        return tendon_lengths if self.n_tendons == self.n_units else tendon_lengths[:, self.fascicle_of]
+
+    def _tendon_tension(self, tension: np.ndarray) -> np.ndarray:
+        """``(n_runs, n_tendons)``: each fascicle pulls with the sum of its wires' tensions."""
+        if self.n_tendons == self.n_units:
+            return tension
+        return np.add.reduceat(tension, self._fascicle_starts, axis=1)
 
     def _mujoco_step(self, shard: Shard, ids, first_row: int, k: int) -> None:
         try:
@@ -451,7 +486,8 @@ class PhysicsPlant:
             run, kind, info = warning
             where = ""
             if kind == mujoco.mjtWarning.mjWARN_BADCTRL:   # lastinfo is the actuator
-                where = f", unit {int(np.flatnonzero(self.index.actuator_ids == info)[0])}"
+                tendon = int(np.flatnonzero(self.index.actuator_ids == info)[0])
+                where = f", unit {int(self._fascicle_starts[tendon])}"
             text = f": {MUJOCO_WARNINGS[-1].strip()}" if MUJOCO_WARNINGS else ""
             raise RuntimeError(f"MuJoCo warning {kind.name} by t = {self.time_s:.3f} s "
                                f"in run position {run}{where}{text}")

@@ -126,10 +126,15 @@ LOAD_FAULTS = (
     Param("load_step_at", int, 0, "the control step the load changes at", unit="control steps", minimum=0,
           maximum=10**6),
 )
+#: the most wires a physics scenario builds
+MAX_UNITS = 10_000
 RUN_PARAMETERS = (
     LATENCY_PERIODS.replace(aliases=("sensor_latency_periods",)),
     Param("n_threads", int, 2, "threads that step the runs (results do not depend on it)", minimum=1,
           maximum=64),
+    Param("fascicles", int, 0, "MuJoCo tendons the wires are grouped into, each a fascicle of parallel "
+          "wires that keep their own thermal and phase state (0: one tendon per wire up to 100 wires, "
+          "then 100 fascicles)", minimum=0, maximum=MAX_UNITS),
 )
 STAIRCASE_PARAMETERS = (
     Param("y_ref_start", float, 0.0, "first level of the staircase"),
@@ -158,8 +163,6 @@ def rig(scene: str, p: Parameters) -> Rig:
                p.hold_temperature_C, Variability(p.diameter_cv, p.length_cv, p.temperature_sd_K))
 
 
-#: the most wires a physics scenario builds (one MuJoCo tendon each)
-MAX_UNITS = 10_000
 
 
 def scenario_parameters(scene: str, policy: str, y_ref: Param, staircase: bool, **defaults) -> Parameters:
@@ -183,7 +186,7 @@ def build(scene: str, policy: str, staircase: bool, p: Parameters) -> Setup:
     check_reachable(p, units.force_row)
     plant = PhysicsPlant(units, p.n_units, the_rig, sensor(p, p.latency_periods), p.n_threads,
                          p.dead_fraction, p.broadcast_loss, p.stuck_on_fraction, p.ambient_step_C, p.ambient_step_at,
-                         p.get("load_step_kg") or 0.0, p.get("load_step_at") or 0)
+                         p.get("load_step_kg") or 0.0, p.get("load_step_at") or 0, min(p.fascicles, p.n_units))
     if policy == "two-state":
         model = markov.two_state((cal.force_row[0] * cal.unit_output, cal.unit_output))
         estimator, horizon = estimate.PseudoInverse(model, p.n_units, known_broadcast_loss(p)), "one-step"

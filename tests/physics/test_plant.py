@@ -232,3 +232,44 @@ def test_mujoco_warnings_leave_no_log_file_and_print_nothing(capfd):
     assert not os.path.exists("MUJOCO_LOG.TXT")              # the test runs in its own temporary folder
     assert "WARNING" not in capfd.readouterr().out
     assert "QPOS" in physics_plant.MUJOCO_WARNINGS[-1]
+
+
+SPRING = Rig("spring", "force", control_period_s=0.6, physics_step_s=0.005, hold_temperature_C=70.0)
+
+
+def _spring_force(fascicles: int, commands) -> np.ndarray:
+    plant = PhysicsPlant(markov.two_state(), 20, SPRING, fascicles=fascicles)
+    plant.reset(run_seeds(0, range(3)))
+    forces = []
+    for command in commands:
+        plant.advance(np.tile(command, (3, 1)))
+        forces.append(plant.true_output())
+    return np.array(forces)
+
+
+def test_fascicles_pull_like_one_tendon_per_wire():
+    """20 wires on the bias spring as 4 fascicles (and as 1) against 20 tendons. Every wire keeps
+    its own state and the wires are parallel, so the force is the same to 1e-5 when all move
+    together (contract 6 periods, relax 6: 1e-12 while heating, the cooling transformation
+    amplifies the round-off to 3e-7), and within 0.5 % of the force when a random half
+    is heated every period (a wire at a hysteresis threshold can flip on a round-off of the
+    summed tensions, which then changes the path: 0.08 % of the force measured)."""
+    together = [(1.0, 0.0)] * 6 + [(0.0, 1.0)] * 6
+    wires = _spring_force(0, together)
+    for fascicles in (4, 1):
+        np.testing.assert_allclose(_spring_force(fascicles, together), wires, rtol=1e-5)
+    mixed = [(0.5, 0.5)] * 12
+    assert np.max(np.abs(_spring_force(4, mixed) - _spring_force(0, mixed))) < 5e-3 * np.max(wires)
+
+
+def test_ten_thousand_wires_need_only_a_hundred_tendons():
+    sc = catalog.load("sma-kalman").with_parameters(n_units=10_000, y_ref=0.6 * 10_000 * 1.592)
+    setup = sc.setup()
+    assert setup.plant.model.ntendon == 100 and setup.plant.n_units == 10_000
+    assert np.bincount(setup.plant.fascicle_of).tolist() == [100] * 100
+    from smamuscle.simulate import simulate
+    trace = simulate(sc, seed=0, runs=[0], n_steps=8, setup=setup)
+    assert trace.counts.shape == (8, 1, setup.plant.agent_model.n_states)
+    assert np.isclose(trace.y_true[-1, 0], 0.6 * 10_000 * 1.592, rtol=0.1)
+    with pytest.raises(ValueError, match="fascicles must be"):
+        PhysicsPlant(markov.two_state(), 4, Rig(), fascicles=5)
