@@ -73,7 +73,7 @@ class Bench:
                  physics_periods: int = 6, repeats: int = 3):
         self.runs, self.physics_runs = runs, physics_runs
         self.physics_batch, self.physics_periods, self.repeats = physics_batch, physics_periods, repeats
-        self._paper = {}
+        self._paper, self._costs = {}, {}
 
     def paper(self, name: str) -> tuple[float, float]:
         """Seconds of ``runs`` runs: batched engine, and a per-run loop around filterpy (measured once)."""
@@ -125,6 +125,111 @@ class Bench:
                    "no recording", t_plain, t_rec / t_plain, f"{100 * (t_rec / t_plain - 1):+.1f} %")
 
 
+    # --- scale in N (issue: campaigns at scale) -------------------------------------------
+
+    def step_cost_us(self, name: str, n: int, mode: str | None = None, **values) -> float:
+        """Microseconds per run per control step of ``name``'s closed loop at N = ``n`` (best of
+        the repeats; the batch is sized to about 2·10^6 agent-steps per step)."""
+        key = (name, n, mode, tuple(sorted(values.items())))
+        if key not in self._costs:
+            changes = {"n_units": n, "y_ref": 0.6 * n * (1.592 if name.startswith("sma") else 1.0), **values}
+            if mode:
+                changes["plant_mode"] = mode
+            setup = catalog.load(name).with_parameters(**changes).setup()
+            runs = 1000 if mode == "aggregate" else max(1, min(1000, 2_000_000 // n))
+            steps = 10 if name.startswith("sma") else 20
+            y_ref = setup.reference_values(steps)
+            best = min(_timed(lambda: closed_loop(setup.plant, setup.estimator, setup.policy, y_ref,
+                                                  run_seeds(0, range(runs)))) for _ in range(self.repeats))
+            self._costs[key] = best / runs / steps * 1e6
+        return self._costs[key]
+
+    def step_cost_row(self, plant: str, n: int) -> Row:
+        name, mode = {"per_agent": ("paper-kalman", "per-agent"), "aggregate": ("paper-kalman", "aggregate"),
+                      "physics": ("sma-kalman", None)}[plant]
+        label = {"per_agent": "Markov plant, per-agent", "aggregate": "Markov plant, aggregate",
+                 "physics": "physics plant (isometric)"}[plant]
+        return Row(f"step_cost_{plant}_{_short(n)}", f"cost per control step: {label}, N = {n:,}",
+                   self.step_cost_us(name, n, mode), "µs/run-step")
+
+    def markov_per_agent(self) -> Row:
+        n = 10**6
+        both = self.step_cost_us("paper-kalman", n, "per-agent", n_threads=2)
+        one = self.step_cost_us("paper-kalman", n, "per-agent", n_threads=1)
+        rate, single = n / both, n / one
+        return Row("markov_per_agent_1e6", "Markov plant, per-agent, closed loop at N = 10^6, 2 threads",
+                   rate, "M agent-steps/s", "1 thread", single, rate / single, f"{rate / single:.2f}x")
+
+    def markov_aggregate_flat(self) -> Row:
+        big, small = (self.step_cost_us("paper-kalman", n, "aggregate") for n in (10**9, 50))
+        per_agent = self.step_cost_us("paper-kalman", 50, "per-agent")
+        return Row("markov_aggregate_flat", "aggregate mode: cost per step at N = 10^9 over N = 50 "
+                   f"(at N = 50 it runs {per_agent / small:.1f}x as fast as per-agent)", big, "µs/run-step",
+                   "N = 50", small, big / small, f"{big / small:.2f}")
+
+    def physics_fascicles(self) -> Row:
+        n = 10**4
+        sc = catalog.load("sma-spring-staircase").with_parameters(n_units=n, y_ref=44.0 * n / 50,
+                                                                   y_ref_start=28.0 * n / 50)
+        setup = sc.setup()
+        periods = 20
+        wall = min(_timed(lambda: simulate(sc, 0, n_steps=periods, setup=setup)) for _ in range(self.repeats))
+        simulated = periods * setup.plant.control_period_s
+        return Row("physics_fascicles_1e4", f"physics plant, one N = 10^4 spring-rig run on "
+                   f"{setup.plant.n_tendons} fascicle tendons ({simulated:.0f} s simulated)", wall, "s",
+                   ratio=simulated / wall, ratio_text=f"real-time factor {simulated / wall:.1f}x")
+
+    def sma_kalman_montecarlo_10000(self) -> Row:
+        wall = _timed(lambda: montecarlo(catalog.load("sma-kalman"), 10_000))
+        return Row("sma_kalman_mc_10000", "sma-kalman Monte Carlo, 10,000 runs (one process)", wall, "s")
+
+    def dask_overhead(self) -> Row:
+        """The same campaign on a 2-worker Dask LocalCluster and on the local executor (2 processes)."""
+        from . import campaign, executors
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "bench.toml"
+            path.write_text(DASK_CAMPAIGN)
+            spec = campaign.load(path)
+            times = {}
+            for name, make in (("local", lambda: executors.Processes(2)),
+                               ("dask", lambda: executors.Dask(workers=2))):
+                executor = make()
+                try:
+                    times[name] = _timed(lambda executor=executor, name=name: campaign.run(
+                        spec, Path(tmp) / name, executor, progress=False))
+                finally:
+                    executor.close()
+        ratio = times["dask"] / times["local"]
+        return Row("dask_overhead", f"campaign of {len(spec.cells)} x {spec.runs} sma-kalman runs, Dask "
+                   "LocalCluster (2 workers)", times["dask"], "s", "local executor, 2 processes",
+                   times["local"], ratio, f"{ratio:.2f}")
+
+
+#: the campaign the dask_overhead row runs twice (about 30 s on 2 cores)
+DASK_CAMPAIGN = """\
+scenario = "sma-kalman"
+runs = 2500
+seed = 0
+chunk_runs = 250
+
+[grid]
+sensor_noise_sd = [0.0, 0.2, 0.4, 0.6]
+dead_fraction = [0.0, 0.1]
+"""
+
+
+def _short(n: int) -> str:
+    for power, suffix in ((9, "1e9"), (6, "1e6"), (4, "1e4")):
+        if n == 10**power:
+            return suffix
+    return f"{n // 1000}k" if n >= 1000 else str(n)
+
+
+#: cost per control step against N, for each plant and mode (where it applies)
+STEP_COSTS = [("per_agent", n) for n in (50, 500, 5000, 50_000, 10**6)] + \
+    [("aggregate", n) for n in (50, 500, 5000, 50_000, 10**6, 10**9)] + [("physics", n) for n in (50, 500, 5000)]
+
+
 #: row id -> how to measure it
 ROWS = {
     "paper_mc_two_state_10k": lambda b: b.paper_row("paper_mc_two_state_10k", ("paper-two-state",),
@@ -139,6 +244,13 @@ ROWS = {
     "sma_kalman_mc_1000": Bench.sma_kalman_montecarlo,
     "sma_kalman_single_run": Bench.sma_kalman_single_run,
     "recording_overhead": Bench.recording_overhead,
+    "markov_per_agent_1e6": Bench.markov_per_agent,
+    "markov_aggregate_flat": Bench.markov_aggregate_flat,
+    "physics_fascicles_1e4": Bench.physics_fascicles,
+    "sma_kalman_mc_10000": Bench.sma_kalman_montecarlo_10000,
+    "dask_overhead": Bench.dask_overhead,
+    **{f"step_cost_{plant}_{_short(n)}": (lambda b, plant=plant, n=n: b.step_cost_row(plant, n))
+       for plant, n in STEP_COSTS},
 }
 
 
