@@ -129,14 +129,15 @@ class Bench:
 
     def step_cost_us(self, name: str, n: int, mode: str | None = None, **values) -> float:
         """Microseconds per run per control step of ``name``'s closed loop at N = ``n`` (best of
-        the repeats; the batch is sized to about 2·10^6 agent-steps per step)."""
+        the repeats; the batch is sized to about 2·10^6 agent-steps per step, 2·10^5 wires)."""
         key = (name, n, mode, tuple(sorted(values.items())))
         if key not in self._costs:
             changes = {"n_units": n, "y_ref": 0.6 * n * (1.592 if name.startswith("sma") else 1.0), **values}
             if mode:
                 changes["plant_mode"] = mode
             setup = catalog.load(name).with_parameters(**changes).setup()
-            runs = 1000 if mode == "aggregate" else max(1, min(1000, 2_000_000 // n))
+            budget = 200_000 if name.startswith("sma") else 2_000_000
+            runs = 1000 if mode == "aggregate" else max(1, min(1000, budget // n))
             steps = 10 if name.startswith("sma") else 20
             y_ref = setup.reference_values(steps)
             best = min(_timed(lambda: closed_loop(setup.plant, setup.estimator, setup.policy, y_ref,
@@ -230,8 +231,11 @@ STEP_COSTS = [("per_agent", n) for n in (50, 500, 5000, 50_000, 10**6)] + \
     [("aggregate", n) for n in (50, 500, 5000, 50_000, 10**6, 10**9)] + [("physics", n) for n in (50, 500, 5000)]
 
 
-#: row id -> how to measure it
+#: row id -> how to measure it (the scale rows first: they measure both cores, which the
+#: physics rows' MuJoCo threads and the filterpy loops can leave less idle)
 ROWS = {
+    "markov_per_agent_1e6": Bench.markov_per_agent,
+    "markov_aggregate_flat": Bench.markov_aggregate_flat,
     "paper_mc_two_state_10k": lambda b: b.paper_row("paper_mc_two_state_10k", ("paper-two-state",),
                                                     f"paper-two-state Monte Carlo, {b.runs} runs"),
     "paper_mc_kalman_10k": lambda b: b.paper_row("paper_mc_kalman_10k", ("paper-kalman",),
@@ -244,8 +248,6 @@ ROWS = {
     "sma_kalman_mc_1000": Bench.sma_kalman_montecarlo,
     "sma_kalman_single_run": Bench.sma_kalman_single_run,
     "recording_overhead": Bench.recording_overhead,
-    "markov_per_agent_1e6": Bench.markov_per_agent,
-    "markov_aggregate_flat": Bench.markov_aggregate_flat,
     "physics_fascicles_1e4": Bench.physics_fascicles,
     "sma_kalman_mc_10000": Bench.sma_kalman_montecarlo_10000,
     "dask_overhead": Bench.dask_overhead,

@@ -113,7 +113,7 @@ def counts_of(states: np.ndarray, n_states: int) -> np.ndarray:
 #: which BTRS, accepting ≥ 0.75 of its attempts, exceeds with probability < 1e-37)
 UNIFORMS_PER_PERIOD = 128
 #: below this mean, a binomial is drawn by inversion (sequential search), above by BTRS
-INVERSION_MEAN = 10.0
+INVERSION_MEAN = 40.0
 _LOG_FACTORIAL_TABLE = np.array([0.0, 0.0, 0.6931471805599453, 1.791759469228055, 3.1780538303479458,
                                  4.787491742782046, 6.579251212010101, 8.525161361065415, 10.60460290274525,
                                  12.801827480081469])
@@ -139,27 +139,30 @@ def binomial(n: np.ndarray, p: np.ndarray, keys: np.ndarray, step: int) -> np.nd
     flip = p > 0.5
     q = np.where(flip, 1.0 - p, p)
     out = np.zeros(n.shape, dtype=np.int64)
-    small = n * q < INVERSION_MEAN
+    random = (n > 0) & (q > 0)                            # the others are 0 (then n − 0 if flipped)
+    small = random & (n * q < INVERSION_MEAN)
     first = step * UNIFORMS_PER_PERIOD
     if small.any():
         out[small] = _inversion(n[small], q[small], keys[small], first)
-    if (~small).any():
-        out[~small] = _btrs(n[~small], q[~small], keys[~small], first)
+    large = random & ~small
+    if large.any():
+        out[large] = _btrs(n[large], q[large], keys[large], first)
     return np.where(flip, n - out, out)
 
 
 def _inversion(n, p, keys, first):
-    """Sequential search of the CDF from 0 (mean n·p < 10: a few dozen terms at most)."""
+    """Sequential search of the CDF from 0 (mean n·p < 10: a few dozen terms at most), on
+    the draws still searching only."""
     u = uniforms(keys, first)
     k = np.zeros(n.shape, dtype=np.int64)
     pmf = np.exp(n * np.log1p(-p))                        # P(0) = (1 − p)^n
-    cdf, ratio = pmf.copy(), p / np.where(p < 1.0, 1.0 - p, 1.0)
-    pending = (u > cdf) & (k < n)
-    while pending.any():
-        k = np.where(pending, k + 1, k)
-        pmf = np.where(pending, pmf * (n - k + 1) / np.maximum(k, 1) * ratio, pmf)
-        cdf = np.where(pending, cdf + pmf, cdf)
-        pending &= (u > cdf) & (k < n) & (pmf > 0)
+    cdf, ratio = pmf.copy(), p / (1.0 - p)
+    live = np.flatnonzero((u > cdf) & (k < n))
+    while live.size:
+        k[live] += 1
+        pmf[live] *= (n[live] - k[live] + 1) / k[live] * ratio[live]
+        cdf[live] += pmf[live]
+        live = live[(u[live] > cdf[live]) & (k[live] < n[live]) & (pmf[live] > 0)]
     return k
 
 
