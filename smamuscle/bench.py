@@ -185,21 +185,24 @@ class Bench:
         return Row("sma_kalman_mc_10000", "sma-kalman Monte Carlo, 10,000 runs (one process)", wall, "s")
 
     def dask_overhead(self) -> Row:
-        """The same campaign on a 2-worker Dask LocalCluster and on the local executor (2 processes)."""
+        """The same campaign on a 2-worker Dask LocalCluster and on the local executor (2 processes),
+        interleaved twice, the best of each (this machine's timings vary by ±20 % between runs)."""
         from . import campaign, executors
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "bench.toml"
             path.write_text(DASK_CAMPAIGN)
             spec = campaign.load(path)
-            times = {}
-            for name, make in (("local", lambda: executors.Processes(2)),
-                               ("dask", lambda: executors.Dask(workers=2))):
-                executor = make()
-                try:
-                    times[name] = _timed(lambda executor=executor, name=name: campaign.run(
-                        spec, Path(tmp) / name, executor, progress=False))
-                finally:
-                    executor.close()
+            times = {"local": np.inf, "dask": np.inf}
+            for repeat in range(2):
+                for name, make in (("local", lambda: executors.Processes(2)),
+                                   ("dask", lambda: executors.Dask(workers=2))):
+                    executor = make()
+                    try:
+                        out = Path(tmp) / f"{name}-{repeat}"
+                        times[name] = min(times[name], _timed(lambda executor=executor, out=out: campaign.run(
+                            spec, out, executor, progress=False)))
+                    finally:
+                        executor.close()
         ratio = times["dask"] / times["local"]
         return Row("dask_overhead", f"campaign of {len(spec.cells)} x {spec.runs} sma-kalman runs, Dask "
                    "LocalCluster (2 workers)", times["dask"], "s", "local executor, 2 processes",

@@ -16,8 +16,14 @@ from .scenario import Scenario
 CATALOG = {
     "paper-two-state": "smamuscle.paper:two_state_scenario",
     "paper-kalman": "smamuscle.paper:kalman_scenario",
+    "paper-mmse": "smamuscle.paper:mmse_scenario",
+    "paper-mpc": "smamuscle.paper:mpc_scenario",
+    "two-state-onestep": "smamuscle.paper:two_state_onestep_scenario",
+    "two-state-dp": "smamuscle.paper:two_state_dp_scenario",
     "sma-two-state": "smamuscle.physics.scenarios:sma_two_state",
     "sma-kalman": "smamuscle.physics.scenarios:sma_kalman",
+    "sma-mmse": "smamuscle.physics.scenarios:sma_mmse",
+    "sma-mpc": "smamuscle.physics.scenarios:sma_mpc",
     "sma-isotonic-staircase": "smamuscle.physics.scenarios:sma_isotonic_staircase",
     "sma-spring-staircase": "smamuscle.physics.scenarios:sma_spring_staircase",
 }

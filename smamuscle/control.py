@@ -16,10 +16,13 @@ clip((N̂_C − y_ref)/N̂_C, 0, 1) above it.
 """
 from __future__ import annotations
 
+import functools
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .ensemble import transition_covariance
 from .markov import AgentModel, with_broadcast_loss
 
 HORIZONS = ("one-step", "K-step")
@@ -73,3 +76,163 @@ class LookAhead:
         (one step ahead, or K steps ahead once every delay state has settled)."""
         A = with_broadcast_loss(self.model.transition_matrix(broadcast), self.broadcast_loss)
         return (counts[:, None, :] * A * self._row[None, :, None]).sum(axis=(-1, -2))
+
+
+@dataclass(frozen=True)
+class MeanSquare:
+    """Variance-aware K-step look-ahead (minimum mean-square error): the broadcast u that
+    minimises E[(y(t+K) − y_ref)²] = (c A(u) N̂ − y_ref)² + w · c Q(u) cᵀ.
+
+    ``c`` = H*[0] (eq 28), and Q(u) is eq 15 with N̂ for N: the multinomial variance of the
+    one random step; the K − 1 steps after it are forced, so it reaches y(t+K) unchanged.
+    Both terms are quadratic in u (A is affine in u, eq 3), so the minimum over the box
+    [0, 1]^P is found exactly: on every face of the box (each parameter free, 0 or 1) the
+    stationary point of the restricted quadratic, if it is a minimum inside the face;
+    faces with fewer transitions come first, so ties go to the sparser broadcast. With
+    ``variance_weight`` w = 0 this is :class:`LookAhead`'s K-step choice.
+    """
+
+    model: AgentModel
+    variance_weight: float = 1.0
+    broadcast_loss: float = 0.0
+    _faces: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if not (np.isfinite(self.variance_weight) and self.variance_weight >= 0):
+            raise ValueError(f"variance_weight must be a finite number >= 0, got {self.variance_weight}")
+        if not 0.0 <= self.broadcast_loss < 1.0:
+            raise ValueError(f"broadcast_loss must be a probability in [0, 1), got {self.broadcast_loss}")
+        P = len(self.model.parameter_names)
+        faces = sorted(itertools.product((0.0, 1.0, None), repeat=P),
+                       key=lambda f: (sum(v is not None and v > 0 for v in f) + sum(v is None for v in f),
+                                      sum(v is None for v in f)))
+        object.__setattr__(self, "_faces", tuple(faces))
+
+    @property
+    def output_row(self) -> np.ndarray:
+        return self.model.H_star[0].copy()
+
+    def _quadratic(self, counts: np.ndarray, y_ref: np.ndarray):
+        """J(u) = uᵀ M u + 2 bᵀ u + const per run: M ``(R, P, P)``, b ``(R, P)``, and J's parts."""
+        c, q, w = self.output_row, self.broadcast_loss, self.variance_weight
+        m = self.model.n_states
+        A0 = (1.0 - q) * self.model.A0 + q * np.eye(m)
+        D = (1.0 - q) * self.model.parameter_directions               # (P, m, m), columns k
+        N = np.maximum(counts, 0.0)
+        mean0 = (counts * (c @ A0)).sum(axis=-1)
+        g = (counts[:, None, :] * (c @ D)).sum(axis=-1)                  # (R, P)
+        b0, e = c @ A0, c @ D                                            # (m,), (P, m): c·a_k
+        s0, f = (c ** 2) @ A0, (c ** 2) @ D                              # Σ_i c_i² a_ik
+        error = mean0 - np.asarray(y_ref, dtype=float)
+        M = g[:, :, None] * g[:, None, :] - w * np.einsum("rk,pk,qk->rpq", N, e, e)
+        b = error[:, None] * g + 0.5 * w * ((N[:, None, :] * (f - 2 * b0 * e)[None]).sum(axis=-1))
+        const = error ** 2 + w * (N * (s0 - b0 ** 2)).sum(axis=-1)
+        return M, b, const
+
+    def objective(self, counts: np.ndarray, y_ref: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
+        """E[(y(t+K) − y_ref)²] under the model, per run, for ``broadcast`` ``(R, P)``."""
+        M, b, const = self._quadratic(counts, y_ref)
+        u = np.asarray(broadcast, dtype=float)
+        return np.einsum("rp,rpq,rq->r", u, M, u) + 2 * (b * u).sum(axis=-1) + const
+
+    def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        M, b, const = self._quadratic(counts, y_ref)
+        n_runs, P = b.shape
+        best_u, best_J = np.zeros((n_runs, P)), np.full(n_runs, np.inf)
+        for face in self._faces:
+            free = [p for p, v in enumerate(face) if v is None]
+            u = np.tile([0.0 if v is None else v for v in face], (n_runs, 1))
+            ok = np.ones(n_runs, dtype=bool)
+            if free:
+                fixed = [p for p in range(P) if p not in free]
+                Mff = M[:, free][:, :, free]
+                rhs = -(b[:, free] + np.einsum("rij,rj->ri", M[:, free][:, :, fixed], u[:, fixed]))
+                eig = np.linalg.eigvalsh(Mff)
+                ok = eig.min(axis=-1) > 1e-12 * np.maximum(np.abs(eig).max(axis=-1), 1e-300)
+                solution = np.linalg.solve(np.where(ok[:, None, None], Mff, np.eye(len(free))), rhs[..., None])[..., 0]
+                u[:, free] = solution
+                ok &= np.all((solution >= 0.0) & (solution <= 1.0), axis=-1)
+            J = np.einsum("rp,rpq,rq->r", u, M, u) + 2 * (b * u).sum(axis=-1) + const
+            margin = 1e-12 * np.maximum(np.abs(np.where(np.isfinite(best_J), best_J, 0.0)), 1.0)
+            better = ok & (best_J - margin > J)
+            best_u[better], best_J[better] = u[better], J[better]
+        return best_u
+
+    def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
+        """c A(u) N̂: the output K steps on that this broadcast aims at."""
+        A = with_broadcast_loss(self.model.transition_matrix(broadcast), self.broadcast_loss)
+        return (counts[:, None, :] * A * self.output_row[None, :, None]).sum(axis=(-1, -2))
+
+
+@dataclass(frozen=True)
+class RecedingHorizon:
+    """Receding-horizon stochastic MPC with a rollout: the first broadcast is searched exactly
+    on a grid (each parameter alone at ``levels`` + 1 probabilities, the others 0), the plan
+    then follows the K-step look-ahead on the predicted mean counts for ``horizon`` − 1
+    steps, and the first broadcast with the least cost is applied.
+
+    Cost: Σ_{h=1..H} [(c μ_h − y_ref)² + w · c Σ_h cᵀ] + λ Σ_k u_k with c = H*[0] (the
+    output once the delays settle; costing the actual output's transients instead made
+    it slower), the means and covariances predicted as in the Kalman filter
+    (μ_{h+1} = A μ_h, Σ_{h+1} = A Σ_h Aᵀ + Q(μ_h, A), eq 15 and 18).
+    """
+
+    model: AgentModel
+    horizon: int = 5
+    variance_weight: float = 0.3
+    transition_weight: float = 0.0
+    levels: int = 40
+    broadcast_loss: float = 0.0
+    chunk_runs: int = 512
+
+    def __post_init__(self):
+        if not isinstance(self.horizon, int) or self.horizon < self.model.K:
+            raise ValueError(f"horizon must be an integer >= K = {self.model.K} (the look-ahead's), got {self.horizon}")
+        for name in ("variance_weight", "transition_weight"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0")
+
+    @functools.cached_property
+    def candidates(self) -> np.ndarray:
+        """The first broadcasts searched ``(C, P)``."""
+        P = len(self.model.parameter_names)
+        levels = np.linspace(0.0, 1.0, self.levels + 1)[1:]
+        rows = [np.zeros(P)] + [np.eye(P)[p] * level for p in range(P) for level in levels]
+        return np.array(rows)
+
+    @functools.cached_property
+    def _rollout(self) -> LookAhead:
+        return LookAhead(self.model, "K-step", self.broadcast_loss)
+
+    def cost(self, counts: np.ndarray, y_ref: np.ndarray, first: np.ndarray) -> np.ndarray:
+        """The plan's cost per run and candidate ``(R, C)`` for first broadcasts ``(C, P)``."""
+        q, m = self.broadcast_loss, self.model.n_states
+        row = self.model.H_star[0]
+        R, C = counts.shape[0], first.shape[0]
+        y = np.repeat(np.asarray(y_ref, dtype=float), C)
+        A = with_broadcast_loss(self.model.transition_matrix(first), q)                 # (C, m, m)
+        A = np.broadcast_to(A, (R, C, m, m)).reshape(R * C, m, m)
+        mean = np.repeat(counts, C, axis=0)
+        cov = np.zeros((R * C, m, m))
+        total = self.transition_weight * np.tile(first.sum(axis=-1), R)
+        for h in range(self.horizon):
+            if h:
+                A = with_broadcast_loss(self.model.transition_matrix(self._rollout.choose(mean, y)), q)
+            cov = A @ cov @ A.transpose(0, 2, 1) + transition_covariance(np.maximum(mean, 0.0), A)
+            mean = np.einsum("rij,rj->ri", A, mean)
+            total = total + ((mean * row).sum(axis=-1) - y) ** 2 + self.variance_weight * np.einsum(
+                "i,rij,j->r", row, cov, row)
+        return total.reshape(R, C)
+
+    def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        out = np.empty((counts.shape[0], len(self.model.parameter_names)))
+        y_ref = np.broadcast_to(np.asarray(y_ref, dtype=float), counts.shape[:1])
+        for start in range(0, counts.shape[0], self.chunk_runs):
+            rows = slice(start, start + self.chunk_runs)
+            out[rows] = self.candidates[np.argmin(self.cost(counts[rows], y_ref[rows], self.candidates), axis=1)]
+        return out
+
+    def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
+        """c A(u) N̂ with c = H*[0]: where the applied broadcast leads once the delays settle."""
+        A = with_broadcast_loss(self.model.transition_matrix(broadcast), self.broadcast_loss)
+        return (counts[:, None, :] * A * self.model.H_star[0][None, :, None]).sum(axis=(-1, -2))

@@ -37,12 +37,16 @@ def stream_keys(run_seeds: Sequence[np.random.SeedSequence], n_streams: int) -> 
 def uniforms(keys: np.ndarray, step: int) -> np.ndarray:
     """The ``step``-th uniform in [0, 1) of every SplitMix64 stream in ``keys``."""
     z = keys + np.uint64((int(GAMMA) * (step + 1)) % 2**64)
-    z ^= z >> _S30
-    z *= _M1
-    z ^= z >> _S27
-    z *= _M2
-    z ^= z >> _S31
-    return (z >> _S11).astype(np.float64) * _TO_UNIT
+    shifted = np.empty_like(z)                 # one scratch array: the mix is memory-bound
+    for shift, multiplier in ((_S30, _M1), (_S27, _M2), (_S31, None)):
+        np.right_shift(z, shift, out=shifted)
+        z ^= shifted
+        if multiplier is not None:
+            z *= multiplier
+    np.right_shift(z, _S11, out=z)
+    u = z.astype(np.float64)
+    u *= _TO_UNIT
+    return u
 
 
 def next_states(states: np.ndarray, A: np.ndarray, u: np.ndarray,

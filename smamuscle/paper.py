@@ -9,17 +9,19 @@ look-ahead (eq 26-28). Neither imports MuJoCo.
 """
 from __future__ import annotations
 
-from . import control, estimate, markov, reference
+from . import control, estimate, markov, optimal, reference
 from .params import Param, Parameters
-from .plant import PLANT_MODES, MarkovPlant
+from .plant import PLANT_MODES, MarkovPlant, Sensor
 from .scenario import (
     DEAD_ESTIMATE,
     LATENCY_PERIODS,
+    MPC_PARAMETERS,
     N_UNITS,
     PROCESS_NOISE,
     SENSOR_FAULTS,
     SENSOR_NOISE_SD,
     UNIT_FAULTS,
+    VARIANCE_WEIGHT,
     Y_REF,
     Scenario,
     Setup,
@@ -51,6 +53,13 @@ def _plant(p: Parameters) -> MarkovPlant:
                        dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss, n_threads=p.n_threads)
 
 
+MMSE_PARAMETERS = Parameters((*KALMAN_PARAMETERS.specs, VARIANCE_WEIGHT))
+MPC_SCENARIO_PARAMETERS = Parameters((*KALMAN_PARAMETERS.specs, *MPC_PARAMETERS))
+#: the two-state plant of the exact optimum: no sensor faults (with no noise, the output reveals N_C)
+TWO_STATE_PLANT_PARAMETERS = Parameters((N_UNITS.replace(maximum=optimal.MAX_UNITS), Y_REF, SENSOR_NOISE_SD,
+                                         PLANT_MODE, N_THREADS))
+
+
 def build_two_state(p: Parameters) -> Setup:
     model = markov.two_state()
     inverse = estimate.compensating(estimate.PseudoInverse(model, p.n_units, known_broadcast_loss(p)),
@@ -67,6 +76,65 @@ def build_kalman(p: Parameters) -> Setup:
     kalman = estimate.compensating(kalman, known_latency(p, p.latency_periods))
     return Setup(_plant(p), kalman, control.LookAhead(model, "K-step", known_broadcast_loss(p)),
                  reference.Constant(p.y_ref), N_STEPS, MONTECARLO_STEPS)
+
+
+def build_mmse(p: Parameters) -> Setup:
+    """Policy 2 with the variance-aware K-step look-ahead in place of the K-step one."""
+    setup = build_kalman(p)
+    policy = control.MeanSquare(setup.estimator.model, p.variance_weight, known_broadcast_loss(p))
+    return Setup(setup.plant, setup.estimator, policy, setup.reference, N_STEPS, MONTECARLO_STEPS)
+
+
+def build_mpc(p: Parameters) -> Setup:
+    """Policy 2 with the receding-horizon plan in place of the K-step look-ahead."""
+    setup = build_kalman(p)
+    policy = control.RecedingHorizon(setup.estimator.model, p.mpc_horizon, p.mpc_variance_weight,
+                                     p.transition_weight, broadcast_loss=known_broadcast_loss(p))
+    return Setup(setup.plant, setup.estimator, policy, setup.reference, N_STEPS, MONTECARLO_STEPS)
+
+
+def mpc_scenario() -> Scenario:
+    return Scenario("paper-mpc", "policy 2 with receding-horizon stochastic MPC: the first broadcast searched on "
+                    "a grid, then the K-step look-ahead on the predicted means, costing the settled output's "
+                    "squared error and variance over the horizon, on the six-state Markov plant",
+                    MPC_SCENARIO_PARAMETERS, build_mpc)
+
+
+def _two_state_plant(p: Parameters) -> MarkovPlant:
+    model = markov.two_state()
+    check_reachable(p, model.force_row)
+    return MarkovPlant(model, p.n_units, p.plant_mode, Sensor(p.sensor_noise_sd), n_threads=p.n_threads)
+
+
+def build_two_state_onestep(p: Parameters) -> Setup:
+    model = markov.two_state()
+    return Setup(_two_state_plant(p), estimate.PseudoInverse(model, p.n_units), control.LookAhead(model, "one-step"),
+                 reference.Constant(p.y_ref), N_STEPS, MONTECARLO_STEPS)
+
+
+def build_two_state_dp(p: Parameters) -> Setup:
+    model = markov.two_state()
+    policy = optimal.ExactOptimum(model, p.n_units)
+    policy.solution(p.y_ref)                      # built now: an unreachable band is refused here
+    return Setup(_two_state_plant(p), estimate.PseudoInverse(model, p.n_units), policy,
+                 reference.Constant(p.y_ref), N_STEPS, MONTECARLO_STEPS)
+
+
+def mmse_scenario() -> Scenario:
+    return Scenario("paper-mmse", "policy 2 with the variance-aware K-step look-ahead: the broadcast minimising "
+                    "E[(y(t+K) − y_ref)²], the squared mean error plus the multinomial variance (eq 15), on the "
+                    "six-state Markov plant", MMSE_PARAMETERS, build_mmse)
+
+
+def two_state_onestep_scenario() -> Scenario:
+    return Scenario("two-state-onestep", "policy 1 (algebraic inverse, one-step look-ahead) on a plant of N equal "
+                    "two-state units, whose output reveals N_C", TWO_STATE_PLANT_PARAMETERS, build_two_state_onestep)
+
+
+def two_state_dp_scenario() -> Scenario:
+    return Scenario("two-state-dp", "the exact optimum on a plant of N equal two-state units: value iteration on "
+                    "N_C minimises the expected settling step (a bound no policy beats there)",
+                    TWO_STATE_PLANT_PARAMETERS, build_two_state_dp)
 
 
 def two_state_scenario() -> Scenario:

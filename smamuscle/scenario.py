@@ -162,6 +162,17 @@ def sensor(p: Parameters, latency_periods: int):
     return Sensor(p.sensor_noise_sd, latency_periods, p.sensor_bias, p.sensor_drift_per_step, p.dropout)
 
 
+VARIANCE_WEIGHT = Param("variance_weight", float, 1.0, "weight w of the predicted multinomial variance in "
+                        "the MMSE policy's cost (c A(u) N̂ − y_ref)² + w c Q(u) cᵀ; 0 gives the K-step look-ahead",
+                        minimum=0.0, maximum=1e6)
+MPC_PARAMETERS = (
+    Param("mpc_horizon", int, 5, "steps the receding-horizon plan looks ahead (>= K)", unit="control steps",
+          minimum=1, maximum=50),
+    Param("mpc_variance_weight", float, 0.3, "weight of the predicted output variance in the plan's cost",
+          minimum=0.0, maximum=1e6),
+    Param("transition_weight", float, 0.0, "cost per unit of broadcast probability (fewer transitions)",
+          minimum=0.0, maximum=1e6),
+)
 PROCESS_NOISE = Param("process_noise", str, "estimated", "the Kalman prediction's Q: eq 20 with N̂ "
                       "substituted ('estimated') or the conservative bound with N_total ('bound', eq 21 "
                       "corrected)", choices=("estimated", "bound"))

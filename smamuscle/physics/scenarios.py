@@ -30,11 +30,13 @@ from ..params import Param, ParameterError, Parameters
 from ..scenario import (
     DEAD_ESTIMATE,
     LATENCY_PERIODS,
+    MPC_PARAMETERS,
     N_UNITS,
     PROCESS_NOISE,
     SENSOR_FAULTS,
     SENSOR_NOISE_SD,
     UNIT_FAULTS,
+    VARIANCE_WEIGHT,
     Y_REF,
     Scenario,
     Setup,
@@ -173,7 +175,9 @@ def scenario_parameters(scene: str, policy: str, y_ref: Param, staircase: bool, 
     specs += list(LOAD_FAULTS) if scene == "isotonic" else []
     if staircase:
         specs += [p.replace(unit=unit) if p.name == "y_ref_start" else p for p in STAIRCASE_PARAMETERS]
-    specs += [PROCESS_NOISE, *DEAD_ESTIMATE] if policy == "kalman" else []
+    specs += [PROCESS_NOISE, *DEAD_ESTIMATE] if policy in ("kalman", "mmse", "mpc") else []
+    specs += [VARIANCE_WEIGHT] if policy == "mmse" else []
+    specs += list(MPC_PARAMETERS) if policy == "mpc" else []
     specs += [*RUN_PARAMETERS, *rig_parameters(scene).specs]
     return Parameters(specs).with_defaults(**defaults)
 
@@ -197,7 +201,13 @@ def build(scene: str, policy: str, staircase: bool, p: Parameters) -> Setup:
         estimator = estimate.Kalman(model, p.n_units, p.process_noise, r, sensor_variance=p.sensor_noise_sd ** 2,
                                     broadcast_loss=known_broadcast_loss(p), dead_prior_sd=dead_sd)
     estimator = estimate.compensating(estimator, known_latency(p, p.latency_periods))
-    policy_ = control.LookAhead(model, horizon, known_broadcast_loss(p))
+    if policy == "mmse":
+        policy_ = control.MeanSquare(model, p.variance_weight, known_broadcast_loss(p))
+    elif policy == "mpc":
+        policy_ = control.RecedingHorizon(model, p.mpc_horizon, p.mpc_variance_weight, p.transition_weight,
+                                          broadcast_loss=known_broadcast_loss(p))
+    else:
+        policy_ = control.LookAhead(model, horizon, known_broadcast_loss(p))
     if not staircase:
         return Setup(plant, estimator, policy_, reference.Constant(p.y_ref), ISOMETRIC_STEPS, MONTECARLO_STEPS)
     if not p.y_ref_start < p.y_ref:
@@ -232,6 +242,17 @@ def sma_kalman() -> Scenario:
     return _scenario("sma-kalman", "isometric", "kalman", Y_REF_N,
                      "policy 2 on the SMA physics: calibrated refractory model, Kalman filter, K-step "
                      "look-ahead, isometric load cell")
+
+
+def sma_mmse() -> Scenario:
+    return _scenario("sma-mmse", "isometric", "mmse", Y_REF_N,
+                     "policy 2 with the variance-aware K-step look-ahead (minimum mean-square error) on the SMA "
+                     "physics, isometric load cell")
+
+
+def sma_mpc() -> Scenario:
+    return _scenario("sma-mpc", "isometric", "mpc", Y_REF_N,
+                     "policy 2 with receding-horizon stochastic MPC on the SMA physics, isometric load cell")
 
 
 def sma_isotonic_staircase() -> Scenario:

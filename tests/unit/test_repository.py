@@ -20,6 +20,8 @@ DOCUMENT = re.compile(r"[\w./-]*\w\.md\b")
 REPO_PATH = re.compile(r"(?<![\w/.])(?:models|docs|tests|scenarios|smamuscle|\.ci)/[\w./-]*[\w/]")
 #: paths every Linux machine has (kernel interfaces, X11's socket folder), not paths of this machine
 KERNEL_INTERFACES = ("/proc/", "/sys/", "/dev/", "/tmp/.X11-unix")
+#: names that look like paths but are not files (the Gymnasium environment id)
+NOT_PATHS = {"smamuscle/Recruitment-v0"}
 ABSOLUTE = re.compile(r"(?:^|[\s`\"'(=])(/(?:[A-Za-z_][\w.-]*/)+[\w.-]*)|[A-Za-z]:\\\\[\w\\]")
 
 
@@ -32,7 +34,8 @@ def test_every_document_and_file_named_exists_and_no_path_is_absolute(path):
     text = path.read_text()
     missing = [m.group(0) for m in DOCUMENT.finditer(text) if not _exists(m.group(0), path)]
     missing += [m.group(0) for m in REPO_PATH.finditer(text)
-                if text[m.end():m.end() + 1] not in "<*{" and not _exists(m.group(0).rstrip("."), path)]
+                if text[m.end():m.end() + 1] not in "<*{" and m.group(0) not in NOT_PATHS
+                and not _exists(m.group(0).rstrip("."), path)]
     assert not missing, f"{path.relative_to(ROOT)} names files that are not in the repository: {missing}"
     absolute = [m.group(0).strip() for m in ABSOLUTE.finditer(text)
                 if not m.group(0).strip(" `\"'(=").startswith(KERNEL_INTERFACES)]
@@ -119,5 +122,5 @@ def test_readme_commands_parse_and_name_real_scenarios_and_parameters(words):
 def test_readme_shows_both_setup_commands_and_the_test_command():
     readme = (ROOT / "README.md").read_text()
     assert ".venv/bin/smamuscle run sma-kalman --rrd sma-kalman.rrd" in readme
-    assert "pip install '.[test,dask]' && .venv/bin/pytest" in readme      # what .ci/run runs
-    assert "'.[test,dask]'" in (ROOT / ".ci" / "run").read_text()
+    assert "pip install '.[test,dask,gym]' && .venv/bin/pytest" in readme      # what .ci/run runs
+    assert "'.[test,dask,gym]'" in (ROOT / ".ci" / "run").read_text()

@@ -1,0 +1,53 @@
+"""The Gymnasium interface (the gym extra): check_env, seeds, the CLI's run reproduced."""
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+import smamuscle.gym  # noqa: E402,F401  (registers smamuscle/Recruitment-v0)
+from smamuscle import catalog, control  # noqa: E402
+from smamuscle.simulate import simulate  # noqa: E402
+
+
+def test_the_environment_passes_check_env():
+    from gymnasium.utils.env_checker import check_env
+    env = gymnasium.make("smamuscle/Recruitment-v0", scenario="paper-kalman", observe="estimate")
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("scenario, seed, run", [("paper-kalman", 3, 2), ("sma-kalman", 0, 1)])
+def test_the_k_step_policy_acting_on_the_observed_estimate_reproduces_smamuscle_run(scenario, seed, run):
+    env = gymnasium.make("smamuscle/Recruitment-v0", scenario=scenario, observe="estimate")
+    model = catalog.load(scenario).setup().estimator.model
+    policy = control.LookAhead(model, "K-step")
+    m = model.n_states
+    trace = simulate(catalog.load(scenario), seed=seed, runs=[run], n_steps=30)
+    obs, info = env.reset(seed=seed, options={"run_index": run})
+    for t in range(29):
+        np.testing.assert_array_equal(obs[0], trace.y[t, 0])
+        np.testing.assert_array_equal(obs[2:2 + m], trace.estimates[t, 0])
+        action = policy.choose(obs[None, 2:2 + m], np.array([obs[1]]))[0]
+        np.testing.assert_array_equal(action, trace.broadcast[t, 0])
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert reward == pytest.approx(-abs(trace.y_true[t + 1, 0] - trace.y_ref[t + 1]) / trace.y_ref[t + 1])
+        if terminated:
+            assert info["settling_step"] == trace.settling_step()[0]
+            break
+    else:
+        pytest.fail("the run did not settle in 30 steps")
+
+
+def test_the_vector_environment_runs_the_batched_plant_like_single_ones():
+    vec = gymnasium.make_vec("smamuscle/Recruitment-v0", num_envs=4, vectorization_mode="vector_entry_point",
+                             scenario="paper-kalman")
+    single = gymnasium.make("smamuscle/Recruitment-v0", scenario="paper-kalman")
+    obs, _ = vec.reset(seed=5, options={"run_index": 10})
+    one, _ = single.reset(seed=5, options={"run_index": 12})
+    actions = np.tile([0.4, 0.0], (4, 1))
+    for _ in range(3):
+        np.testing.assert_array_equal(obs[2], one)
+        obs, reward, terminated, truncated, _ = vec.step(actions)
+        one, *_ = single.step(actions[2])
+    assert obs.shape == (4, 2) and reward.shape == (4,)
+    with pytest.raises(ValueError, match="together"):
+        vec.reset(options={"reset_mask": np.array([True, False, True, True])})
