@@ -459,7 +459,7 @@ def cmd_campaign(args) -> int:
     resume = f"resume with: smamuscle campaign {args.file} --out {args.out} --resume"
     print(f"{args.file}: {len(spec.cells)} cells × {spec.runs} runs, seed {spec.seed}, "
           f"{len(spec.chunks())} chunks on {executor.name}", flush=True)
-    try:
+    try:                                      # the executor is stopped on every way out
         summary = campaigns.run(spec, args.out, executor, resume=args.resume)
     except campaigns.CampaignError as problem:
         raise UsageError(str(problem)) from None
@@ -469,10 +469,10 @@ def cmd_campaign(args) -> int:
               f"in {args.out}; {resume}", file=sys.stderr)
         return 130
     except executors.WorkerLost as problem:
-        executor.close()
         raise Failure(f"{problem}; {campaigns.chunks_saved(args.out)} of {len(spec.chunks())} chunks are saved; "
                       f"{resume}") from None
-    executor.close()
+    finally:
+        executor.close()
     from .viz.figures import campaign_figures
     campaign_figures(spec, args.out, summary, campaigns.read_runs(args.out))
     for cell in summary["cells"]:

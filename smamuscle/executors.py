@@ -70,8 +70,8 @@ class Processes:
             raise WorkerLost("a worker process died (killed, or out of memory)") from None
 
     def close(self) -> None:
-        """Stop at once: the chunks in flight are lost (they are simply run again on resume)."""
-        for process in list(getattr(self.pool, "_processes", {}).values()):
+        """Stop at once (again: a no-op): the chunks in flight are lost; resume runs them again."""
+        for process in list((getattr(self.pool, "_processes", None) or {}).values()):
             if process.is_alive():
                 process.terminate()
         self.pool.shutdown(wait=True, cancel_futures=True)
