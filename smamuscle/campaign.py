@@ -148,6 +148,9 @@ def load(path) -> Campaign:
         name = combo.get("scenario", scenario)
         if name is None:
             raise where.error("scenario", "", "no scenario: set scenario = NAME (or list it under [grid])")
+        if not isinstance(name, str):
+            raise CampaignError(f"{path}:{line}: scenario {name!r} must be a scenario name or a script path, "
+                                "in quotes")
         twice = sorted(set(fixed) & set(combo))
         if twice:
             raise where.error(twice[0], "set", f"{twice[0]} is set in [set] and varied too; keep one")

@@ -468,9 +468,11 @@ def cmd_campaign(args) -> int:
         print(f"smamuscle: interrupted; {campaigns.chunks_saved(args.out)} of {len(spec.chunks())} chunks are saved "
               f"in {args.out}; {resume}", file=sys.stderr)
         return 130
-    except executors.WorkerLost as problem:
-        raise Failure(f"{problem}; {campaigns.chunks_saved(args.out)} of {len(spec.chunks())} chunks are saved; "
-                      f"{resume}") from None
+    except (executors.WorkerLost, OSError, RuntimeError, ValueError) as problem:  # a crash keeps what is saved
+        if args.debug:
+            raise
+        raise Failure(f"{type(problem).__name__}: {_one_line(problem)}; {campaigns.chunks_saved(args.out)} of "
+                      f"{len(spec.chunks())} chunks are saved; {resume}") from None
     finally:
         executor.close()
     from .viz.figures import campaign_figures

@@ -113,11 +113,11 @@ def counts_of(states: np.ndarray, n_states: int) -> np.ndarray:
     return np.bincount(flat.ravel(), minlength=n_runs * n_states).reshape(n_runs, n_states)
 
 
-#: uniforms a stream may use per period (two per rejection attempt: at most 63 attempts,
+#: uniforms a stream may use per period (two per rejection attempt: at most 64 attempts,
 #: which BTRS, accepting ≥ 0.75 of its attempts, exceeds with probability < 1e-37)
 UNIFORMS_PER_PERIOD = 128
 #: below this mean, a binomial is drawn by inversion (sequential search), above by BTRS
-INVERSION_MEAN = 40.0
+INVERSION_MEAN = 10.0
 _LOG_FACTORIAL_TABLE = np.array([0.0, 0.0, 0.6931471805599453, 1.791759469228055, 3.1780538303479458,
                                  4.787491742782046, 6.579251212010101, 8.525161361065415, 10.60460290274525,
                                  12.801827480081469])
@@ -185,7 +185,7 @@ def _btrs(n, p, keys, first):
     for attempt in range(UNIFORMS_PER_PERIOD // 2):
         pending = out < 0
         if not pending.any():
-            return out
+            break
         u = uniforms(keys, first + 2 * attempt) - 0.5
         v = uniforms(keys, first + 2 * attempt + 1)
         us = 0.5 - np.abs(u)
@@ -196,7 +196,10 @@ def _btrs(n, p, keys, first):
         log_v = np.log(v * alpha / (a / (us * us) + b))
         accept = quick | (inside & (log_v <= h - log_factorial(kk) - log_factorial(n - kk) + (kk - mode) * lpq))
         out = np.where(pending & accept, kk.astype(np.int64), out)
-    raise RuntimeError("binomial sampling rejected 63 times in a row (probability < 1e-37): a broken stream")
+    if np.any(out < 0):
+        raise RuntimeError(f"binomial sampling rejected {UNIFORMS_PER_PERIOD // 2} times in a row "
+                           "(probability < 1e-37): a broken stream")
+    return out
 
 
 def step_counts(counts: np.ndarray, A: np.ndarray, keys: np.ndarray, step: int,

@@ -84,6 +84,8 @@ class Dask:
     threads = 1
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None):
+        # the workers' warnings about tasks cancelled by an interrupt are noise: errors only
+        os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
@@ -91,8 +93,14 @@ class Dask:
         if scheduler:
             self.cluster, self.client = None, Client(scheduler, timeout="10s")
         else:
-            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
+            # workers started while SIGINT is ignored keep ignoring it (Python installs its
+            # handler only where the signal is not ignored), so Ctrl-C reaches the parent alone
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=None)
+            finally:
+                signal.signal(signal.SIGINT, previous)
             self.client = Client(self.cluster)
 
     def results(self, function, tasks):

@@ -26,8 +26,9 @@ from .ensemble import log_factorial
 from .markov import AgentModel
 from .metrics import ROUND_OFF, TOLERANCE
 
-#: the largest ensemble the table is built for (its transitions are (broadcasts, N+1, N+1))
-MAX_UNITS = 200
+#: the largest ensemble the table is built for: its transitions are (broadcasts, N+1, N+1)
+#: (at N = 100 about 300 MB and 20 s to build; the cost grows as N³)
+MAX_UNITS = 100
 
 
 def broadcasts(fine: int, coarse: int) -> np.ndarray:

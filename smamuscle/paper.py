@@ -133,7 +133,7 @@ def two_state_onestep_scenario() -> Scenario:
 
 def two_state_dp_scenario() -> Scenario:
     return Scenario("two-state-dp", "the exact optimum on a plant of N equal two-state units: value iteration on "
-                    "N_C minimises the expected settling step (a bound no policy beats there)",
+                    "N_C minimises the expected settling step (without sensor noise, a bound no policy beats there)",
                     TWO_STATE_PLANT_PARAMETERS, build_two_state_dp)
 
 

@@ -154,7 +154,7 @@ class Parameters(Mapping):
         raise AttributeError("Parameters are immutable; use with_values(...)")
 
     def __getitem__(self, name):
-        return self._values[name]
+        return self._values[self._aliases.get(name, name)]
 
     def __iter__(self):
         return iter(self._values)
@@ -227,7 +227,8 @@ def _canonical(values: dict, aliases: Mapping) -> dict:
     for name, value in values.items():
         new = aliases.get(name, name)
         if new in out and out[new] != value:
-            raise ParameterError(f"parameter {new} is set twice with different values ({name} is its old "
+            old = name if name != new else next(k for k, v in aliases.items() if v == new)
+            raise ParameterError(f"parameter {new} is set twice with different values ({old} is its old "
                                  f"name); set it once, as {new}")
         out[new] = value
     return out

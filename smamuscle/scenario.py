@@ -134,7 +134,7 @@ DEAD_ESTIMATE = (
           "online: every state of its model gets a dead twin that gives no output (the run JSON and "
           "recordings report the estimate)"),
     Param("dead_fraction_prior_sd", float, 0.2, "the filter's prior standard deviation of the dead "
-          "fraction (prior mean 0)", minimum=0.0, maximum=1.0),
+          "fraction (prior mean 0)", above=0.0, maximum=1.0),
 )
 
 

@@ -107,7 +107,7 @@ def check_complete(partial: Path, path: Path, closed: bool = True) -> None:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            for _ in RrdReader(str(partial)).stream().collect().stream():
+            for _ in RrdReader(str(partial)).stream():         # chunk by chunk: nothing is kept
                 pass
         damage = "it has no footer" if closed and any("footer" in str(w.message) for w in caught) else None
     except RuntimeError as problem:

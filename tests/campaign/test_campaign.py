@@ -145,6 +145,7 @@ def test_dask_local_cluster_gives_the_same_results(small_run, tmp_path):
     ("runs = 3\nscenario = 'paper-kalman'\n[grid\n", 3, "not a valid TOML file"),
     ("runs = 3\n[grid]\nscenario = ['paper-kalman', 'paper-two-state']\nprocess_noise = ['bound']\n", 4,
      "unknown parameter 'process_noise'"),
+    ("runs = 3\n[grid]\nscenario = ['paper-kalman', 3]\n", 2, "scenario 3 must be a scenario name"),
 ])
 def test_a_bad_campaign_file_exits_2_naming_the_line_before_anything_runs(text, line, words, tmp_path, capsys):
     path = _write(tmp_path, text)
@@ -227,3 +228,26 @@ def test_a_killed_worker_fails_in_one_line_and_the_campaign_resumes(tmp_path):
     assert "a worker process died" in err and "--resume" in err and "Traceback" not in err
     assert main(["campaign", str(path), "--out", str(out), "--resume", "--workers", "1"]) == 0
     assert campaigns.read_runs(out).num_rows == 16
+
+
+def test_an_old_parameter_name_works_as_an_axis(tmp_path):
+    path = _write(tmp_path, "scenario = 'sma-kalman'\nruns = 2\n[grid]\nsensor_latency_periods = [0, 1]\n")
+    assert main(["campaign", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 0
+    assert _rows(tmp_path / "out")["sensor_latency_periods"].tolist() == [0, 0, 1, 1]
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_a_dask_campaign_prints_one_line_and_leaves_no_worker(tmp_path):
+    """Ctrl-C reaches the whole process group; the Dask workers ignore it, the parent stops them."""
+    pytest.importorskip("dask.distributed")
+    path = _write(tmp_path, SLOW.replace("runs = 16", "runs = 60"))
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "smamuscle.cli", "campaign", str(path), "--out", str(out),
+                                "--dask-workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    _wait_for_chunks(out, 2, process)
+    os.killpg(process.pid, signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert err.strip().splitlines() == [line for line in err.strip().splitlines() if line.startswith("smamuscle:")]
+    assert len(err.strip().splitlines()) == 1 and "--resume" in err

@@ -92,12 +92,14 @@ def test_an_old_name_still_sets_and_reads_its_parameter():
     p = Parameters(specs)
     for changed in (p.with_settings(["sensor_latency_periods=2"]), p.with_values(sensor_latency_periods=2),
                     p.with_defaults(sensor_latency_periods=2), Parameters(specs, {"sensor_latency_periods": 2})):
-        assert changed.latency_periods == changed.sensor_latency_periods == 2
+        assert changed.latency_periods == changed.sensor_latency_periods == changed["sensor_latency_periods"] == 2
         assert changed.as_dict() == {"latency_periods": 2}
     assert p.spec("sensor_latency_periods").name == "latency_periods"
     assert p.describe()["latency_periods"]["aliases"] == ["sensor_latency_periods"]
-    with pytest.raises(ParameterError, match="set twice"):
-        Parameters(specs, {"sensor_latency_periods": 2, "latency_periods": 1})
+    for values in ({"sensor_latency_periods": 2, "latency_periods": 1},
+                   {"latency_periods": 1, "sensor_latency_periods": 2}):
+        with pytest.raises(ParameterError, match="set twice.*sensor_latency_periods is its old name"):
+            Parameters(specs, values)
 
 
 def test_physics_scenarios_take_the_common_latency_name_and_the_old_one():
