@@ -187,7 +187,8 @@ class RecedingHorizon:
 
     def __post_init__(self):
         if not isinstance(self.horizon, int) or self.horizon < self.model.K:
-            raise ValueError(f"horizon must be an integer >= K = {self.model.K} (the look-ahead's), got {self.horizon}")
+            raise ValueError(f"the MPC horizon (parameter mpc_horizon) must be an integer >= K = {self.model.K}, "
+                             f"the look-ahead's, got {self.horizon}")
         for name in ("variance_weight", "transition_weight"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0")

@@ -112,5 +112,5 @@ def test_the_mpc_picks_its_cheapest_candidate_and_refuses_a_horizon_below_k():
     costs = policy.cost(counts, y_ref, policy.candidates)
     chosen = policy.choose(counts, y_ref)
     np.testing.assert_array_equal(chosen, policy.candidates[np.argmin(costs, axis=1)])
-    with pytest.raises(ValueError, match="horizon must be"):
+    with pytest.raises(ValueError, match="mpc_horizon"):
         control.RecedingHorizon(MODEL, horizon=2)
