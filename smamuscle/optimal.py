@@ -27,7 +27,7 @@ from .markov import AgentModel
 from .metrics import ROUND_OFF, TOLERANCE
 
 #: the largest ensemble the table is built for: its transitions are (broadcasts, N+1, N+1)
-#: (at N = 100 about 300 MB and 20 s to build; the cost grows as N³)
+#: (at N = 100 about 600 MB and 17 s to build; the cost grows as N³)
 MAX_UNITS = 100
 
 
