@@ -28,6 +28,13 @@ from .markov import AgentModel, with_broadcast_loss
 HORIZONS = ("one-step", "K-step")
 
 
+def expected_output(model: AgentModel, row: np.ndarray, counts: np.ndarray, broadcast: np.ndarray,
+                    broadcast_loss: float = 0.0) -> np.ndarray:
+    """c A(u) N̂ ``(n_runs,)`` for the output row c: the output a broadcast is expected to reach."""
+    A = with_broadcast_loss(model.transition_matrix(broadcast), broadcast_loss)
+    return (counts[:, None, :] * A * np.asarray(row, dtype=float)[None, :, None]).sum(axis=(-1, -2))
+
+
 @dataclass(frozen=True)
 class LookAhead:
     """One-step (eq 4-5) or K-step (eq 26-28) look-ahead for ``model``.
@@ -74,8 +81,7 @@ class LookAhead:
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
         """c A(u) N̂ ``(n_runs,)``: the output this policy expects its broadcast to reach
         (one step ahead, or K steps ahead once every delay state has settled)."""
-        A = with_broadcast_loss(self.model.transition_matrix(broadcast), self.broadcast_loss)
-        return (counts[:, None, :] * A * self._row[None, :, None]).sum(axis=(-1, -2))
+        return expected_output(self.model, self._row, counts, broadcast, self.broadcast_loss)
 
 
 @dataclass(frozen=True)
@@ -160,8 +166,7 @@ class MeanSquare:
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
         """c A(u) N̂: the output K steps on that this broadcast aims at."""
-        A = with_broadcast_loss(self.model.transition_matrix(broadcast), self.broadcast_loss)
-        return (counts[:, None, :] * A * self.output_row[None, :, None]).sum(axis=(-1, -2))
+        return expected_output(self.model, self.output_row, counts, broadcast, self.broadcast_loss)
 
 
 @dataclass(frozen=True)
@@ -235,5 +240,4 @@ class RecedingHorizon:
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
         """c A(u) N̂ with c = H*[0]: where the applied broadcast leads once the delays settle."""
-        A = with_broadcast_loss(self.model.transition_matrix(broadcast), self.broadcast_loss)
-        return (counts[:, None, :] * A * self.model.H_star[0][None, :, None]).sum(axis=(-1, -2))
+        return expected_output(self.model, self.model.H_star[0], counts, broadcast, self.broadcast_loss)

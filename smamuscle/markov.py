@@ -13,6 +13,7 @@ state, in units of one contracted unit's force) and the count row of ones (eq 2)
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -170,11 +171,15 @@ def with_dead_units(model: AgentModel) -> AgentModel:
     )
 
 
+@functools.lru_cache(maxsize=64)
 def dead_mask(model: AgentModel) -> np.ndarray:
-    """Boolean (m,): True for the dead twins of :func:`with_dead_units` (all False otherwise)."""
+    """Boolean (m,), read-only: True for the dead twins of :func:`with_dead_units` (all False
+    otherwise). Cached: the Monte Carlo asks every step."""
     names, half = model.state_names, model.n_states // 2
     twins = model.n_states % 2 == 0 and names[half:] == tuple(s + DEAD_SUFFIX for s in names[:half])
-    return (np.arange(model.n_states) >= half) & twins
+    mask = (np.arange(model.n_states) >= half) & twins
+    mask.setflags(write=False)
+    return mask
 
 
 def validate_transition_matrix(A: np.ndarray, n_states: int) -> np.ndarray:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .control import expected_output
 from .ensemble import log_factorial
 from .markov import AgentModel
 from .metrics import ROUND_OFF, TOLERANCE
@@ -148,5 +149,4 @@ class ExactOptimum:
         return out
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
-        A = self.model.transition_matrix(broadcast)
-        return (counts[:, None, :] * A * np.asarray(self.model.force_row)[None, :, None]).sum(axis=(-1, -2))
+        return expected_output(self.model, self.model.force_row, counts, broadcast)
