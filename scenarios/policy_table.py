@@ -16,8 +16,8 @@ from smamuscle import catalog, control, markov, optimal
 from smamuscle.montecarlo import montecarlo
 from smamuscle.viz.figures import plot_histograms
 
-PLANTS = (("paper", ("paper-two-state", "paper-kalman", "paper-mmse", "paper-mpc")),
-          ("physics", ("sma-two-state", "sma-kalman", "sma-mmse", "sma-mpc")),
+PLANTS = (("paper", ("paper-two-state", "paper-kalman", "paper-mmse", "paper-mpc", "paper-cautious")),
+          ("physics", ("sma-two-state", "sma-kalman", "sma-mmse", "sma-mpc", "sma-cautious")),
           ("two-state", ("two-state-onestep", "two-state-dp")))
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import statistics
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,13 @@ from .ensemble import transition_covariance
 from .markov import AgentModel, with_broadcast_loss
 
 HORIZONS = ("one-step", "K-step")
+
+
+def expected_counts(model: AgentModel, counts: np.ndarray, broadcast: np.ndarray,
+                    broadcast_loss: float = 0.0) -> np.ndarray:
+    """A(u) N̂ ``(n_runs, m)`` (eq 13): where a broadcast is expected to move the units."""
+    A = with_broadcast_loss(model.transition_matrix(broadcast), broadcast_loss)
+    return (A * counts[:, None, :]).sum(axis=-1)
 
 
 def expected_output(model: AgentModel, row: np.ndarray, counts: np.ndarray, broadcast: np.ndarray,
@@ -166,6 +174,93 @@ class MeanSquare:
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
         """c A(u) N̂: the output K steps on that this broadcast aims at."""
+        return expected_output(self.model, self.output_row, counts, broadcast, self.broadcast_loss)
+
+
+@dataclass(frozen=True)
+class Cautious:
+    """Overshoot-aware K-step look-ahead: aim below y_ref when an overshoot could not be
+    undone at once.
+
+    Units just switched on sit in forced delay states (C1..C of Fig. 4), from which no
+    broadcast can switch them off. An overshoot made now can therefore be corrected only
+    at the first step h at which some unit (by the predicted means A0^(h-1) A(u) N̂) sits
+    in a state with a transition back, W = h − 1 steps later than an undershoot, which
+    the next step corrects. Costing a miss below 1 and above 1 + βW (β =
+    ``overshoot_weight``), the cheapest aim is the newsvendor quantile: the settled output
+    y = c A(u) N̂ ± its spread should overshoot with probability 1 / (2 + βW), so the
+    broadcast is the K-step look-ahead's direction with the probability p at which
+
+        c A(u) N̂ ± κ sqrt(c Q(u) cᵀ) = y_ref,   κ = Φ⁻¹(1 − 1 / (2 + βW)),
+
+    c = H*[0] (eq 28), Q of eq 15. Both sides are quadratic in p, so p is the smaller
+    root of a quadratic. With βW = 0 (κ = 0) this is exactly the K-step look-ahead.
+    """
+
+    model: AgentModel
+    overshoot_weight: float = 1.0
+    broadcast_loss: float = 0.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.overshoot_weight) and self.overshoot_weight >= 0):
+            raise ValueError(f"overshoot_weight must be a finite number >= 0, got {self.overshoot_weight}")
+
+    @functools.cached_property
+    def _look_ahead(self) -> LookAhead:
+        return LookAhead(self.model, "K-step", self.broadcast_loss)
+
+    @property
+    def output_row(self) -> np.ndarray:
+        return self.model.H_star[0].copy()
+
+    def wait(self, counts: np.ndarray, broadcast: np.ndarray, raising: np.ndarray) -> np.ndarray:
+        """W ``(n_runs,)``: steps after the next one before at least one unit (predicted mean)
+        sits in a state whose controlled transition moves the settled output back
+        (down if ``raising``, else up); at most K."""
+        m = self.model
+        back = self.output_row @ m.parameter_directions        # (P, m): output change of a unit moved from j
+        can_lower, can_raise = (back < 0).any(axis=0), (back > 0).any(axis=0)       # (m,) per state
+        able = np.where(np.asarray(raising)[:, None], can_lower, can_raise)
+        N = expected_counts(m, counts, broadcast, self.broadcast_loss)
+        K, A0 = m.K, m.A0
+        wait = np.full(len(counts), K)
+        for h in range(K):
+            found = (wait == K) & ((N * able).sum(axis=-1) >= 1.0)
+            wait[found] = h
+            N = N @ A0.T
+        return wait
+
+    def margin(self, wait: np.ndarray) -> np.ndarray:
+        """κ = Φ⁻¹(1 − 1 / (2 + βW)): the spreads the aim keeps below (or above) y_ref."""
+        table = [statistics.NormalDist().inv_cdf(1.0 - 1.0 / (2.0 + self.overshoot_weight * w))
+                 for w in range(self.model.K + 1)]
+        return np.asarray(table)[wait]
+
+    def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        u = self._look_ahead.choose(counts, y_ref)
+        c, q = self.output_row, self.broadcast_loss
+        error = np.broadcast_to(np.asarray(y_ref, dtype=float), counts.shape[:1]) - (
+            expected_output(self.model, c, counts, np.zeros_like(u), q))
+        direction = (u > 0).astype(float)
+        kappa = self.margin(self.wait(counts, direction, error > 0))
+        # along u = p d: mean error e − p r and variance v0 + v1 p + v2 p² (eq 15, quadratic in A)
+        m = self.model.n_states
+        A0 = (1.0 - q) * self.model.A0 + q * np.eye(m)
+        D = (1.0 - q) * np.einsum("rk,kij->rij", direction, self.model.parameter_directions)
+        b0, e_ = c @ A0, np.einsum("i,rij->rj", c, D)
+        s0, f = (c ** 2) @ A0, np.einsum("i,rij->rj", c ** 2, D)
+        N = np.maximum(counts, 0.0)
+        v0, v1, v2 = (N * (s0 - b0 ** 2)).sum(-1), (N * (f - 2 * b0 * e_)).sum(-1), -(N * e_ ** 2).sum(-1)
+        e, r = np.abs(error), np.abs((counts * e_).sum(-1))
+        k2 = kappa ** 2
+        a, b, c0 = r ** 2 - k2 * v2, -(2 * e * r + k2 * v1), e ** 2 - k2 * v0
+        root = np.divide(-b - np.sqrt(np.maximum(b ** 2 - 4 * a * c0, 0.0)), 2 * a,
+                         out=np.zeros_like(a), where=a > 0)
+        p = np.where(c0 > 0, np.clip(root, 0.0, 1.0), 0.0)
+        return np.where((kappa > 0)[:, None], direction * p[:, None], u)
+
+    def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
+        """c A(u) N̂: the output K steps on that this broadcast leads to (below y_ref by its margin)."""
         return expected_output(self.model, self.output_row, counts, broadcast, self.broadcast_loss)
 
 

@@ -17,6 +17,7 @@ from .scenario import (
     LATENCY_PERIODS,
     MPC_PARAMETERS,
     N_UNITS,
+    OVERSHOOT_WEIGHT,
     PROCESS_NOISE,
     SENSOR_FAULTS,
     SENSOR_NOISE_SD,
@@ -54,6 +55,7 @@ def _plant(p: Parameters) -> MarkovPlant:
 
 
 MMSE_PARAMETERS = Parameters((*KALMAN_PARAMETERS.specs, VARIANCE_WEIGHT))
+CAUTIOUS_PARAMETERS = Parameters((*KALMAN_PARAMETERS.specs, OVERSHOOT_WEIGHT))
 MPC_SCENARIO_PARAMETERS = Parameters((*KALMAN_PARAMETERS.specs, *MPC_PARAMETERS))
 #: the two-state plant of the exact optimum: no sensor faults (with no noise, the output reveals N_C)
 TWO_STATE_PLANT_PARAMETERS = Parameters((N_UNITS.replace(maximum=optimal.MAX_UNITS), Y_REF, SENSOR_NOISE_SD,
@@ -83,6 +85,19 @@ def build_mmse(p: Parameters) -> Setup:
     setup = build_kalman(p)
     policy = control.MeanSquare(setup.estimator.model, p.variance_weight, known_broadcast_loss(p))
     return Setup(setup.plant, setup.estimator, policy, setup.reference, N_STEPS, MONTECARLO_STEPS)
+
+
+def build_cautious(p: Parameters) -> Setup:
+    """Policy 2 with the overshoot-aware K-step look-ahead in place of the K-step one."""
+    setup = build_kalman(p)
+    policy = control.Cautious(setup.estimator.model, p.overshoot_weight, known_broadcast_loss(p))
+    return Setup(setup.plant, setup.estimator, policy, setup.reference, N_STEPS, MONTECARLO_STEPS)
+
+
+def cautious_scenario() -> Scenario:
+    return Scenario("paper-cautious", "policy 2 with the overshoot-aware K-step look-ahead: while the units just "
+                    "switched on could not be switched off, it aims at the quantile of the settled output that "
+                    "costs least, below y_ref, on the six-state Markov plant", CAUTIOUS_PARAMETERS, build_cautious)
 
 
 def build_mpc(p: Parameters) -> Setup:

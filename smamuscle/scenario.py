@@ -165,6 +165,9 @@ def sensor(p: Parameters, latency_periods: int):
 VARIANCE_WEIGHT = Param("variance_weight", float, 1.0, "weight w of the predicted multinomial variance in "
                         "the MMSE policy's cost (c A(u) N̂ − y_ref)² + w c Q(u) cᵀ; 0 gives the K-step look-ahead",
                         minimum=0.0, maximum=1e6)
+OVERSHOOT_WEIGHT = Param("overshoot_weight", float, 1.0, "beta of the overshoot-aware look-ahead: a miss "
+                         "above y_ref costs 1 + beta W steps against 1 below, W the steps before an overshoot "
+                         "could be undone; 0 gives the K-step look-ahead", minimum=0.0, maximum=1e6)
 MPC_PARAMETERS = (
     Param("mpc_horizon", int, 5, "steps the receding-horizon plan looks ahead (>= K)", unit="control steps",
           minimum=1, maximum=50),

@@ -32,6 +32,7 @@ from ..scenario import (
     LATENCY_PERIODS,
     MPC_PARAMETERS,
     N_UNITS,
+    OVERSHOOT_WEIGHT,
     PROCESS_NOISE,
     SENSOR_FAULTS,
     SENSOR_NOISE_SD,
@@ -175,9 +176,10 @@ def scenario_parameters(scene: str, policy: str, y_ref: Param, staircase: bool, 
     specs += list(LOAD_FAULTS) if scene == "isotonic" else []
     if staircase:
         specs += [p.replace(unit=unit) if p.name == "y_ref_start" else p for p in STAIRCASE_PARAMETERS]
-    specs += [PROCESS_NOISE, *DEAD_ESTIMATE] if policy in ("kalman", "mmse", "mpc") else []
+    specs += [PROCESS_NOISE, *DEAD_ESTIMATE] if policy in ("kalman", "mmse", "mpc", "cautious") else []
     specs += [VARIANCE_WEIGHT] if policy == "mmse" else []
     specs += list(MPC_PARAMETERS) if policy == "mpc" else []
+    specs += [OVERSHOOT_WEIGHT] if policy == "cautious" else []
     specs += [*RUN_PARAMETERS, *rig_parameters(scene).specs]
     return Parameters(specs).with_defaults(**defaults)
 
@@ -206,6 +208,8 @@ def build(scene: str, policy: str, staircase: bool, p: Parameters) -> Setup:
     elif policy == "mpc":
         policy_ = control.RecedingHorizon(model, p.mpc_horizon, p.mpc_variance_weight, p.transition_weight,
                                           broadcast_loss=known_broadcast_loss(p))
+    elif policy == "cautious":
+        policy_ = control.Cautious(model, p.overshoot_weight, known_broadcast_loss(p))
     else:
         policy_ = control.LookAhead(model, horizon, known_broadcast_loss(p))
     if not staircase:
@@ -253,6 +257,11 @@ def sma_mmse() -> Scenario:
 def sma_mpc() -> Scenario:
     return _scenario("sma-mpc", "isometric", "mpc", Y_REF_N,
                      "policy 2 with receding-horizon stochastic MPC on the SMA physics, isometric load cell")
+
+
+def sma_cautious() -> Scenario:
+    return _scenario("sma-cautious", "isometric", "cautious", Y_REF_N,
+                     "policy 2 with the overshoot-aware K-step look-ahead on the SMA physics, isometric load cell")
 
 
 def sma_isotonic_staircase() -> Scenario:

@@ -114,3 +114,64 @@ def test_the_mpc_picks_its_cheapest_candidate_and_refuses_a_horizon_below_k():
     np.testing.assert_array_equal(chosen, policy.candidates[np.argmin(costs, axis=1)])
     with pytest.raises(ValueError, match="mpc_horizon"):
         control.RecedingHorizon(MODEL, horizon=2)
+
+
+def test_cautious_without_the_overshoot_weight_is_the_k_step_look_ahead():
+    rng = np.random.default_rng(5)
+    counts, y_ref = _counts(rng), rng.uniform(5, 45, 200)
+    k_step = control.LookAhead(MODEL, "K-step").choose(counts, y_ref)
+    np.testing.assert_array_equal(control.Cautious(MODEL, overshoot_weight=0.0).choose(counts, y_ref), k_step)
+
+
+def test_cautious_waits_are_the_steps_before_a_recruited_unit_can_be_switched_off():
+    """By hand on Fig. 4 (R → C1 → C2 → C): from all relaxed, the units switched on now reach C,
+    the only state with p_CR, 3 steps on, 2 after the next; already in C1, 1; in C2, 0."""
+    policy = control.Cautious(MODEL)
+    R, C1, C2, C = (np.eye(6)[MODEL.state_names.index(s)] for s in ("R", "C1", "C2", "C"))
+    counts = np.array([50 * R, 30 * R + 20 * C1, 30 * R + 20 * C2, 30 * R + 20 * C])
+    raise_ = np.tile([0.3, 0.0], (4, 1))
+    np.testing.assert_array_equal(policy.wait(counts, raise_, np.ones(4, bool)), [2, 1, 0, 0])
+    # lowering from C: relaxed units can be switched on at once
+    np.testing.assert_array_equal(policy.wait(counts[3:], np.array([[0.0, 0.5]]), np.zeros(1, bool)), [0])
+    # the two-state model has no delay states: it never waits, and is the one-step look-ahead
+    two = markov.two_state()
+    two_counts = np.array([[50.0, 0.0], [20.0, 30.0]])
+    moves = np.array([[0.6, 0.0], [0.0, 0.1]])
+    assert control.Cautious(two).wait(two_counts, moves, np.array([True, False])).tolist() == [0, 0]
+    np.testing.assert_array_equal(control.Cautious(two).choose(two_counts, np.array([30.0, 25.0])),
+                                  control.LookAhead(two, "K-step").choose(two_counts, np.array([30.0, 25.0])))
+
+
+def test_cautious_aims_at_the_newsvendor_quantile_of_eq_15():
+    """Where it waits, the chosen p solves c A N + κ sqrt(c Q cᵀ) = y_ref with Q of eq 15 and
+    κ = Φ⁻¹(1 − 1/(2 + βW)), on the K-step look-ahead's transitions."""
+    import statistics
+    rng = np.random.default_rng(6)
+    counts = np.zeros((100, 6))
+    counts[:, 0] = rng.integers(30, 46, 100)                 # relaxed, the rest on their way up
+    counts[:, 1] = 50 - counts[:, 0]
+    y_ref = counts[:, 1] + rng.uniform(1, 8, 100)
+    beta = 1.5
+    policy = control.Cautious(MODEL, beta)
+    u = policy.choose(counts, y_ref)
+    wait = policy.wait(counts, (u > 0).astype(float), np.ones(100, bool))
+    assert set(wait.tolist()) == {1}
+    assert np.all(u[:, 1] == 0) and np.all((u[:, 0] > 0) & (u[:, 0] < 1))
+    kappa = statistics.NormalDist().inv_cdf(1 - 1 / (2 + beta * 1))
+    A, c = MODEL.transition_matrix(u), MODEL.H_star[0]
+    mean = np.einsum("i,rij,rj->r", c, A, counts)
+    sd = np.sqrt(np.einsum("i,rij,j->r", c, transition_covariance(counts, A), c))
+    np.testing.assert_allclose(mean + kappa * sd, y_ref, rtol=1e-9)
+    assert np.all(u[:, 0] < control.LookAhead(MODEL, "K-step").choose(counts, y_ref)[:, 0])
+
+
+def test_cautious_meets_the_paper_plant_goal():
+    """The issue's goal, seed 0, 10,000 runs, horizon 1000: a mean more than 4 standard errors
+    below paper-kalman's, and a lower p99."""
+    results = {name: montecarlo(catalog.load(name), 10_000, seed=0).settling_steps
+               for name in ("paper-kalman", "paper-cautious")}
+    assert all(np.all(s >= 0) for s in results.values())
+    k, c = results["paper-kalman"], results["paper-cautious"]
+    se = np.hypot(k.std() / np.sqrt(k.size), c.std() / np.sqrt(c.size))
+    assert k.mean() - c.mean() > 4 * se, (k.mean(), c.mean(), se)
+    assert np.percentile(c, 99) < np.percentile(k, 99)
