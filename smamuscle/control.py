@@ -242,7 +242,7 @@ class Cautious:
         error = np.broadcast_to(np.asarray(y_ref, dtype=float), counts.shape[:1]) - (
             expected_output(self.model, c, counts, np.zeros_like(u), q))
         direction = (u > 0).astype(float)
-        kappa = self.margin(self.wait(counts, direction, error > 0))
+        kappa = self.margin(self.wait(counts, u, error > 0))
         # along u = p d: mean error e − p r and variance v0 + v1 p + v2 p² (eq 15, quadratic in A)
         m = self.model.n_states
         A0 = (1.0 - q) * self.model.A0 + q * np.eye(m)
