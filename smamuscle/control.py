@@ -27,6 +27,8 @@ from .ensemble import transition_covariance
 from .markov import AgentModel, with_broadcast_loss
 
 HORIZONS = ("one-step", "K-step")
+#: relative round-off: expected counts below this fraction of the ensemble are not units
+MASS_ROUND_OFF = 1e-9
 
 
 def expected_counts(model: AgentModel, counts: np.ndarray, broadcast: np.ndarray,
@@ -182,19 +184,20 @@ class Cautious:
     """Overshoot-aware K-step look-ahead: aim below y_ref when an overshoot could not be
     undone at once.
 
-    Units just switched on sit in forced delay states (C1..C of Fig. 4), from which no
-    broadcast can switch them off. An overshoot made now can therefore be corrected only
+    Units just switched on sit in the forced delay states (C1..C_dh of Fig. 4), from which
+    no broadcast can switch them off. An overshoot made now can therefore be corrected only
     at the first step h at which some unit (by the predicted means A0^(h-1) A(u) N̂) sits
     in a state with a transition back, W = h − 1 steps later than an undershoot, which
-    the next step corrects. Costing a miss below 1 and above 1 + βW (β =
+    the next step corrects. Costing each unit of miss 1 below and 1 + βW above (β =
     ``overshoot_weight``), the cheapest aim is the newsvendor quantile: the settled output
-    y = c A(u) N̂ ± its spread should overshoot with probability 1 / (2 + βW), so the
-    broadcast is the K-step look-ahead's direction with the probability p at which
+    c A(u) N̂ should overshoot with probability 1 / (2 + βW), so the broadcast is the
+    K-step look-ahead's direction with the probability p at which
 
-        c A(u) N̂ ± κ sqrt(c Q(u) cᵀ) = y_ref,   κ = Φ⁻¹(1 − 1 / (2 + βW)),
+        c A(u) N̂ + κ sqrt(c Q(u) cᵀ) = y_ref  (− κ when lowering),   κ = Φ⁻¹(1 − 1 / (2 + βW)),
 
-    c = H*[0] (eq 28), Q of eq 15. Both sides are quadratic in p, so p is the smaller
-    root of a quadratic. With βW = 0 (κ = 0) this is exactly the K-step look-ahead.
+    c = H*[0] (eq 28), Q of eq 15. Squared, both sides are quadratic in p, so p is the
+    smaller root of a quadratic, or 1 when even p = 1 keeps the aim short of y_ref. With
+    βW = 0 (κ = 0) this is exactly the K-step look-ahead.
     """
 
     model: AgentModel
@@ -204,6 +207,8 @@ class Cautious:
     def __post_init__(self):
         if not (np.isfinite(self.overshoot_weight) and self.overshoot_weight >= 0):
             raise ValueError(f"overshoot_weight must be a finite number >= 0, got {self.overshoot_weight}")
+        if not 0.0 <= self.broadcast_loss < 1.0:
+            raise ValueError(f"broadcast_loss must be a probability in [0, 1), got {self.broadcast_loss}")
 
     @functools.cached_property
     def _look_ahead(self) -> LookAhead:
@@ -214,21 +219,21 @@ class Cautious:
         return self.model.H_star[0].copy()
 
     def wait(self, counts: np.ndarray, broadcast: np.ndarray, raising: np.ndarray) -> np.ndarray:
-        """W ``(n_runs,)``: steps after the next one before at least one unit (predicted mean)
-        sits in a state whose controlled transition moves the settled output back
-        (down if ``raising``, else up); at most K."""
+        """W ``(n_runs,)``: steps after the next one before some units (predicted mean) sit in
+        a state whose controlled transition moves the settled output back (down if
+        ``raising``, else up); at most K − 1, the longest forced chain."""
         m = self.model
         back = self.output_row @ m.parameter_directions        # (P, m): output change of a unit moved from j
         can_lower, can_raise = (back < 0).any(axis=0), (back > 0).any(axis=0)       # (m,) per state
         able = np.where(np.asarray(raising)[:, None], can_lower, can_raise)
         N = expected_counts(m, counts, broadcast, self.broadcast_loss)
         K, A0 = m.K, m.A0
-        wait = np.full(len(counts), K)
+        wait = np.full(len(counts), -1)
         for h in range(K):
-            found = (wait == K) & ((N * able).sum(axis=-1) >= 1.0)
+            found = (wait < 0) & ((N * able).sum(axis=-1) > MASS_ROUND_OFF * np.abs(counts).sum(axis=-1))
             wait[found] = h
             N = N @ A0.T
-        return wait
+        return np.where(wait < 0, K - 1, wait)
 
     def margin(self, wait: np.ndarray) -> np.ndarray:
         """κ = Φ⁻¹(1 − 1 / (2 + βW)): the spreads the aim keeps below (or above) y_ref."""
@@ -253,14 +258,16 @@ class Cautious:
         v0, v1, v2 = (N * (s0 - b0 ** 2)).sum(-1), (N * (f - 2 * b0 * e_)).sum(-1), -(N * e_ ** 2).sum(-1)
         e, r = np.abs(error), np.abs((counts * e_).sum(-1))
         k2 = kappa ** 2
-        a, b, c0 = r ** 2 - k2 * v2, -(2 * e * r + k2 * v1), e ** 2 - k2 * v0
-        root = np.divide(-b - np.sqrt(np.maximum(b ** 2 - 4 * a * c0, 0.0)), 2 * a,
-                         out=np.zeros_like(a), where=a > 0)
-        p = np.where(c0 > 0, np.clip(root, 0.0, 1.0), 0.0)
+        a, b, c0 = r ** 2 - k2 * v2, -(2 * e * r + k2 * v1), e ** 2 - k2 * v0   # a p² + b p + c0 = 0
+        disc = b ** 2 - 4 * a * c0
+        root = np.divide(2 * c0, -b + np.sqrt(np.maximum(disc, 0.0)), out=np.zeros_like(a), where=-b > 0)
+        slack = MASS_ROUND_OFF * np.maximum(e ** 2, 1.0)
+        short_at_1 = (e >= r) & (a + b + c0 >= -slack)   # even p = 1 leaves the aim short of y_ref
+        p = np.where(short_at_1 | (disc < 0), 1.0, np.where(c0 > 0, np.clip(root, 0.0, 1.0), 0.0))
         return np.where((kappa > 0)[:, None], direction * p[:, None], u)
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
-        """c A(u) N̂: the output K steps on that this broadcast leads to (below y_ref by its margin)."""
+        """c A(u) N̂: the output K steps on that this broadcast aims at (short of y_ref by κ spreads)."""
         return expected_output(self.model, self.output_row, counts, broadcast, self.broadcast_loss)
 
 

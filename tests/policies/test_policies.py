@@ -175,3 +175,21 @@ def test_cautious_meets_the_paper_plant_goal():
     se = np.hypot(k.std() / np.sqrt(k.size), c.std() / np.sqrt(c.size))
     assert k.mean() - c.mean() > 4 * se, (k.mean(), c.mean(), se)
     assert np.percentile(c, 99) < np.percentile(k, 99)
+
+
+def test_cautious_recruits_everything_when_even_that_stays_short_and_waits_for_small_targets_too():
+    """Review fixes. From 50 relaxed towards 50 the only exact broadcast is p_RC = 1 (no spread
+    at all), and with counts (3, 20, 0, 0, 27, 0) p_RC = 1 lands exactly on 23. A target of
+    half a unit still waits the 2 steps of the delay states, and on the two-state model not at
+    all (it is the one-step look-ahead there)."""
+    policy = control.Cautious(MODEL)
+    counts = np.array([[50.0, 0, 0, 0, 0, 0], [3.0, 20, 0, 0, 27, 0]])
+    np.testing.assert_array_equal(policy.choose(counts, np.array([50.0, 23.0])), [[1.0, 0.0], [1.0, 0.0]])
+    half = np.array([[50.0, 0, 0, 0, 0, 0]])
+    u = control.LookAhead(MODEL, "K-step").choose(half, np.array([0.5]))
+    assert policy.wait(half, u, np.array([True])).tolist() == [2]
+    two, start = markov.two_state(), np.array([[50.0, 0.0]])
+    np.testing.assert_array_equal(control.Cautious(two).choose(start, np.array([0.5])),
+                                  control.LookAhead(two, "one-step").choose(start, np.array([0.5])))
+    with pytest.raises(ValueError, match="broadcast_loss"):
+        control.Cautious(MODEL, 1.0, broadcast_loss=1.5)
