@@ -38,6 +38,17 @@ def expected_counts(model: AgentModel, counts: np.ndarray, broadcast: np.ndarray
     return (A * counts[:, None, :]).sum(axis=-1)
 
 
+def output_moment_rows(model: AgentModel, row: np.ndarray, broadcast_loss: float = 0.0):
+    """The pieces of c A(u) N and c Q(u) cᵀ (eq 15), both polynomial in u since A(u) = A0 + Σ u_k D_k
+    (with a broadcast loss q, A0 → (1 − q) A0 + q I and D → (1 − q) D): b0 = c A0 and
+    e = c D_k ``(P, m)``, s0 = c² A0 and f = c² D_k, so that c Q(u) cᵀ =
+    Σ_j N_j [s0 + u·f − (b0 + u·e)²]_j."""
+    q, c = broadcast_loss, np.asarray(row, dtype=float)
+    A0 = (1.0 - q) * model.A0 + q * np.eye(model.n_states)
+    D = (1.0 - q) * model.parameter_directions
+    return c @ A0, c @ D, (c ** 2) @ A0, (c ** 2) @ D
+
+
 def expected_output(model: AgentModel, row: np.ndarray, counts: np.ndarray, broadcast: np.ndarray,
                     broadcast_loss: float = 0.0) -> np.ndarray:
     """c A(u) N̂ ``(n_runs,)`` for the output row c: the output a broadcast is expected to reach."""
@@ -130,15 +141,11 @@ class MeanSquare:
 
     def _quadratic(self, counts: np.ndarray, y_ref: np.ndarray):
         """J(u) = uᵀ M u + 2 bᵀ u + const per run: M ``(R, P, P)``, b ``(R, P)``, and J's parts."""
-        c, q, w = self.output_row, self.broadcast_loss, self.variance_weight
-        m = self.model.n_states
-        A0 = (1.0 - q) * self.model.A0 + q * np.eye(m)
-        D = (1.0 - q) * self.model.parameter_directions               # (P, m, m), columns k
+        w = self.variance_weight
+        b0, e, s0, f = output_moment_rows(self.model, self.output_row, self.broadcast_loss)
         N = np.maximum(counts, 0.0)
-        mean0 = (counts * (c @ A0)).sum(axis=-1)
-        g = (counts[:, None, :] * (c @ D)).sum(axis=-1)                  # (R, P)
-        b0, e = c @ A0, c @ D                                            # (m,), (P, m): c·a_k
-        s0, f = (c ** 2) @ A0, (c ** 2) @ D                              # Σ_i c_i² a_ik
+        mean0 = (counts * b0).sum(axis=-1)
+        g = (counts[:, None, :] * e).sum(axis=-1)                        # (R, P)
         error = mean0 - np.asarray(y_ref, dtype=float)
         M = g[:, :, None] * g[:, None, :] - w * np.einsum("rk,pk,qk->rpq", N, e, e)
         b = error[:, None] * g + 0.5 * w * ((N[:, None, :] * (f - 2 * b0 * e)[None]).sum(axis=-1))
@@ -235,25 +242,23 @@ class Cautious:
             N = N @ A0.T
         return np.where(wait < 0, K - 1, wait)
 
+    @functools.cached_property
+    def _margins(self) -> np.ndarray:
+        return np.array([statistics.NormalDist().inv_cdf(1.0 - 1.0 / (2.0 + self.overshoot_weight * w))
+                         for w in range(self.model.K)])
+
     def margin(self, wait: np.ndarray) -> np.ndarray:
         """κ = Φ⁻¹(1 − 1 / (2 + βW)): the spreads the aim keeps below (or above) y_ref."""
-        table = [statistics.NormalDist().inv_cdf(1.0 - 1.0 / (2.0 + self.overshoot_weight * w))
-                 for w in range(self.model.K + 1)]
-        return np.asarray(table)[wait]
+        return self._margins[wait]
 
     def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
         u = self._look_ahead.choose(counts, y_ref)
-        c, q = self.output_row, self.broadcast_loss
-        error = np.broadcast_to(np.asarray(y_ref, dtype=float), counts.shape[:1]) - (
-            expected_output(self.model, c, counts, np.zeros_like(u), q))
+        b0, e_, s0, f = output_moment_rows(self.model, self.output_row, self.broadcast_loss)
+        error = np.asarray(y_ref, dtype=float) - (counts * b0).sum(axis=-1)
         direction = (u > 0).astype(float)
         kappa = self.margin(self.wait(counts, u, error > 0))
         # along u = p d: mean error e − p r and variance v0 + v1 p + v2 p² (eq 15, quadratic in A)
-        m = self.model.n_states
-        A0 = (1.0 - q) * self.model.A0 + q * np.eye(m)
-        D = (1.0 - q) * np.einsum("rk,kij->rij", direction, self.model.parameter_directions)
-        b0, e_ = c @ A0, np.einsum("i,rij->rj", c, D)
-        s0, f = (c ** 2) @ A0, np.einsum("i,rij->rj", c ** 2, D)
+        e_, f = direction @ e_, direction @ f                                     # (R, m)
         N = np.maximum(counts, 0.0)
         v0, v1, v2 = (N * (s0 - b0 ** 2)).sum(-1), (N * (f - 2 * b0 * e_)).sum(-1), -(N * e_ ** 2).sum(-1)
         e, r = np.abs(error), np.abs((counts * e_).sum(-1))
