@@ -61,7 +61,7 @@ from ..files import write_json
 from ..markov import PAPER_FORCE_ROW
 from ..plant import run_seeds
 from ..progress import ProgressBar
-from . import mjcf
+from . import mjcf, sma
 from .plant import PhysicsPlant, Rig
 from .wire import ZERO_CELSIUS_K
 
@@ -294,7 +294,11 @@ def _heating_cause(rig: Rig, reached: float) -> str:
         return (f"the hold temperature {hold:g} °C is below their A_f under this load (the datasheet's "
                 f"{_datasheet(rig, rig.wire.austenite_finish_K)}, higher under more stress); "
                 "raise hold_temperature_C")
-    if current < holding:
+    if rig.drive == "voltage" and rig.supply_voltage_V < _holding_voltage_V(rig):
+        return (f"the supply voltage {rig.supply_voltage_V:g} V is too low for the {hold:g} °C hold (the wires "
+                f"reach {reached:.1f} °C; holding {hold:g} °C in still air takes {holding:.2f} A, "
+                f"{_holding_voltage_V(rig):.2f} V across a hot wire); raise supply_voltage_V")
+    if rig.drive == "current" and current < holding:
         return (f"the heater current {current:g} A is too low for the {hold:g} °C hold (the wires reach "
                 f"{reached:.1f} °C; holding {hold:g} °C in still air takes {holding:.2f} A); raise heater_current_A")
     return (f"the control period {rig.control_period_s:g} s is too short to heat them (they reach {reached:.1f} °C "
@@ -319,9 +323,17 @@ def _datasheet(rig: Rig, kelvin) -> str:
 def _holding_current_A(rig: Rig) -> float:
     """The current that holds a nominal austenite wire at the hold temperature in still air."""
     w = rig.wire
-    loss_W_m = w.convection_W_m2K * np.pi * w.diameter_m * (rig.hold_temperature_C + ZERO_CELSIUS_K
-                                                            - w.ambient_temperature_K)
+    hold = rig.hold_temperature_C + ZERO_CELSIUS_K
+    h = float(np.mean(sma.convection_W_m2K(w, hold)))                 # h(T) at the hold (eq T)
+    loss_W_m = h * np.pi * w.diameter_m * (hold - w.ambient_temperature_K)
     return float(np.sqrt(loss_W_m * w.area_m2 / w.resistivity_austenite_ohm_m))
+
+
+def _holding_voltage_V(rig: Rig) -> float:
+    """The supply voltage whose full duty holds that wire (austenite, at the installation
+    strain) at the hold temperature: the holding current times its resistance."""
+    w = rig.wire
+    return _holding_current_A(rig) * float(np.mean(sma.wire_resistance_ohm(w, 0.0, w.pre_strain)))
 
 
 def check_contrast(rig: Rig, contracted: float, relaxed: float, n_units: int, wires: np.ndarray) -> None:

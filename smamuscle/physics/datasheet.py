@@ -43,15 +43,38 @@ def resistance_ohm_per_m(params: WireParams) -> float:
 
 
 def step_at_stress(params: WireParams, state: sma.SMAState, current_A, stress_Pa, dt_s: float = DT_S,
-                   iterations: int = 4):
-    """One step of a wire under a dead load: the strain that makes eq C give ``stress_Pa``
-    at the end of the step, by fixed-point iteration (the step's transformation changes
-    the strain the load needs). Returns ``(state, strain)``."""
-    new = state
+                   iterations: int = 30, tolerance_Pa: float = 1e-3):
+    """One step of a wire under a dead load: the strain at which the step ends at
+    ``stress_Pa`` (eq C), by regula falsi (Illinois) on the end-of-step stress, which rises
+    with the strain. The bracket is the strain of an austenite and of an oriented martensite
+    wire at that stress, padded for the step's temperature change. (Fixed-point iteration
+    on the strain diverges where the transformation's stress feedback is strong.) Returns
+    ``(state, strain)``."""
+    T = state.temperature_K
+    low = sma.strain_for_stress(params, stress_Pa, T, 0.0, 0.0) - 2e-3
+    high = sma.strain_for_stress(params, stress_Pa, T, 1.0, 1.0) + 2e-3
+
+    def excess(strain):
+        new, tension = sma.step(params, state, current_A, strain, dt_s)
+        return new, sma.stress_Pa(params, strain, new.temperature_K, new.martensite_fraction,
+                                  new.detwinned_fraction) - stress_Pa
+
+    f_low, f_high = excess(low)[1], excess(high)[1]
+    if np.any(f_low > 0) or np.any(f_high < 0):
+        raise ArithmeticError("datasheet.step_at_stress: the dead load is outside the strain bracket")
+    side = np.zeros(np.shape(f_low))
     for _ in range(iterations):
-        strain = sma.strain_for_stress(params, stress_Pa, new.temperature_K, new.martensite_fraction,
-                                       new.detwinned_fraction)
-        new, _ = sma.step(params, state, current_A, strain, dt_s)
+        strain = (low * f_high - high * f_low) / (f_high - f_low)
+        new, f = excess(strain)
+        if np.all(np.abs(f) <= tolerance_Pa):
+            break
+        above = f > 0
+        high, f_high = np.where(above, strain, high), np.where(above, f, f_high)
+        low, f_low = np.where(above, low, strain), np.where(above, f_low, f)
+        # Illinois: halve the value at the end that stayed, so the bracket closes from both sides
+        f_low = np.where(above & (side > 0), 0.5 * f_low, f_low)
+        f_high = np.where(~above & (side < 0), 0.5 * f_high, f_high)
+        side = np.where(above, 1.0, -1.0)
     return new, strain
 
 
@@ -172,8 +195,8 @@ def constant_load_cycle(params: WireParams, stresses_Pa, temperatures_K) -> np.n
     wire: austenite 5 K above A_f at the highest stress, cooled under its load to the first
     temperature. Returns the strain per temperature and stress, shape (samples, stresses)."""
     stress = np.asarray(stresses_Pa, dtype=np.float64)
-    a_f = params.zero_stress_temperatures_K()[1] + stress / params.clausius_austenite_Pa_K
-    state = sma.SMAState(*(np.full(stress.shape, v) for v in (np.max(a_f) + 5.0, 0.0, 0.0)))
+    top_af = transformation_span_C(params, stress / 1e6)[0] + ZERO_CELSIUS_K
+    state = sma.SMAState(*(np.full(stress.shape, v) for v in (top_af + 5.0, 0.0, 0.0)))
     for T in ramp(state.temperature_K[0], temperatures_K[0])[1:]:          # the conditioning
         state, _ = sma.step_at_temperature(params, state, T, stress)
     strain = []
@@ -183,12 +206,40 @@ def constant_load_cycle(params: WireParams, stresses_Pa, temperatures_K) -> np.n
     return np.array(strain)
 
 
+def major_loop_strain(params: WireParams, stresses_Pa, temperatures_K) -> np.ndarray:
+    """:func:`constant_load_cycle` of a major loop in closed form: heating from below every
+    class's M_f to above every A_f and back, each class sits on its bound (eq P), ξ is
+    their mean and η = g(σ) ξ (eq D: martensite formed under the load is oriented by it,
+    and reverts in proportion). ``temperatures_K`` rises to its hottest sample, then falls.
+    Shape (samples, stresses); the fit evaluates loops with it (tests hold it to the cycle)."""
+    c, k = sma._coefficients(params, 1.0), sma._kinetics(params)
+    T = np.asarray(temperatures_K, dtype=np.float64)[:, None]
+    stress = np.asarray(stresses_Pa, dtype=np.float64)[None, :]
+    heating = (np.arange(T.shape[0]) <= np.argmax(T[:, 0]))[:, None]
+    x = (T - stress * c.inv_CA - c.a_s)[..., None] - k.heating
+    y = (c.m_s - T + stress * c.inv_CM)[..., None] + k.cooling
+    xi = np.where(heating, 1.0 - sma._progress(x * c.gA)[0].mean(axis=-1), sma._progress(y * c.gM)[0].mean(axis=-1))
+    return sma.strain_for_stress(params, stress, T, xi, sma.oriented_share(params, stress) * xi)
+
+
+def transformation_span_C(params: WireParams, stresses_MPa) -> tuple[float, float]:
+    """(A_f at the highest stress, M_f at the lowest), °C, of the last class to transform
+    each way (eq P): a cycle from below the second to above the first is a major loop."""
+    stress = np.asarray(stresses_MPa, dtype=np.float64)
+    _, a_f, _, m_f = (np.asarray(t) for t in params.zero_stress_temperatures_K())
+    heating, cooling = params.class_offsets_K()
+    top_af = np.max(a_f) + heating.max() + stress.max() * 1e6 / params.clausius_austenite_Pa_K - ZERO_CELSIUS_K
+    low_mf = np.min(m_f) + cooling.min() + stress.min() * 1e6 / params.clausius_martensite_Pa_K - ZERO_CELSIUS_K
+    return float(top_af), float(low_mf)
+
+
 def thermal_cycle_rows(params: WireParams, stresses_MPa, low_C: float = 30.0, high_C: float = 140.0) -> list[dict]:
     """`smamuscle wire test`: per stress, the E3097 quantities of the loop (:mod:`e3097`) and
-    the loop itself, JSON-ready. The cycle must span the transformation at every stress
-    (start below M_f, top above A_f, stress-shifted by eq P), else a ValueError."""
+    the loop itself, JSON-ready. The cycle must span the wire's bands at every stress
+    (start below its M_f, top above its A_f, stress-shifted by eq P), else a ValueError;
+    the tails of its transformation classes beyond them may be cut (:func:`transformation_span_C`)."""
     stress = np.asarray(stresses_MPa, dtype=np.float64)
-    _, a_f, _, m_f = params.zero_stress_temperatures_K()
+    _, a_f, _, m_f = params.zero_stress_temperatures_K()          # the wire's own bands (its file's A_f, M_f)
     top_af = a_f + stress.max() * 1e6 / params.clausius_austenite_Pa_K - ZERO_CELSIUS_K
     low_mf = m_f + stress.min() * 1e6 / params.clausius_martensite_Pa_K - ZERO_CELSIUS_K
     if not low_C < low_mf:

@@ -4,9 +4,12 @@ Per control period (:meth:`PhysicsPlant.advance`):
 
 1. the broadcast is applied: every unit draws its next FSM state (the same per-agent
    streams as :class:`~smamuscle.plant.MarkovPlant`); the heater is on in the
-   contracting states, up to ``heater_current_A``, and the driver
-   (:func:`~smamuscle.physics.sma.driver_current_A`: feed-forward plus feedback) holds a
-   heated wire at ``hold_temperature_C``;
+   contracting states, and the driver (:func:`~smamuscle.physics.sma.driver_current_A`:
+   feed-forward plus feedback) holds a heated wire at ``hold_temperature_C`` with at most
+   ``heater_current_A`` (``Rig.drive = "current"``, an ideal current source) or at most
+   V/R(ξ, ε) (``"voltage"``: PWM from a fixed ``supply_voltage_V`` at full duty, R each
+   wire's resistance at the start of each physics step,
+   :func:`~smamuscle.physics.sma.wire_resistance_ohm`);
 2. ``n_sub = control_period_s / physics_step_s`` physics steps run, each
    SMA step (thermal + phase + constitutive, :mod:`smamuscle.physics.sma`, strain from
    the MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
@@ -75,6 +78,9 @@ if mujoco.get_mju_user_warning() is None:
 FASCICLES_AUTO = 100
 #: NiTi's ultimate tensile strength (~1,400 MPa, F1140): a wire past it has diverged
 ULTIMATE_STRESS_PA = 1.4e9
+#: how the heater is driven (``Rig.drive``): an ideal current source limited to
+#: ``heater_current_A``, or PWM switching ``supply_voltage_V`` (at most V/R(ξ, ε) rms)
+DRIVES = ("current", "voltage")
 
 
 @dataclass(frozen=True)
@@ -85,6 +91,12 @@ class Rig:
     below the scene's stable limit (checked by :class:`PhysicsPlant`). The defaults are the
     isometric scenarios' (:data:`smamuscle.physics.scenarios.RIGS`), except the step: 2 ms
     is stable in every scene.
+
+    ``drive`` (:data:`DRIVES`): ``"current"`` limits the driver's current to
+    ``heater_current_A``; ``"voltage"`` switches ``supply_voltage_V`` (PWM, duty d gives
+    the mean power d V²/R), so a wire takes at most V/R(ξ, ε) rms, its resistance at the
+    start of each physics step (:func:`~smamuscle.physics.sma.wire_resistance_ohm`), and
+    ``heater_current_A`` is not used.
     """
 
     scene: str = "isometric"
@@ -95,6 +107,8 @@ class Rig:
     heater_current_A: float = 0.2
     hold_temperature_C: float = 90.0
     variability: Variability = Variability()
+    drive: str = "current"
+    supply_voltage_V: float = 2.5
 
     def __post_init__(self):
         if self.scene not in mjcf.SCENES:
@@ -106,6 +120,12 @@ class Rig:
                 raise ValueError(f"{name} must be a finite number > 0 s, got {getattr(self, name)!r}")
         if not (np.isfinite(self.heater_current_A) and self.heater_current_A >= 0):
             raise ValueError(f"heater_current_A must be a finite number >= 0, got {self.heater_current_A!r}")
+        if self.drive not in DRIVES:
+            raise ValueError(f"drive must be one of {', '.join(map(repr, DRIVES))} (an ideal current source "
+                             f"or PWM from a fixed supply voltage), got {self.drive!r}")
+        if not (np.isfinite(self.supply_voltage_V) and self.supply_voltage_V > 0):
+            raise ValueError(f"supply_voltage_V must be a finite number > 0 V (the PWM driver's supply; "
+                             f"2.5 V drives 0.2 A through a hot 100 mm wire), got {self.supply_voltage_V!r}")
         ratio = self.control_period_s / self.physics_step_s
         n_sub = int(round(ratio))
         if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:
@@ -123,10 +143,16 @@ class Rig:
         return OUTPUTS[self.output]
 
     def as_dict(self) -> dict:
-        """Every setting by name (the wire's fields included): a stable, readable key."""
-        return {"scene": self.scene, "output": self.output, "wire": self.wire.as_dict(),
+        """Every setting the physics uses, by name (the wire's fields included): a stable,
+        readable key (the calibration's). The drive's limit that does not apply is left out
+        (``supply_voltage_V`` of a current drive, ``heater_current_A`` of a voltage drive),
+        and so is the wire's rated stress, a limit the physics does not use."""
+        wire = {k: v for k, v in self.wire.as_dict().items() if k != "rated_stress_Pa"}
+        limit = ({"heater_current_A": self.heater_current_A} if self.drive == "current"
+                 else {"supply_voltage_V": self.supply_voltage_V})
+        return {"scene": self.scene, "output": self.output, "wire": wire,
                 "control_period_s": self.control_period_s, "physics_step_s": self.physics_step_s,
-                "heater_current_A": self.heater_current_A, "hold_temperature_C": self.hold_temperature_C,
+                "drive": self.drive, **limit, "hold_temperature_C": self.hold_temperature_C,
                 "variability": vars(self.variability)}
 
 
@@ -225,9 +251,7 @@ class _Wires:
         return self.tension_N.shape[0]
 
     def take(self, rows) -> _Wires:
-        state = sma.SMAState(*(a[rows] for a in (self.state.temperature_K, self.state.martensite_fraction,
-                                                 self.state.detwinned_fraction)))
-        return _Wires(_take(self.params, rows), state, self.tension_N[rows], self.wear.take(rows))
+        return _Wires(_take(self.params, rows), self.state.take(rows), self.tension_N[rows], self.wear.take(rows))
 
 
 @dataclass(frozen=True)
@@ -434,8 +458,7 @@ class PhysicsPlant:
     @property
     def sma_state(self) -> sma.SMAState:
         """SMA state of every active run's wires, ``(n_runs, n_units)`` per field."""
-        return sma.SMAState(*(self.shards.gather(lambda s, f=f: getattr(s.state.state, f))
-                              for f in ("temperature_K", "martensite_fraction", "detwinned_fraction")))
+        return sma.SMAState.concatenate([shard.state.state for shard in self.shards.shards])
 
     @property
     def tension_N(self) -> np.ndarray:
@@ -552,7 +575,10 @@ class PhysicsPlant:
         inv_length = 1.0 / np.broadcast_to(wires.params.length_m, heater_on.shape)
         offset = wires.params.pre_strain - 1.0
         hold_K = rig.hold_temperature_C + ZERO_CELSIUS_K
-        max_current = rig.heater_current_A * heater_on
+        # the driver's limit: heater_current_A where heated (current drive), or, switching the
+        # supply voltage, V/R(ξ, ε) at each step's start (voltage drive; > 0 where heated)
+        voltage = rig.drive == "voltage"
+        max_current = heater_on.astype(np.float64) if voltage else rig.heater_current_A * heater_on
         strain = np.multiply(self._wire_lengths(length[rows, tendons]), inv_length)
         strain += offset
         state, tension = wires.state, wires.tension_N
@@ -564,6 +590,10 @@ class PhysicsPlant:
                 if wires_move and k:
                     np.multiply(self._wire_lengths(length[rows, tendons]), inv_length, out=strain)
                     strain += offset
+                if voltage:
+                    max_current = np.divide(rig.supply_voltage_V, sma.wire_resistance_ohm(
+                        wires.params, state.martensite_fraction, strain))
+                    max_current *= heater_on
                 current = sma.driver_current_A(wires.params, state.temperature_K, state.martensite_fraction,
                                                hold_K, max_current, DRIVER_RESPONSE_S, rig.physics_step_s)
                 meter.heat(current, state.martensite_fraction)

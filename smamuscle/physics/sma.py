@@ -53,7 +53,8 @@ Integration scheme, one step of dt (docs/physics.md §4):
 3. Detwinning: η moves to the root of η = ξ g(σ(η)) by safeguarded Newton (orienting
    martensite relaxes the stress at fixed strain).
 
-Latent heat is switched off by ``params.replace(latent_heat_J_kg=0.0)``; resistivity is
+The heat of transformation (latent heat and work) is switched off by
+``params.replace(latent_heat_J_kg=0.0)``; resistivity is
 made phase-independent by ``resistivity_martensite_ohm_m = resistivity_austenite_ohm_m``.
 
 Speed: no loop over units. Every wire gets the thermal step, its stress and its band
@@ -62,6 +63,7 @@ controlled bundle), gathered by index. The cosine is an exact-to-1e-11 polynomia
 """
 from __future__ import annotations
 
+import threading
 import weakref
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -74,7 +76,8 @@ __all__ = ["SMAState", "initial_state", "step", "step_at_temperature", "stress_P
            "oriented_share", "installed_detwinned_fraction", "trained_detwinned_fraction",
            "cold_strain_for_stress",
            "driver_current_A", "steady_state_temperature_K", "constant_current_temperature_K",
-           "joule_power_W", "convective_power_W", "stored_energy_J", "step_energy_J"]
+           "joule_power_W", "convective_power_W", "stored_energy_J", "step_energy_J",
+           "convection_W_m2K", "thermal_time_constant_s"]
 
 
 @dataclass(frozen=True)
@@ -84,11 +87,32 @@ class SMAState:
     temperature_K : wire temperature.
     martensite_fraction : ξ ∈ [0, 1] (1 = cold martensite, 0 = austenite).
     detwinned_fraction : η ∈ [0, ξ], the stress-oriented martensite (eq D).
+    class_fractions : ξ_k of each transformation class (shape + (K,), ξ their mean), or
+        None: every class at ξ (one class, or a wire all martensite or all austenite).
     """
 
     temperature_K: np.ndarray
     martensite_fraction: np.ndarray
     detwinned_fraction: np.ndarray
+    class_fractions: np.ndarray | None = None
+
+    def take(self, rows) -> SMAState:
+        """The wires at ``rows`` of the first axis, every field (the classes too)."""
+        classes = self.class_fractions
+        return SMAState(self.temperature_K[rows], self.martensite_fraction[rows], self.detwinned_fraction[rows],
+                        None if classes is None else classes[rows])
+
+    @staticmethod
+    def concatenate(states: list[SMAState]) -> SMAState:
+        """The states joined along the first axis; a state without class fractions gives
+        every class its ξ where another has them."""
+        fields = [np.concatenate([getattr(s, f) for s in states])
+                  for f in ("temperature_K", "martensite_fraction", "detwinned_fraction")]
+        kept = [s.class_fractions for s in states if s.class_fractions is not None]
+        if not kept:
+            return SMAState(*fields)
+        n = kept[0].shape[-1]
+        return SMAState(*fields, np.concatenate([_classes(s, n) for s in states]))
 
 
 def _frozen(a) -> np.ndarray:
@@ -134,8 +158,12 @@ def trained_detwinned_fraction(params: WireParams, strain, n_steps: int = 400):
     p = params
     _, _, m_s, m_f = (np.asarray(t, dtype=float) for t in p.zero_stress_temperatures_K())
 
-    def slope(xi, eta):
-        y = m_s - np.arccos(1.0 - 2.0 * xi) / np.pi * (m_s - m_f)        # the M curve, inverted
+    h = 1.0 / n_steps
+    levels = 0.5 * h * np.arange(2 * n_steps)                            # ξ at every half step
+    depths = _cooling_depth(p, levels.reshape((-1,) + (1,) * np.ndim(m_s)))
+
+    def slope(i, eta):
+        xi, y = levels[i], m_s - depths[i]                               # the M curve, inverted
         modulus = p.modulus_austenite_Pa + xi * (p.modulus_martensite_Pa - p.modulus_austenite_Pa)
         alpha = p.thermal_expansion_austenite_per_K + xi * (
             p.thermal_expansion_martensite_per_K - p.thermal_expansion_austenite_per_K)
@@ -144,11 +172,30 @@ def trained_detwinned_fraction(params: WireParams, strain, n_steps: int = 400):
         sigma = np.where(sigma > 0, sigma / (1.0 + modulus * alpha / p.clausius_martensite_Pa_K), sigma)
         return oriented_share(p, sigma)
 
-    h, eta = 1.0 / n_steps, np.zeros(np.broadcast_shapes(np.shape(strain), np.shape(m_s)))
+    eta = np.zeros(np.broadcast_shapes(np.shape(strain), np.shape(m_s)))
     for k in range(n_steps):                          # midpoint rule in ξ
-        xi = k * h
-        eta = eta + h * slope(xi + 0.5 * h, eta + 0.5 * h * slope(xi, eta))
+        eta = eta + h * slope(2 * k + 1, eta + 0.5 * h * slope(2 * k, eta))
     return installed_detwinned_fraction(p, strain, at_least=np.minimum(eta, 1.0))
+
+
+def _cooling_depth(params: WireParams, xi):
+    """How far below M_s⁰ (in y = T − σ⁺/C_M) the major cooling curve reaches ``xi``: its
+    inverse, mean_k ½[1 − cos π (depth + cooling_k)/(M_s⁰ − M_f⁰)] = ξ (eq P); closed form
+    for one class, else bisection to 1e-12 K (band widths shared by the units when they
+    are equal, as :class:`Variability` keeps them)."""
+    _, _, m_s, m_f = (np.asarray(t, dtype=float) for t in params.zero_stress_temperatures_K())
+    band, k = m_s - m_f, _kinetics(params)
+    if band.ndim and np.ptp(band) <= 1e-9 * np.max(band):
+        band = band.reshape(-1)[0]
+    if k.n == 1:
+        return np.arccos(1.0 - 2.0 * np.asarray(xi)) / np.pi * band
+    low = np.broadcast_to(-k.cooling.max(), np.broadcast_shapes(np.shape(xi), np.shape(band))).astype(float)
+    high = low + (k.cooling.max() - k.cooling.min()) + band
+    for _ in range(50):
+        mid = 0.5 * (low + high)
+        below = _progress((mid[..., None] + k.cooling) / _column(band))[0].mean(axis=-1) < xi
+        low, high = np.where(below, mid, low), np.where(below, high, mid)
+    return 0.5 * (low + high)
 
 
 def cold_strain_for_stress(params: WireParams, stress_Pa):
@@ -169,21 +216,54 @@ def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
         return c
     p = params
     a_s, a_f, m_s, m_f = p.zero_stress_temperatures_K()
-    decay = np.exp(-dt_s / p.thermal_time_constant_s)
+    constant = p.convection_W_m2K is not None            # a constant h: the exact e^{−dt/τ}; None: h(T)
+    decay = np.exp(-dt_s / p.thermal_time_constant_s) if constant else None
+    heat = dt_s / (p.density_kg_m3 * p.specific_heat_J_kgK * p.area_m2)          # dt/(ρ c A), K per W/m
     c = SimpleNamespace(
-        area=p.area_m2, decay=decay, relax_Tamb=(1.0 - decay) * p.ambient_temperature_K,
-        joule=(1.0 - decay) / (p.area_m2 * p.convection_W_m2K * np.pi * p.diameter_m),
+        area=p.area_m2, decay=decay, relax_Tamb=(1.0 - decay) * p.ambient_temperature_K if constant else None,
+        joule=(1.0 - decay) / (p.area_m2 * p.convection_W_m2K * np.pi * p.diameter_m) if constant else None,
+        convection=_convection(p), heat=heat, rho_A_heat=p.resistivity_austenite_ohm_m * heat / p.area_m2,
+        d_rho_heat=(p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m) * heat / p.area_m2,
         rho_A=p.resistivity_austenite_ohm_m, d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m,
         E_A=p.modulus_austenite_Pa, dE=p.modulus_martensite_Pa - p.modulus_austenite_Pa,
         alpha_A=p.thermal_expansion_austenite_per_K,
         d_alpha=p.thermal_expansion_martensite_per_K - p.thermal_expansion_austenite_per_K,
         eps_L=p.max_recoverable_strain, T_ref=p.reference_temperature_K,
         L_c=p.latent_heat_J_kg / p.specific_heat_J_kgK,                   # ΔH / c, K
+        # ε_L / (ρ c): the work of the transformation strain per unit σ⁺ dη, K/Pa (with the heat)
+        work=p.max_recoverable_strain / (p.density_kg_m3 * p.specific_heat_J_kgK) if p.latent_heat_J_kg else 0.0,
         inv_CA=1.0 / p.clausius_austenite_Pa_K, inv_CM=1.0 / p.clausius_martensite_Pa_K,
         a_s=a_s, m_s=m_s, gA=1.0 / (a_f - a_s), gM=1.0 / (m_s - m_f),     # band fraction per K
         sig_s=p.detwinning_start_Pa, g_sig=1.0 / (p.detwinning_finish_Pa - p.detwinning_start_Pa))
     per_params[dt_s] = c
     return c
+
+
+_KINETICS: weakref.WeakKeyDictionary[WireParams, SimpleNamespace] = weakref.WeakKeyDictionary()
+
+
+def _kinetics(params: WireParams) -> SimpleNamespace:
+    """The transformation classes of eq P (:meth:`WireParams.class_offsets_K`), once per params."""
+    k = _KINETICS.get(params)
+    if k is None:
+        heating, cooling = params.class_offsets_K()
+        a_s, _, m_s, _ = params.zero_stress_temperatures_K()
+        k = _KINETICS[params] = SimpleNamespace(
+            n=heating.size, heating=heating, cooling=cooling, first_heating=float(heating.min()),
+            last_cooling=float(cooling.max()), a_s_first=a_s + heating.min(), m_s_first=m_s + cooling.max())
+    return k
+
+
+def _classes(state: SMAState, n: int) -> np.ndarray:
+    """``state``'s class fractions, shape + (n,) (every class at ξ when not kept)."""
+    if state.class_fractions is not None:
+        return state.class_fractions
+    return np.broadcast_to(np.asarray(state.martensite_fraction)[..., None], np.shape(state.martensite_fraction) + (n,))
+
+
+def _column(value):
+    """A per-unit coefficient at gathered wires as a column, to broadcast over the classes."""
+    return value if np.ndim(value) == 0 else np.expand_dims(value, -1)
 
 
 # ½(1 − cos π z) = ½ + t P(t²), t = z − ½, for z in [0, 1]: a degree-11 least-squares fit on
@@ -249,11 +329,9 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     if not dt_s > 0:
         raise ValueError(f"sma.step: dt_s must be > 0 seconds; got {dt_s!r}")
     if state.temperature_K.ndim == 0:              # one wire as 0-d arrays: step it as shape (1,)
-        one = SMAState(*(np.reshape(a, (1,)) for a in (state.temperature_K, state.martensite_fraction,
-                                                        state.detwinned_fraction)))
+        one = _reshaped(state, (1,))
         new, tension = step(params, one, np.reshape(current_A, (1,)), np.reshape(strain, (1,)), dt_s)
-        return SMAState(*(_frozen(a.reshape(())) for a in (new.temperature_K, new.martensite_fraction,
-                                                          new.detwinned_fraction))), tension.reshape(())
+        return _reshaped(new, ()), tension.reshape(())
     c = _coefficients(params, dt_s)
     # C-ordered float64 copies: the phase steps index the flattened arrays in place
     T, xi, eta = (np.ascontiguousarray(a, dtype=np.float64) for a in (
@@ -262,33 +340,40 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     if np.shape(current_A) != shape or np.shape(strain) != shape:
         _check_broadcast(shape, current_A, strain)
 
-    # 1. thermal (eq T): exact exponential step, Joule power at the start-of-step ξ
-    T_new = np.multiply(xi, c.d_rho)
-    T_new += c.rho_A
-    T_new *= c.joule
-    T_new *= current_A
-    T_new *= current_A                              # (1 − e^{−dt/τ}) (T_ss − T_amb)
-    tmp = np.multiply(T, c.decay)
-    T_new += tmp
-    T_new += c.relax_Tamb                           # T* = T_ss + (T − T_ss) e^{−dt/τ}
+    # 1. thermal (eq T): exponential step, Joule power at the start-of-step ξ
+    if c.decay is None:                             # h(T), frozen at the start-of-step T
+        T_new, tmp = _exponential_euler(c, T, xi, current_A)
+    else:                                           # a constant h: the exact exponential
+        T_new = np.multiply(xi, c.d_rho)
+        T_new += c.rho_A
+        T_new *= c.joule
+        T_new *= current_A
+        T_new *= current_A                          # (1 − e^{−dt/τ}) (T_ss − T_amb)
+        tmp = np.multiply(T, c.decay)
+        T_new += tmp
+        T_new += c.relax_Tamb                       # T* = T_ss + (T − T_ss) e^{−dt/τ}
 
     # 2. stress at (ε, ξ, η, T*) (eq C), and the wires that reach a bound of the loop (eq P):
     #    x − A_s⁰ > 0 (A band) or M_s⁰ − y > 0 (M band), the band fractions z without 1/width
     sigma = _stress(c, strain, np.subtract(T_new, c.T_ref, out=tmp), xi, eta)
     s_plus = np.maximum(sigma, 0.0)
+    #    of its first class to transform each way (eq P)
+    k = _kinetics(params)
     z_A = np.multiply(s_plus, -c.inv_CA)
     z_A += T_new
-    z_A -= c.a_s
+    z_A -= k.a_s_first
     z_M = np.multiply(s_plus, c.inv_CM, out=s_plus)
     z_M -= T_new
-    z_M += c.m_s
-    xi_new, eta_new = xi.copy(), eta.copy()
+    z_M += k.m_s_first
+    xi_new, eta_new, classes = xi.copy(), eta.copy(), state.class_fractions
     can = np.greater(z_A, 0.0)
     can &= xi > 0.0
     can |= (z_M > 0.0) & (xi < 1.0)
     moving = np.flatnonzero(can)
     if moving.size:
-        _transform(c, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma)
+        if k.n > 1:                                 # a new copy of every class fraction
+            classes = np.array(_classes(state, k.n), dtype=np.float64, order="C")
+        _transform(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes)
 
     # 3. detwinning (eq D): stressed wires below M_s⁰ whose martensite is not all oriented
     twinned = np.flatnonzero((sigma > c.sig_s) & (eta_new < xi_new) & (T_new < c.m_s))
@@ -296,7 +381,16 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
         _detwin(c, twinned, xi_new, eta_new, sigma)
     tension = np.maximum(sigma, 0.0)
     tension *= c.area
-    return SMAState(_frozen(T_new), _frozen(xi_new), _frozen(eta_new)), tension
+    return SMAState(_frozen(T_new), _frozen(xi_new), _frozen(eta_new),
+                    None if classes is None else _frozen(classes)), tension
+
+
+def _reshaped(state: SMAState, shape) -> SMAState:
+    """``state`` with its wire shape changed (one wire as 0-d or (1,) arrays)."""
+    classes = state.class_fractions
+    return SMAState(*(_frozen(np.reshape(a, shape)) for a in (state.temperature_K, state.martensite_fraction,
+                                                             state.detwinned_fraction)),
+                    None if classes is None else _frozen(np.reshape(classes, tuple(shape) + classes.shape[-1:])))
 
 
 def step_at_temperature(params: WireParams, state: SMAState, temperature_K, stress_Pa):
@@ -308,18 +402,21 @@ def step_at_temperature(params: WireParams, state: SMAState, temperature_K, stre
     bound exactly: ξ ← clip(ξ, ξ_M(y), ξ_A(x)). Reverting martensite keeps its oriented
     share η/ξ, martensite formed is oriented by g(σ), and below M_s⁰ the stress orients
     up to ξ g(σ) (eq D). Eq P and eq D have no rate, so there is no time step."""
-    c = _coefficients(params, 1.0)
+    c, k = _coefficients(params, 1.0), _kinetics(params)
     xi0, eta0 = state.martensite_fraction, state.detwinned_fraction
     temperature = np.array(np.broadcast_to(temperature_K, np.broadcast_shapes(
         np.shape(xi0), np.shape(temperature_K), np.shape(stress_Pa))), dtype=np.float64)
     s_plus = np.maximum(stress_Pa, 0.0)
-    heating_bound = 1.0 - _progress((temperature - s_plus * c.inv_CA - c.a_s) * c.gA)[0]   # ξ_A(x)
-    cooling_bound = _progress((c.m_s - temperature + s_plus * c.inv_CM) * c.gM)[0]       # ξ_M(y)
-    xi = np.clip(xi0, cooling_bound, heating_bound)
+    x = np.expand_dims(temperature - s_plus * c.inv_CA - c.a_s, -1) - k.heating       # x − A_s⁰ per class
+    y = np.expand_dims(c.m_s - temperature + s_plus * c.inv_CM, -1) + k.cooling       # M_s⁰ − y per class
+    heating_bound = 1.0 - _progress(x * _column(np.asarray(c.gA)))[0]                 # ξ_A(x)
+    cooling_bound = _progress(y * _column(np.asarray(c.gM)))[0]                       # ξ_M(y)
+    classes = np.clip(_classes(state, k.n), cooling_bound, heating_bound)
+    xi = classes.mean(axis=-1)
     g = oriented_share(params, stress_Pa)
     eta = np.where(xi < xi0, eta0 * xi / np.maximum(xi0, 1e-300), np.minimum(eta0 + g * (xi - xi0), xi))
     eta = np.where(temperature < c.m_s, np.maximum(eta, xi * g), eta)              # detwinning below M_s⁰
-    return (SMAState(_frozen(temperature), _frozen(xi), _frozen(eta)),
+    return (SMAState(_frozen(temperature), _frozen(xi), _frozen(eta), _frozen(classes) if k.n > 1 else None),
             strain_for_stress(params, stress_Pa, temperature, xi, eta))
 
 
@@ -328,31 +425,97 @@ def _at(value, shape, idx):
     return value if np.ndim(value) == 0 else np.broadcast_to(value, shape).reshape(-1)[idx]
 
 
-def _transform(c, strain, at, z_A, z_M, xi, T, eta, sigma):
-    """The linearly implicit phase step (eq P with latent heat and stress feedback) of the
-    wires ``at`` (flat indices); ``z_A`` = x − A_s⁰ and ``z_M`` = M_s⁰ − y (K); ``xi``, ``T``
-    (holding T*), ``eta`` and ``sigma`` (holding σ*) are updated there in place."""
+#: the phase step's root: at most this many safeguarded Newton steps (bisection alone
+#: closes a bracket of 1 to 2⁻⁶⁰), to this |Δξ| (docs/physics.md §4)
+ROOT_STEPS, ROOT_TOLERANCE = 60, 1e-13
+
+
+def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
+    """The implicit phase step (eq P with latent heat, the work of the transformation
+    strain and stress feedback) of the wires ``at`` (flat indices); ``z_A`` = x − A_s⁰
+    and ``z_M`` = M_s⁰ − y (K) of each wire's first class; ``xi``, ``T`` (holding T*),
+    ``eta``, ``sigma`` (holding σ*) and ``classes`` (None: one class) are updated there
+    in place.
+
+    A wire transforms one way in a step (heating if any class lies beyond its heating
+    bound). As it transforms by m = |Δξ|, its band position u (x on heating, M_s⁰ − y on
+    cooling) falls by loss(m) = L(m) m + |σ⁺(m) − σ⁺*| / C: L(m) ≥ ΔH/c is the latent heat
+    and the work of the transformation strain at the step's mean stress, σ(m) = σ* +
+    (dσ/dξ) Δξ the stress at fixed strain, where it opposes the step
+    (a slack wire that tightens as it contracts counts from the moment it is taut). Each
+    class k moves to its bound at the end, gap_k(m) = b_k(u* − loss(m)) − ξ_k, clipped so
+    that it never turns back, and m solves m = |mean_k gap_k(m)|: the right side falls as
+    m grows, so the root is bracketed by 0 and |mean gap(0)|, found by ROOT_STEPS Newton
+    steps that bisect where they leave the bracket. The classes then take their gaps at
+    that m: ξ's move is exactly what heats or cools the wire."""
     xi_f, T_f, eta_f, sig_f = (a.reshape(-1) for a in (xi, T, eta, sigma))
     xi0, T1, eta0, sig = xi_f[at], T_f[at], eta_f[at], sig_f[at]
     eps, theta = _at(strain, xi.shape, at), T1 - c.T_ref
-    x_A, y_M = z_A.reshape(-1)[at], z_M.reshape(-1)[at]
-    in_A = x_A > 0.0
-    g = np.where(in_A, _at(c.gA, xi.shape, at), _at(c.gM, xi.shape, at))
-    w, half_sin = _progress(np.where(in_A, x_A, y_M) * g)
-    bound = np.where(in_A, 1.0 - w, w)
-    gap = np.where(in_A, np.minimum(bound - xi0, 0.0), np.maximum(bound - xi0, 0.0))
-    # dσ/dξ along the branch at fixed strain: modulus, orientation, thermal strain, latent heat
+    rows = None if classes is None else classes.reshape(-1, k.n)
+    before = xi0[:, None] if rows is None else rows[at]
+    gA, gM = _column(_at(c.gA, xi.shape, at)), _column(_at(c.gM, xi.shape, at))
+    x = (z_A.reshape(-1)[at] + k.first_heating)[:, None] - k.heating          # x − A_s⁰ of each class
+    y = (z_M.reshape(-1)[at] - k.last_cooling)[:, None] + k.cooling           # M_s⁰ − y of each class
+    heating = (np.minimum(1.0 - _progress(x * gA)[0] - before, 0.0).sum(axis=1) < 0.0)
+    h = heating[:, None]
+    band = np.where(h, x, y)                                                  # u* of each class
+    per_K = np.broadcast_to(np.where(h, gA, gM), (xi0.size, 1))              # 1/width
+    # heat per unit ξ over c, K: ΔH/c plus the work of the transformation strain, σ⁺ ε_L dη/dξ / (ρ c)
+    share_A, g = eta0 / np.maximum(xi0, 1e-300), _oriented(c, sig)[0]
+    share = np.where(heating, share_A, g)
+    L = c.L_c + np.maximum(sig, 0.0) * c.work * share
+    # dσ/dξ along the branch at fixed strain (modulus, orientation, thermal strain, heat): the
+    # stress rises as the wire reverts and falls as it forms oriented martensite
     modulus, alpha = c.E_A + c.dE * xi0, c.alpha_A + c.d_alpha * xi0
-    share = np.where(in_A, eta0 / np.maximum(xi0, 1e-300), _oriented(c, sig)[0])
     dsig = c.dE * (eps - c.eps_L * eta0 - alpha * theta) - modulus * (
-        c.eps_L * share + c.d_alpha * theta + alpha * c.L_c)
-    inv_C = np.where(in_A, c.inv_CA, c.inv_CM)
-    damping = c.L_c - (sig > 0.0) * np.minimum(dsig, 0.0) * inv_C     # ≥ ΔH/c: both oppose the step
-    dxi = gap / (1.0 + np.pi * half_sin * g * damping)
-    xi_new = np.clip(xi0 + dxi, 0.0, 1.0)
+        c.eps_L * share + c.d_alpha * theta + alpha * L)
+    rate = -np.minimum(dsig, 0.0) * np.where(heating, 1.0, -1.0)      # dσ/dm where it opposes
+    inv_C, s0 = np.where(heating, c.inv_CA, c.inv_CM), np.maximum(sig, 0.0)
+
+    work = c.work * share                          # K per unit ξ and Pa of the work term
+
+    def heat(m, r=slice(None)):
+        """L(m): ΔH/c plus the work at the mean of σ⁺* and σ⁺(m) (the trapezoid of a linear
+        σ(m): exact for it), K per unit ξ; σ⁺(m) and dσ⁺/dm."""
+        stressed = sig[r] + rate[r] * m
+        taut = stressed > 0.0
+        return c.L_c + 0.5 * work[r] * (s0[r] + np.maximum(stressed, 0.0)), np.maximum(stressed, 0.0), taut * rate[r]
+
+    def moves(m, r=slice(None)):
+        """Each class's move at |Δξ| = m of the wires r, signed, and d|mean move|/dm."""
+        L_m, stressed, d_stress = heat(m, r)
+        loss = L_m * m + np.abs(stressed - s0[r]) * inv_C[r]
+        d_loss = L_m + 0.5 * work[r] * d_stress * m + np.abs(d_stress) * inv_C[r]
+        w, half_sin = _progress((band[r] - loss[:, None]) * per_K[r])
+        start = before[r]
+        move = np.where(h[r], np.minimum(1.0 - w - start, 0.0), np.maximum(w - start, 0.0))
+        inside = (move != 0.0) & (w > 0.0) & (w < 1.0)
+        return move, (np.pi * half_sin * per_K[r] * inside).mean(axis=1) * d_loss
+
+    move, d_total = moves(np.zeros_like(xi0))
+    low, high = np.zeros_like(xi0), np.abs(move.mean(axis=1))
+    m = high / (1.0 + d_total)                    # the linear step
+    live = np.flatnonzero(high > 0.0)
+    for _ in range(ROOT_STEPS):                   # Newton on f(m) = m − |mean move(m)|, rising
+        if not live.size:
+            break
+        here = m[live]
+        move, d_total = moves(here, live)
+        f = here - np.abs(move.mean(axis=1))
+        below = f < 0.0
+        lo, hi = np.where(below, here, low[live]), np.where(below, high[live], here)
+        newton = here - f / (1.0 + d_total)
+        newton = np.where((newton > lo) & (newton < hi), newton, 0.5 * (lo + hi))
+        done = (np.abs(f) <= ROOT_TOLERANCE) | (hi - lo <= ROOT_TOLERANCE)
+        m[live], low[live], high[live] = np.where(done, here, newton), lo, hi
+        live = live[~done]
+    after = np.clip(before + moves(m)[0], 0.0, 1.0)
+    xi_new = after.mean(axis=1) if rows is not None else after[:, 0]
     dxi = xi_new - xi0
-    T_new = T1 + c.L_c * dxi                       # latent heat, applied exactly
-    eta_new = np.minimum(np.where(in_A, eta0 - share * np.maximum(-dxi, 0.0), eta0 + share * dxi), xi_new)
+    T_new = T1 + heat(np.abs(dxi))[0] * dxi        # latent heat and work, applied exactly
+    eta_new = np.minimum(eta0 + share * dxi, xi_new)
+    if rows is not None:
+        rows[at] = after
     xi_f[at], T_f[at], eta_f[at] = xi_new, T_new, np.maximum(eta_new, 0.0)
     sig_f[at] = _stress(c, eps, T_new - c.T_ref, xi_new, eta_f[at])
 
@@ -363,7 +526,7 @@ def _oriented(c, sigma):
     return g, np.pi * half_sin * c.g_sig
 
 
-def _detwin(c, at, xi, eta, sigma, iterations: int = 8, tolerance: float = 1e-12):
+def _detwin(c, at, xi, eta, sigma, iterations: int = ROOT_STEPS, tolerance: float = 1e-12):
     """The implicit orientation step (eq D) of the wires ``at``, in place: the root of
     f(η) = η − ξ g(σ(η)), σ(η) = σ* − E ε_L (η − η*), by safeguarded Newton. f rises with η,
     f(η*) < 0 where the wire must orient, and f ≥ 0 where σ has fallen to σ_s (g = 0),
@@ -381,6 +544,8 @@ def _detwin(c, at, xi, eta, sigma, iterations: int = 8, tolerance: float = 1e-12
     for _ in range(iterations):
         g, dg = _oriented(c, s0 - stiffness * (e - e0))
         f = e - x * g
+        if np.all(np.abs(f) <= tolerance):
+            break
         low, high = np.where(f < 0.0, e, low), np.where(f < 0.0, high, e)
         newton = e - f / (1.0 + x * dg * stiffness)
         inside = (newton > low) & (newton < high)
@@ -400,6 +565,209 @@ def _check_broadcast(shape, current_A, strain):
                          f"broadcast to the state shape {shape}; build the state with that shape")
 
 
+# --- natural convection at the wire's temperature (Churchill & Chu 1975) ----------------
+
+#: gravity, m/s²
+GRAVITY_M_S2 = 9.81
+#: air at 1 atm (Incropera & DeWitt, *Fundamentals of Heat and Mass Transfer*, Table A.4) at
+#: 300 / 350 / 400 K: k = 26.3 / 30.0 / 33.8 mW/(m·K), ν = 15.89 / 20.92 / 26.41 mm²/s,
+#: Pr = 0.707 / 0.700 / 0.690. Least-squares lines through the three, in the film temperature
+#: T_f: (value at 350 K, slope per K); k within 0.1 % of the table, ν within 0.7 %.
+AIR_CONDUCTIVITY_W_MK = (30.03e-3, 7.5e-5)
+AIR_VISCOSITY_M2_S = (21.07e-6, 1.052e-7)
+AIR_PRANDTL = 0.70
+#: ψ = [1 + (0.559/Pr)^(9/16)]^(8/27) of Nu = {0.60 + 0.387 Ra^(1/6)/ψ}²
+_PSI = (1.0 + (0.559 / AIR_PRANDTL) ** (9.0 / 16.0)) ** (8.0 / 27.0)
+#: the table of x^(1/6) against |ΔT| (:func:`_root_table`): bins of the float bits, 2^10 per
+#: octave from 2^-44 K (one ulp of 300 K) to 2^12 K, linear inside (relative error < 3.1e-8);
+#: bin 0 holds ΔT = 0 (x^(1/6) = 0)
+_TABLE_BITS, _TABLE_LOW, _TABLE_HIGH = 10, -44, 12
+_TABLE_SHIFT = 52 - _TABLE_BITS
+_TABLE_OFFSET = ((1023 + _TABLE_LOW) << _TABLE_BITS) - 1
+_TABLES: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+#: a wire colder than the air by less than this (rounding at ambient) reads the table of the
+#: warm side: x^(1/6) within 3e-8 (T_f differs by |ΔT|); colder ones get np.power
+_COLDER_K = 1e-5
+#: largest q = dt/τ at which 1/φ(q) = q/(1 − e^{−q}) is its Bernoulli series 1 + q/2 + q²/12
+#: (relative error < q⁴/720 ≤ 1.1e-9), or, with − q⁴/720, the long one (< q⁶/30240 ≤ 2.2e-9);
+#: beyond, the exact value
+_SHORT_SERIES_Q, _LONG_SERIES_Q = 0.03, 0.2
+
+_CONVECTION: weakref.WeakKeyDictionary[WireParams, SimpleNamespace] = weakref.WeakKeyDictionary()
+_WORK = threading.local()
+
+
+def _convection(params: WireParams) -> SimpleNamespace:
+    """The constants of H = h(T) π d (W/(m·K)), the loss per unit length and kelvin, once per params.
+
+    With x = |T − T_amb| / ((T + T_amb) ν(T_f)²) (so Ra = 2 g Pr d³ x: β = 1/T_f, α = ν/Pr),
+    H = π k(T_f) Nu, √Nu = 0.60 + root · x^(1/6), root = 0.387 (2 g Pr d³)^(1/6)/ψ, and
+    π k(T_f) = k_a + k_b T."""
+    cv = _CONVECTION.get(params)
+    if cv is None:
+        p, (k_350, k_slope) = params, AIR_CONDUCTIVITY_W_MK
+        h, T_amb = p.convection_W_m2K, p.ambient_temperature_K
+        cv = _CONVECTION[params] = SimpleNamespace(
+            constant=None if h is None else h * np.pi * p.diameter_m, T_amb=T_amb,
+            k_a=np.pi * (k_350 + k_slope * (T_amb / 2.0 - 350.0)), k_b=np.pi * k_slope / 2.0,
+            root=0.387 / _PSI * (2.0 * GRAVITY_M_S2 * AIR_PRANDTL) ** (1.0 / 6.0) * np.sqrt(p.diameter_m),
+            capacity=p.density_kg_m3 * p.specific_heat_J_kgK * p.area_m2,          # ρ c A, J/(m·K)
+            table=None if h is not None else _root_table(T_amb))
+    return cv
+
+
+def _sixth_root_of_x(delta_K, T_amb: float):
+    """x^(1/6), x = |ΔT| / ((2 T_amb + ΔT) ν(T_f)²), T_f = T_amb + ΔT/2, by np.power."""
+    nu_350, nu_slope = AIR_VISCOSITY_M2_S
+    nu = nu_350 + nu_slope * (T_amb + 0.5 * delta_K - 350.0)
+    return np.power(np.abs(delta_K) / ((2.0 * T_amb + delta_K) * nu * nu), 1.0 / 6.0)
+
+
+def _root_table(T_amb: float) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) per bin of |ΔT| (:data:`_TABLE_BITS`): x^(1/6) = a + b |ΔT| on the wire's side
+    above the air, the chord between the bin's ends; shared by the wires of one ambient."""
+    table = _TABLES.get(T_amb)
+    if table is None:
+        bins = np.arange(1, ((_TABLE_HIGH - _TABLE_LOW) << _TABLE_BITS) + 2, dtype=np.int64)
+        ends = ((bins + _TABLE_OFFSET) << _TABLE_SHIFT).view(np.float64)       # 2^-44 ... 2^12 K
+        roots = _sixth_root_of_x(ends, T_amb)
+        slope, intercept = np.zeros(bins.size), np.zeros(bins.size)
+        slope[1:] = np.diff(roots) / np.diff(ends)
+        intercept[1:] = roots[:-1] - slope[1:] * ends[:-1]
+        if len(_TABLES) >= 8:
+            _TABLES.clear()
+        table = _TABLES[T_amb] = (intercept, slope)
+    return table
+
+
+def _work(shape) -> list[np.ndarray]:
+    """Five float64 work arrays of ``shape``, this thread's (reused by every call, never returned:
+    a fresh array of 1e5 wires costs as much as ten arithmetic passes over it)."""
+    pools = getattr(_WORK, "pools", None)
+    if pools is None:
+        pools = _WORK.pools = {}
+    work = pools.get(shape)
+    if work is None:
+        if len(pools) >= 4:
+            pools.clear()
+        work = pools[shape] = [np.empty(shape) for _ in range(5)]
+    return work
+
+
+def _conductance(cv, T, work) -> np.ndarray:
+    """H = h(T) π d of Churchill–Chu at the temperatures ``T`` (a C-contiguous float64 array,
+    its shape containing the per-unit fields'), in ``work[0]``, with ΔT = T − T_amb left in
+    ``work[1]`` (``work[2:4]`` are scratch). np.power, np.cbrt or np.exp would cost more than
+    the rest of the step: x^(1/6) comes from the table of |ΔT| (:func:`_root_table`), about
+    15 passes over the wires in all."""
+    H, delta, size, index = work[0], work[1], work[2], work[3].view(np.int64)
+    np.subtract(T, cv.T_amb, out=delta)
+    np.abs(delta, out=size)
+    np.right_shift(size.view(np.int64), _TABLE_SHIFT, out=index)
+    index -= _TABLE_OFFSET
+    np.maximum(index, 0, out=index)                    # the bin of |ΔT|, 0 below 2^-44 K (take's own
+    intercept, slope = cv.table                        # clipping mispredicts: 5x slower)
+    np.take(slope, index, out=H, mode="clip")
+    H *= size
+    H += np.take(intercept, index, out=size, mode="clip")     # x^(1/6), within 3.1e-8
+    if delta.min() < -_COLDER_K:                       # wires colder than the air: their own T_f
+        colder = np.flatnonzero(delta < -_COLDER_K)
+        H.reshape(-1)[colder] = _sixth_root_of_x(delta.reshape(-1)[colder], cv.T_amb)
+    H *= cv.root
+    H += 0.60
+    H *= H                                             # Nu (0.36 at ΔT = 0)
+    np.multiply(T, cv.k_b, out=size)
+    size += cv.k_a                                     # π k(T_f)
+    H *= size
+    return H
+
+
+def _inverse_phi(q, out, limit: float):
+    """1/φ(q) = q/(1 − e^{−q}) into ``out``: its Bernoulli series, short (``_SHORT_SERIES_Q``)
+    or long (``_LONG_SERIES_Q``), and the exact value where q exceeds ``limit``."""
+    if limit == _LONG_SERIES_Q:
+        np.multiply(q, q, out=out)
+        out *= -1.0 / 720.0
+        out += 1.0 / 12.0
+        out *= q
+    else:
+        np.multiply(q, 1.0 / 12.0, out=out)
+    out += 0.5
+    out *= q
+    out += 1.0
+    if q.max() > limit:                                # a long step or a hot wire: exactly
+        flat_q, flat = q.reshape(-1), out.reshape(-1)
+        big = np.flatnonzero(flat_q > limit)
+        flat[big] = flat_q[big] / -np.expm1(-flat_q[big])
+    return out
+
+
+def _exponential_euler(c, T, xi, current_A):
+    """The thermal step with h(T): T* = T + (dt/(ρ c A)) (I² ρ_e(ξ)/A − H ΔT) φ(q), q = H dt/(ρ c A),
+    φ(q) = (1 − e^{−q})/q, i.e. T* = T_ss + (T − T_ss) e^{−q} with H = h(T) π d frozen at the
+    start-of-step T; returns (T*, a work array for the caller's scratch)."""
+    work = _work(T.shape)
+    H = _conductance(c.convection, T, work)
+    excess, q, den = work[1], work[2], work[3]         # excess: ΔT
+    np.multiply(H, c.heat, out=q)                      # dt/τ(T)
+    _inverse_phi(q, den, _SHORT_SERIES_Q)
+    excess *= q                                        # q ΔT
+    T_new = np.multiply(xi, c.d_rho_heat)
+    T_new += c.rho_A_heat                              # ρ_e(ξ) dt/(ρ c A²)
+    T_new *= current_A
+    T_new *= current_A
+    T_new -= excess
+    T_new /= den
+    T_new += T
+    return T_new, excess
+
+
+def _wires(params: WireParams, temperature_K, *others) -> tuple[np.ndarray, tuple]:
+    """``temperature_K`` broadcast against the per-unit fields (and ``others``), as a C-contiguous
+    float64 array of at least one dimension (itself when it is one), and the broadcast shape."""
+    T = np.asarray(temperature_K, dtype=np.float64)
+    shape = np.broadcast_shapes(T.shape, np.shape(params.diameter_m), *(np.shape(o) for o in others))
+    if T.shape != shape:
+        T = np.broadcast_to(T, shape)
+    return np.ascontiguousarray(T).reshape(shape or (1,)), shape
+
+
+def _loss_conductance(params: WireParams, temperature_K) -> np.ndarray:
+    """H = h(T) π d per wire (W/(m·K)), a new array broadcast over the per-unit fields."""
+    cv = _convection(params)
+    T, shape = _wires(params, temperature_K)
+    if cv.constant is not None:
+        return np.array(np.broadcast_to(cv.constant, shape), dtype=np.float64)
+    return _conductance(cv, T, _work(T.shape)).copy().reshape(shape)
+
+
+def convection_W_m2K(params: WireParams, temperature_K):
+    """The convection coefficient h (W/(m²·K)) of each wire at ``temperature_K`` (eq T).
+
+    ``params.convection_W_m2K`` when it is set; when it is None, natural convection from a
+    horizontal cylinder of the wire's diameter d in still air at ``params.ambient_temperature_K``
+    (Churchill & Chu 1975, for any Rayleigh number):
+
+        Nu = {0.60 + 0.387 Ra^(1/6) / [1 + (0.559/Pr)^(9/16)]^(8/27)}²,   h = Nu k / d,
+        Ra = g β |T − T_amb| d³ / (ν α),   β = 1/T_f,  α = ν/Pr,  T_f = (T + T_amb)/2
+
+    with the air's k(T_f) and ν(T_f) linear fits to Incropera & DeWitt's Table A.4 at 300, 350
+    and 400 K (:data:`AIR_CONDUCTIVITY_W_MK`, :data:`AIR_VISCOSITY_M2_S`), Pr = 0.70. A wire
+    colder than the air sheds the same plume downwards (|ΔT|); at ΔT = 0 Nu = 0.36. For the
+    default wire h is 92.8 W/(m²·K) at ΔT → 0, 134 at 20 K, 145 at 50 K, 158 at 100 K. The sixth
+    root is computed to 1.4e-9, h to 4e-10 of the formula (tested against np.power)."""
+    cv = _convection(params)
+    if cv.constant is not None:
+        return np.full(np.shape(temperature_K), float(params.convection_W_m2K))
+    return _loss_conductance(params, temperature_K) / (np.pi * params.diameter_m)
+
+
+def thermal_time_constant_s(params: WireParams, temperature_K):
+    """τ(T) = ρ c d / (4 h(T)) = ρ c A / (h π d), each wire's thermal time constant at ``temperature_K``
+    without latent heat (docs/physics.md §2): the e-folding time of eq T at h frozen there."""
+    return _convection(params).capacity / _loss_conductance(params, temperature_K)
+
+
 # --- the heater driver ---------------------------------------------------------------
 
 def driver_current_A(params: WireParams, temperature_K, martensite_fraction, hold_K, max_current_A,
@@ -416,6 +784,8 @@ def driver_current_A(params: WireParams, temperature_K, martensite_fraction, hol
     clipped to [0, ``max_current_A``]: I² = h π d A · max(c₀ + c₁ T, 0) / ρ_e(ξ).
     """
     c = _driver_coefficients(params, float(hold_K), float(response_s), float(dt_s))
+    if c.step is not None:                                 # h(T) (Churchill–Chu)
+        return _driver_with_convection(params, c, temperature_K, martensite_fraction, max_current_A)
     excess = np.asarray(temperature_K) * c.c1              # T_ss − T_amb that lands T on the approach
     excess += c.c0
     excess = np.maximum(excess, 0.0)
@@ -431,18 +801,51 @@ def _driver_coefficients(params: WireParams, hold_K: float, response_s: float, d
     per_params = _DRIVER.setdefault(params, {})
     key = (hold_K, response_s, dt_s)
     c = per_params.get(key)
+    if c is None and params.convection_W_m2K is None:     # h(T): per wire, every step (_driver_with_convection)
+        c = per_params[key] = SimpleNamespace(step=_coefficients(params, dt_s), hold_K=hold_K,
+                                              response=dt_s / response_s)
     if c is None:
         p = params
         tau = p.thermal_time_constant_s
         decay, target = np.exp(-dt_s / tau), np.exp(-dt_s * (1.0 / tau + 1.0 / response_s))
         # T_end = T_hold + (T − T_hold)·target must equal T_ss + (T − T_ss)·decay
         c = per_params[key] = SimpleNamespace(
-            c0=hold_K * (1.0 - target) / (1.0 - decay) - p.ambient_temperature_K,
+            step=None, c0=hold_K * (1.0 - target) / (1.0 - decay) - p.ambient_temperature_K,
             c1=(target - decay) / (1.0 - decay),
             loss_area=p.convection_W_m2K * np.pi * p.diameter_m * p.area_m2,
             rho_A=p.resistivity_austenite_ohm_m,
             d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m)
     return c
+
+
+def _driver_with_convection(params: WireParams, c, temperature_K, martensite_fraction, max_current_A):
+    """:func:`driver_current_A` with h(T): the step moves T by (dt/(ρ c A)) (P − H ΔT) φ(q)
+    (:func:`_exponential_euler`, H = h(T) π d, q = H dt/(ρ c A)); the approach asks for
+    (T_hold − T)(1 − e^{−g}), g = q + dt/τ_d, so P = H ΔT + (T_hold − T) (ρ c A/dt) g φ(g)/φ(q):
+    H (T_hold − T_amb) + ρ c A (T_hold − T)/τ_d as dt → 0, and exactly H(T_hold) (T_hold − T_amb)
+    at T = T_hold."""
+    s = c.step
+    T, shape = _wires(params, temperature_K, martensite_fraction, max_current_A)
+    work = _work(T.shape)
+    H = _conductance(s.convection, T, work)
+    delta, g, rest, den_g = work[1], work[2], work[3], work[4]      # delta: ΔT
+    np.multiply(H, s.heat, out=g)                      # q
+    _inverse_phi(g, rest, _SHORT_SERIES_Q)             # 1/φ(q), as the step has it
+    g += c.response                                    # g = q + dt/τ_d
+    _inverse_phi(g, den_g, _LONG_SERIES_Q)
+    g *= rest
+    g /= den_g
+    np.subtract(c.hold_K, T, out=rest)
+    g *= rest
+    g /= s.heat                                        # (T_hold − T) (ρ c A/dt) g φ(g)/φ(q)
+    delta *= H
+    g += delta                                         # P, W/m
+    np.maximum(g, 0.0, out=g)
+    g *= s.area
+    np.multiply(martensite_fraction, s.d_rho, out=rest)
+    rest += s.rho_A
+    g /= rest                                          # I² = P A / ρ_e(ξ)
+    return np.minimum(np.sqrt(g, out=g), max_current_A).reshape(shape)
 
 
 # --- analytic helpers and heat bookkeeping (used by the physics tests) -----------------
@@ -453,18 +856,60 @@ def _resistivity(params, xi):
 
 
 def steady_state_temperature_K(params: WireParams, current_A, martensite_fraction=1.0):
-    """Joule/convection balance at fixed ξ: T_amb + I² ρ_e(ξ) / (A h π d)."""
-    conductance = params.convection_W_m2K * np.pi * params.diameter_m
-    return params.ambient_temperature_K + (np.square(current_A) * _resistivity(params, martensite_fraction)
-                                           / (params.area_m2 * conductance))
+    """Joule/convection balance at fixed ξ: T = T_amb + I² ρ_e(ξ) / (A h(T) π d), with a
+    constant h in closed form, with h(T) by fixed-point iteration ΔT ← I² ρ_e/(A h(T) π d)
+    (a contraction: h grows about as ΔT^0.1) to 1e-10 K."""
+    if params.convection_W_m2K is not None:
+        conductance = params.convection_W_m2K * np.pi * params.diameter_m
+        return params.ambient_temperature_K + (np.square(current_A) * _resistivity(params, martensite_fraction)
+                                               / (params.area_m2 * conductance))
+    T_amb = params.ambient_temperature_K
+    heating = np.square(current_A) * _resistivity(params, martensite_fraction) / params.area_m2    # W/m
+    T = np.full(np.broadcast_shapes(np.shape(heating), np.shape(params.diameter_m)), T_amb)
+    for _ in range(200):
+        new = T_amb + heating / _loss_conductance(params, T)
+        if np.all(np.abs(new - T) <= 1e-10):
+            return new
+        T = new
+    raise ArithmeticError("sma.steady_state_temperature_K: the balance did not converge")
 
 
 def constant_current_temperature_K(params: WireParams, current_A, time_s, initial_temperature_K=None,
                                    martensite_fraction=1.0):
-    """T(t) = T_ss + (T_0 − T_ss) e^{−t/τ}: the exact solution at constant current, no latent heat."""
+    """T(t) at constant current and fixed ξ without latent heat, the exact solution of eq T.
+
+    With a constant h, T_ss + (T_0 − T_ss) e^{−t/τ}. With h(T) (Churchill–Chu) the ODE
+    ρ c A dT/dt = I² ρ_e(ξ)/A − h(T) π d (T − T_amb) integrated by scipy's DOP853 (rtol 1e-13,
+    atol 1e-11 K) with its dense output, to about 1e-10 K; times ≥ 0."""
     T0 = params.ambient_temperature_K if initial_temperature_K is None else initial_temperature_K
     T_ss = steady_state_temperature_K(params, current_A, martensite_fraction)
-    return T_ss + (T0 - T_ss) * np.exp(-np.asarray(time_s) / params.thermal_time_constant_s)
+    if params.convection_W_m2K is not None:
+        return T_ss + (T0 - T_ss) * np.exp(-np.asarray(time_s) / params.thermal_time_constant_s)
+    from scipy.integrate import solve_ivp
+
+    times = np.asarray(time_s, dtype=np.float64)
+    if np.any(times < 0):
+        raise ValueError("sma.constant_current_temperature_K: time_s must be >= 0")
+    wires = np.broadcast_shapes(np.shape(T0), np.shape(T_ss))
+    start = np.broadcast_to(np.asarray(T0, dtype=np.float64), wires).reshape(-1)
+    heating = np.broadcast_to(np.square(current_A) * _resistivity(params, martensite_fraction) / params.area_m2,
+                              wires)                                           # I² ρ_e/A, W/m
+    capacity = np.broadcast_to(_convection(params).capacity, wires)
+
+    def rate(_, T):
+        T = T.reshape(wires)
+        return ((heating - _loss_conductance(params, T) * (T - params.ambient_temperature_K)) / capacity).reshape(-1)
+
+    end = float(times.max(initial=0.0))
+    solution = solve_ivp(rate, (0.0, end), start, method="DOP853", rtol=1e-13, atol=1e-11, dense_output=True) \
+        if end > 0 else None
+    if solution is not None and not solution.success:
+        raise ArithmeticError(f"sma.constant_current_temperature_K: {solution.message}")
+    unique, at = np.unique(times, return_inverse=True)
+    values = np.stack([start if t == 0 or solution is None else solution.sol(t) for t in unique], axis=-1)
+    out = np.broadcast_shapes(times.shape, wires)
+    wire = np.broadcast_to(np.arange(int(np.prod(wires))).reshape(wires), out)
+    return values[wire, np.broadcast_to(at.reshape(times.shape), out)]
 
 
 def joule_power_W(params: WireParams, state: SMAState, current_A):
@@ -473,8 +918,11 @@ def joule_power_W(params: WireParams, state: SMAState, current_A):
 
 
 def convective_power_W(params: WireParams, state: SMAState):
-    """Heat lost to the air per wire, h π d L (T − T_amb)."""
-    return (params.convection_W_m2K * np.pi * params.diameter_m * params.length_m
+    """Heat lost to the air per wire, h(T) π d L (T − T_amb)."""
+    if params.convection_W_m2K is not None:
+        return (params.convection_W_m2K * np.pi * params.diameter_m * params.length_m
+                * (state.temperature_K - params.ambient_temperature_K))
+    return (_loss_conductance(params, state.temperature_K) * params.length_m
             * (state.temperature_K - params.ambient_temperature_K))
 
 
@@ -488,11 +936,39 @@ def stored_energy_J(params: WireParams, state: SMAState):
 def step_energy_J(params: WireParams, state: SMAState, current_A, dt_s: float):
     """(Joule in, convected out) per wire over the next ``step`` of ``dt_s`` from ``state``.
 
-    Exact for the scheme: constant Joule power, exponential temperature segment.
+    Exact for the scheme: constant Joule power, exponential temperature segment with h (and
+    so τ) frozen at the start-of-step temperature, its factor 1 − e^{−dt/τ} as the step
+    computes it (q φ(q), :func:`_exponential_euler`).
     """
-    tau = params.thermal_time_constant_s
-    T_ss = steady_state_temperature_K(params, current_A, state.martensite_fraction)
+    joule = joule_power_W(params, state, current_A) * dt_s
     T0, T_amb = state.temperature_K, params.ambient_temperature_K
-    mean_excess = (T_ss - T_amb) + (T0 - T_ss) * (-np.expm1(-dt_s / tau)) * tau / dt_s
-    conductance = params.convection_W_m2K * np.pi * params.diameter_m * params.length_m
-    return joule_power_W(params, state, current_A) * dt_s, conductance * mean_excess * dt_s
+    if params.convection_W_m2K is not None:
+        tau = params.thermal_time_constant_s
+        T_ss = steady_state_temperature_K(params, current_A, state.martensite_fraction)
+        mean_excess = (T_ss - T_amb) + (T0 - T_ss) * (-np.expm1(-dt_s / tau)) * tau / dt_s
+        conductance = params.convection_W_m2K * np.pi * params.diameter_m * params.length_m
+        return joule, conductance * mean_excess * dt_s
+    H = _loss_conductance(params, T0)
+    q = H * _coefficients(params, dt_s).heat                                      # dt/τ(T0)
+    T_ss = T_amb + np.square(current_A) * _resistivity(params, state.martensite_fraction) / (params.area_m2 * H)
+    mean_excess = (T_ss - T_amb) + (T0 - T_ss) / _inverse_phi(q, np.empty_like(q), _SHORT_SERIES_Q)
+    return joule, H * params.length_m * mean_excess * dt_s
+
+
+def wire_resistance_ohm(params: WireParams, martensite_fraction, strain):
+    """Electrical resistance of each wire, R = ρ_e(ξ) ℓ (1 + ε)² / A (Ω), what a driver
+    switching a fixed supply voltage sees.
+
+    ρ_e(ξ) = ξ ρ_M + (1 − ξ) ρ_A; ℓ = ``params.length_m`` and A = ``params.area_m2`` are the
+    wire's stress-free austenite length and section, and ``strain`` ε is relative to that
+    length (as in :func:`step`). NiTi deforms at constant volume, so a wire stretched by
+    (1 + ε) is (1 + ε) longer and its section (1 + ε) smaller: R ∝ (1 + ε)². At ε = 0 a cold
+    (ξ = 1) wire is ρ_M ℓ/A, a hot one (ξ = 0) ρ_A ℓ/A (10.2 and 12.7 Ω for 100 mm of the
+    default wire: R rises 25 % as it transforms). The thermal step (eq T) heats with the
+    current through ρ_e(ξ)/A per length, without the (1 + ε)² geometry.
+    """
+    xi = np.asarray(martensite_fraction, dtype=np.float64)
+    stretch = 1.0 + np.asarray(strain, dtype=np.float64)
+    resistivity = params.resistivity_austenite_ohm_m + xi * (params.resistivity_martensite_ohm_m
+                                                             - params.resistivity_austenite_ohm_m)
+    return resistivity * params.length_m * (stretch * stretch) / params.area_m2

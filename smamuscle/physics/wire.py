@@ -27,6 +27,7 @@ import decimal
 import difflib
 import json
 import re
+import statistics
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -40,6 +41,10 @@ import numpy as np
 from ..params import Param
 
 ZERO_CELSIUS_K = 273.15
+
+#: transformation classes of eq P (with a spread) and the lattice generator that pairs their
+#: centre and width quantiles (:meth:`WireParams.class_offsets_K`)
+CLASSES, LATTICE = 8, 3
 
 PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
                  "martensite_start_K", "martensite_finish_K")
@@ -101,6 +106,9 @@ FILE_FIELDS = {
     "transformation_stress_Pa": FileField("transformation_stress_MPa", "MPa", 6, "Phase (eq P)"),
     "clausius_austenite_Pa_K": FileField("clausius_austenite_MPa_K", "MPa/K", 6, "Phase (eq P)"),
     "clausius_martensite_Pa_K": FileField("clausius_martensite_MPa_K", "MPa/K", 6, "Phase (eq P)"),
+    "transition_spread_low_K": FileField("transition_spread_low_K", "K", 0, "Phase (eq P)"),
+    "transition_spread_high_K": FileField("transition_spread_high_K", "K", 0, "Phase (eq P)"),
+    "width_spread_K": FileField("width_spread_K", "K", 0, "Phase (eq P)"),
     "modulus_austenite_Pa": FileField("modulus_austenite_GPa", "GPa", 9, "Constitutive (eq C)"),
     "modulus_martensite_Pa": FileField("modulus_martensite_GPa", "GPa", 9, "Constitutive (eq C)"),
     "thermal_expansion_austenite_per_K": FileField("thermal_expansion_austenite_ppm_K", "ppm/K", -6,
@@ -112,12 +120,17 @@ FILE_FIELDS = {
     "detwinning_finish_Pa": FileField("detwinning_finish_MPa", "MPa", 6, "Orientation (eq D)"),
     "pre_strain": FileField("pre_strain_percent", "%", -2, "Installation"),
     "installation_temperature_K": FileField("installation_temperature_C", "°C", 0, "Installation", _CELSIUS),
+    "rated_stress_Pa": FileField("rated_stress_MPa", "MPa", 6, "Limits"),
 }
 BY_KEY = {spec.key: name for name, spec in FILE_FIELDS.items()}
 #: the fields that describe the wire rather than its physics (not in the calibration key)
 DESCRIPTION_FIELDS = ("name", "description", "sources")
 #: the installation temperature's value in a file when it is not set (the ambient)
 AMBIENT = "ambient"
+#: the convection coefficient's value in a file for natural convection at the wire's temperature
+CHURCHILL_CHU = "churchill-chu"
+#: the fields that may be None, with their word in a file
+WORDS = {"installation_temperature_K": AMBIENT, "convection_W_m2K": CHURCHILL_CHU}
 #: the default wire's sources, keyed as in docs/physics.md §3
 DEFAULT_SOURCES = MappingProxyType({
     "diameter_m": "[D] 0.004 in",
@@ -127,7 +140,8 @@ DEFAULT_SOURCES = MappingProxyType({
     "latent_heat_J_kg": "[S] DSC of shape-memory wire ([D] quotes 24.2)",
     "resistivity_martensite_ohm_m": "[D] (102 Ω/m at 0.100 mm)",
     "resistivity_austenite_ohm_m": "[D] (127 Ω/m at 0.100 mm; the datasheet gives 126 Ω/m)",
-    "convection_W_m2K": "[CC] horizontal 0.1 mm cylinder in still air, 40–60 K above ambient (Nu ≈ 0.52)",
+    "convection_W_m2K": "[CC] Churchill & Chu 1975: horizontal cylinder of the wire's diameter in still air, "
+                        "at the wire's temperature (air: Incropera & DeWitt Table A.4)",
     "ambient_temperature_K": "[D] room temperature, still air",
     "rated_current_A": "[D] current for a ~1 s contraction",
     "austenite_start_K": "[D] LT alloy, at transformation_stress_MPa",
@@ -137,6 +151,11 @@ DEFAULT_SOURCES = MappingProxyType({
     "transformation_stress_Pa": "[D] working stress (143 g pull); reading the temperatures at it is a choice",
     "clausius_austenite_Pa_K": "[EA] for Flexinol (literature 6–14)",
     "clausius_martensite_Pa_K": "[EA] for Flexinol (literature 6–14)",
+    "transition_spread_low_K": "choice: the long low-temperature tails of measured Flexinol isobaric loops "
+                               "[ML]; the E3097 tangents at 172 MPa land within 1.6 K of [D]'s",
+    "transition_spread_high_K": "choice: the shorter high-temperature tails of measured Flexinol loops [ML]",
+    "width_spread_K": "choice: rounds inner loops (reversed half-way through heating, ξ starts back after "
+                      "23 K of cooling, not 26 K); not measured yet (first-order reversal curves would)",
     "modulus_austenite_Pa": "[EA] ([B]: 67)",
     "modulus_martensite_Pa": "[EA] ([B]: 26.3)",
     "thermal_expansion_austenite_per_K": "[D]",
@@ -146,12 +165,14 @@ DEFAULT_SOURCES = MappingProxyType({
     "detwinning_finish_Pa": "[D] cooling (reset) force based on ~70 MPa",
     "pre_strain": "choice: the isometric installation stretch that gives the datasheet's pull",
     "installation_temperature_K": "choice: installed at the ambient",
+    "rated_stress_Pa": "[D] recommended maximum pull for long life (143 g at 0.100 mm)",
 })
 FILE_HEADER = (
     "# A wire for smamuscle (smamuscle.physics.wire.WireParams): every constant with its unit and source.",
     "# Use it with --set wire=PATH. A field left out keeps the built-in Flexinol 0.100 mm LT value.",
     "# [D] Dynalloy, Technical Characteristics of Flexinol Actuator Wires (F1140); [S] Shaw, Churchill &",
-    "# Iadicola 2008; [CC] Churchill & Chu 1975; [EA] Elahinia & Ahmadian 2005; [B] Brinson 1993.",
+    "# Iadicola 2008; [CC] Churchill & Chu 1975; [EA] Elahinia & Ahmadian 2005; [B] Brinson 1993;",
+    "# [ML] Flexinol isobaric loops at 50-200 MPa, github.com/maestrolab/calibrating (shape only).",
     "# Details: docs/physics.md §3.",
 )
 
@@ -176,16 +197,29 @@ class WireParams:
         latent_heat_J_kg : 19.7 kJ/kg, DSC of shape-memory wire [S] (datasheet 24.2).
         resistivity_martensite_ohm_m, resistivity_austenite_ohm_m : 80 / 100 µΩ·cm [D];
             the austenite value gives 127 Ω/m at 0.100 mm (datasheet 126 Ω/m).
-        convection_W_m2K : h = 145, Churchill–Chu natural convection from a horizontal
-            0.1 mm cylinder in still air (Nu ≈ 0.52, k_air 0.0278 W/(m·K)) at 40–60 K above
-            ambient; τ = ρ c d / (4 h) = 0.50 s.
+        convection_W_m2K : None (the default): natural convection from a horizontal cylinder
+            of the wire's diameter in still air at the wire's own temperature, Churchill & Chu
+            (1975) [CC] with the air's k and ν at the film temperature (linear fits to
+            Incropera & DeWitt's Table A.4, Pr 0.70; :func:`smamuscle.physics.sma.convection_W_m2K`):
+            h = 93 W/(m²·K) at ΔT → 0, 134 at 20 K, 145 at 50 K, 158 at 100 K above ambient.
+            A number is a constant h (W/(m²·K)), as older wire files give (145 was Churchill–Chu
+            at 40–60 K). Radiation is left out: εσ(T⁴ − T_amb⁴) at 90 °C is 567ε W/m²
+            against h ΔT = 10.6 kW/m², at most 5 % (ε = 1). τ = ρ c d / (4 h(T)) is 0.46 s
+            at the rated current's steady state (122 °C), 0.78 s near ambient.
         ambient_temperature_K : 20 °C. rated_current_A : 0.200 A, "~1 s contraction" [D].
     Phase (eq P)
         austenite_start_K ... martensite_finish_K : the LT temperatures [D], measured
             at ``transformation_stress_Pa`` = 172 MPa; at a stress σ a temperature X is
             X + (σ − 172 MPa) / C (:meth:`zero_stress_temperatures_K`).
         clausius_austenite_Pa_K, clausius_martensite_Pa_K : C_A = C_M = 10.3 MPa/K
-            (Elahinia & Ahmadian 2005, for Flexinol; literature 6–14).
+            (Elahinia & Ahmadian 2005, for Flexinol; literature 6–14). C_A may exceed C_M
+            as long as every class's bands stay apart up to twice ``rated_stress_Pa``.
+        transition_spread_low_K, transition_spread_high_K, width_spread_K : 4, 2, 4 K,
+            the spreads of the transformation classes (:meth:`class_offsets_K`): the
+            temperatures of the wire's grains scatter below (4 K) and above (2 K) the
+            bands above, which gives the major loop its tails (measured Flexinol loops
+            have long low-temperature tails); their hysteresis widths scatter by 4 K,
+            which rounds inner loops. All zero: one class, the plain cosine bands.
     Orientation (eq D)
         detwinning_start_Pa, detwinning_finish_Pa : σ_s = 20, σ_f = 70 MPa. Dynalloy's
             cooling (reset) force is "based on ~70 MPa", so the stroke is complete there;
@@ -207,6 +241,9 @@ class WireParams:
             E_A (0.35 % − α ΔT)); trained there, the cold wire sits at 13 MPa, 7.6 %
             oriented (:func:`smamuscle.physics.sma.trained_detwinned_fraction`). In
             the loaded rigs the bias sets it (:func:`smamuscle.physics.sma.cold_strain_for_stress`).
+    Limits
+        rated_stress_Pa : 172 MPa, the datasheet's recommended maximum pull for long life
+            [D]; runs above it warn (docs/physics.md §6).
     Geometry
         diameter_m : 0.100 mm. length_m : 0.10 m (per-unit arrays allowed).
     """
@@ -218,7 +255,7 @@ class WireParams:
     latent_heat_J_kg: float = 19.7e3
     resistivity_martensite_ohm_m: float = 80e-8
     resistivity_austenite_ohm_m: float = 100e-8
-    convection_W_m2K: float = 145.0
+    convection_W_m2K: float | None = None
     ambient_temperature_K: float = ZERO_CELSIUS_K + 20.0
     rated_current_A: float = 0.200
     austenite_start_K: float | np.ndarray = ZERO_CELSIUS_K + 68.0
@@ -228,6 +265,9 @@ class WireParams:
     transformation_stress_Pa: float = 172e6
     clausius_austenite_Pa_K: float = 10.3e6
     clausius_martensite_Pa_K: float = 10.3e6
+    transition_spread_low_K: float = 4.0
+    transition_spread_high_K: float = 2.0
+    width_spread_K: float = 4.0
     modulus_austenite_Pa: float = 75e9
     modulus_martensite_Pa: float = 28e9
     thermal_expansion_austenite_per_K: float = 11.0e-6
@@ -237,6 +277,7 @@ class WireParams:
     detwinning_finish_Pa: float = 70e6
     pre_strain: float = 0.0035
     installation_temperature_K: float | None = None
+    rated_stress_Pa: float = 172e6
     name: str = "Flexinol 0.100 mm LT"
     description: str = ("Dynalloy Flexinol 0.100 mm (0.004 in) LT (70 °C) NiTi actuator wire in still air, "
                         "from its datasheet and measured NiTi values")
@@ -248,7 +289,7 @@ class WireParams:
             if f.name in DESCRIPTION_FIELDS:
                 continue
             value = getattr(self, f.name)
-            if value is None and f.name == "installation_temperature_K":
+            if value is None and f.name in WORDS:
                 continue
             if f.name in PER_UNIT_FIELDS and np.ndim(value) > 0:
                 value = np.array(value, dtype=np.float64)      # private, read-only copy
@@ -271,9 +312,12 @@ class WireParams:
                     "ambient_temperature_K", "clausius_austenite_Pa_K", "clausius_martensite_Pa_K",
                     "modulus_austenite_Pa", "modulus_martensite_Pa", "max_recoverable_strain")
         for name in positive:
+            if getattr(self, name) is None:
+                continue
             if not np.all(np.asarray(getattr(self, name)) > 0):
                 raise ValueError(f"WireParams.{name} must be > 0 (SI units, kelvin); got {getattr(self, name)!r}")
         for name in ("latent_heat_J_kg", "rated_current_A", "transformation_stress_Pa", "detwinning_start_Pa",
+                     "transition_spread_low_K", "transition_spread_high_K", "width_spread_K", "rated_stress_Pa",
                      "thermal_expansion_austenite_per_K", "thermal_expansion_martensite_per_K"):
             if getattr(self, name) < 0:
                 raise ValueError(f"WireParams.{name} must be >= 0; got {getattr(self, name)!r}")
@@ -289,10 +333,12 @@ class WireParams:
                              "austenite_start_K, austenite_finish_K) must satisfy M_f < M_s < A_s < A_f for "
                              "every unit, also at zero stress (kelvin); check the values, C_A/C_M, or lower "
                              "temperature_sd_K")
-        if self.clausius_austenite_Pa_K > self.clausius_martensite_Pa_K:
-            raise ValueError("WireParams: C_A (clausius_austenite_Pa_K) must be <= C_M "
-                             "(clausius_martensite_Pa_K) so that the stress-shifted A and M bands cannot overlap; "
-                             "lower C_A or raise C_M")
+        gap = np.minimum(self.narrowest_gap_K(0.0), self.narrowest_gap_K(2.0 * self.rated_stress_Pa))
+        if np.any(gap <= 0):
+            raise ValueError(f"WireParams: the narrowest transformation class's bands overlap (M_s > A_s by "
+                             f"{-np.min(gap):.3g} K) between zero and twice the rated stress "
+                             f"({2e-6 * self.rated_stress_Pa:g} MPa); "
+                             "widen A_s - M_s, lower width_spread_K, or bring C_A and C_M (clausius_*) closer")
         if np.any(a_s <= self.ambient_temperature_K - 50.0):
             raise ValueError("WireParams: the zero-stress A_s is implausibly low; transformation temperatures "
                              "are in kelvin (add 273.15 to °C values)")
@@ -323,7 +369,15 @@ class WireParams:
 
     @property
     def thermal_time_constant_s(self) -> float | np.ndarray:
-        """τ = ρ c d / (4 h), the thermal time constant without latent heat (docs/physics.md §2)."""
+        """τ = ρ c d / (4 h), the thermal time constant without latent heat (docs/physics.md §2).
+
+        With h(T) (``convection_W_m2K`` None) h at the steady state of ``rated_current_A`` in
+        austenite (0.46 s at 122 °C for the defaults); at any temperature:
+        :func:`smamuscle.physics.sma.thermal_time_constant_s`."""
+        if self.convection_W_m2K is None:
+            from . import sma
+            tau = sma.thermal_time_constant_s(self, sma.steady_state_temperature_K(self, self.rated_current_A, 0.0))
+            return float(tau) if np.ndim(tau) == 0 else tau
         return self.density_kg_m3 * self.specific_heat_J_kgK * self.diameter_m / (4.0 * self.convection_W_m2K)
 
     def zero_stress_temperatures_K(self) -> tuple:
@@ -332,6 +386,35 @@ class WireParams:
         dm = self.transformation_stress_Pa / self.clausius_martensite_Pa_K
         return (self.austenite_start_K - da, self.austenite_finish_K - da,
                 self.martensite_start_K - dm, self.martensite_finish_K - dm)
+
+    def class_offsets_K(self) -> tuple[np.ndarray, np.ndarray]:
+        """(heating, cooling) offsets of the transformation classes of eq P, K, each of shape
+        (K,): class k's A band is [A_s, A_f] + heating[k], its M band [M_f, M_s] + cooling[k].
+
+        The classes are a Preisach-type discretisation of a two-dimensional distribution
+        of hysterons (docs/physics.md §2): a centre shift c (both bands move together; a
+        two-piece normal with spreads ``transition_spread_low_K`` below its median and
+        ``transition_spread_high_K`` above) and a width shift d (the A band moves up by
+        d/2, the M band down by d/2; normal, ``width_spread_K``). The K = 8 classes take
+        equal shares at the points of a rank-1 lattice of the unit square, (u, v) =
+        ((k + ½)/8, ((3k mod 8) + ½)/8), mapped through the quantile functions. With no
+        spread there is one class, the band of the fields themselves."""
+        if not (self.transition_spread_low_K or self.transition_spread_high_K or self.width_spread_K):
+            return np.zeros(1), np.zeros(1)
+        normal = statistics.NormalDist()
+        z_centre = np.array([normal.inv_cdf((k + 0.5) / CLASSES) for k in range(CLASSES)])
+        z_width = np.array([normal.inv_cdf(((LATTICE * k) % CLASSES + 0.5) / CLASSES) for k in range(CLASSES)])
+        centre = np.where(z_centre < 0, self.transition_spread_low_K, self.transition_spread_high_K) * z_centre
+        width = self.width_spread_K * z_width
+        return centre + 0.5 * width, centre - 0.5 * width
+
+    def narrowest_gap_K(self, stress_Pa: float = 0.0):
+        """min over classes of A_s − M_s at ``stress_Pa`` (per unit): > 0 keeps every class's
+        bands apart (eq P)."""
+        a_s, _, m_s, _ = (np.asarray(t) for t in self.zero_stress_temperatures_K())
+        heating, cooling = self.class_offsets_K()
+        shift = stress_Pa * (1.0 / self.clausius_austenite_Pa_K - 1.0 / self.clausius_martensite_Pa_K)
+        return a_s - m_s + np.min(heating - cooling) + shift
 
     def as_dict(self) -> dict:
         """Every physical field by name (per-unit arrays as nested lists): a stable, readable key
@@ -416,7 +499,7 @@ class WireParams:
                              "the nominal wire (the spread is Variability); write the nominal WireParams")
         for name, spec in FILE_FIELDS.items():
             value = getattr(self, name)
-            yield (spec.key, AMBIENT if value is None else spec.from_si(value), spec.unit,
+            yield (spec.key, WORDS[name] if value is None else spec.from_si(value), spec.unit,
                    self.sources.get(name, ""))
 
     def with_variability(self, rng: np.random.Generator, shape: tuple[int, ...],
@@ -497,6 +580,10 @@ class _Problems:
         return lambda message: self.at(key, message)
 
 
+#: what a word in a wire file means, for its error message
+WORD_MEANING = {AMBIENT: "installed at the ambient", CHURCHILL_CHU: "natural convection at the wire's temperature"}
+
+
 def _field_from_file(spec: FileField, entry, error) -> tuple[float | None, str]:
     """(SI value, source) of one line of a wire file; ``error(message)`` names its line."""
     form = f'{spec.key} = {{ value = ..., unit = "{spec.unit}", source = "..." }}'
@@ -508,10 +595,11 @@ def _field_from_file(spec: FileField, entry, error) -> tuple[float | None, str]:
     source, value = entry.get("source", ""), entry["value"]
     if not isinstance(source, str):
         raise error(f"{spec.key}: source must be a string in quotes")
-    if spec.key == "installation_temperature_C" and value == AMBIENT:
+    word = WORDS.get(BY_KEY[spec.key])
+    if word is not None and value == word:
         return None, source
     if isinstance(value, bool) or not isinstance(value, (int, Decimal)):
-        also = f' (or "{AMBIENT}": installed at the ambient)' if spec.key == "installation_temperature_C" else ""
+        also = f' (or "{word}": {WORD_MEANING[word]})' if word else ""
         raise error(f"{spec.key}: value must be a number in {spec.unit}{also}, got {value!r}")
     return spec.to_si(value), source
 

@@ -151,10 +151,10 @@ def test_a_divergence_past_the_guard_names_the_time_run_unit_and_quantity():
     class Unguarded(PhysicsPlant):
         stable_step_s = np.inf
 
-    plant = Unguarded(markov.two_state(), 4, Rig("isotonic", physics_step_s=0.01, control_period_s=0.1))
+    plant = Unguarded(markov.two_state(), 4, Rig("isotonic", physics_step_s=0.1, control_period_s=0.1))
     plant.reset(run_seeds(0, range(2)))
     with pytest.raises(RuntimeError, match=r"the physics diverged: wire tension .* N at t = [0-9.]+ s in run "
-                                           r"position \d, unit \d .*physics_step_s=0\.01 s"):
+                                           r"position \d, unit \d .*physics_step_s=0\.1 s"):
         for _ in range(50):
             plant.advance(np.ones((2, 2)) * [1.0, 0.0])
 
@@ -249,15 +249,15 @@ def _spring_force(fascicles: int, commands) -> np.ndarray:
 
 def test_fascicles_pull_like_one_tendon_per_wire():
     """20 wires on the bias spring as 4 fascicles (and as 1) against 20 tendons. Every wire keeps
-    its own state and the wires are parallel, so the force is the same to 1e-5 when all move
+    its own state and the wires are parallel, so the force is the same to 1e-4 when all move
     together (contract 6 periods, relax 6: 1e-12 while heating, the cooling transformation
-    amplifies the round-off to 3e-7), and within 0.5 % of the force when a random half
+    amplifies the round-off to 4e-5), and within 0.5 % of the force when a random half
     is heated every period (a wire at a hysteresis threshold can flip on a round-off of the
     summed tensions, which then changes the path: 0.08 % of the force measured)."""
     together = [(1.0, 0.0)] * 6 + [(0.0, 1.0)] * 6
     wires = _spring_force(0, together)
     for fascicles in (4, 1):
-        np.testing.assert_allclose(_spring_force(fascicles, together), wires, rtol=1e-5)
+        np.testing.assert_allclose(_spring_force(fascicles, together), wires, rtol=1e-4)
     mixed = [(0.5, 0.5)] * 12
     assert np.max(np.abs(_spring_force(4, mixed) - _spring_force(0, mixed))) < 5e-3 * np.max(wires)
 

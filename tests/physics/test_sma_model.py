@@ -1,10 +1,15 @@
 """Physics checks of the SMA unit model (smamuscle.physics.sma, .wire; docs/physics.md §2-4).
 
-Analytic checks use a slack wire (zero stress) or a wire held at a fixed stress; the
-datasheet reality checks use the datasheet's own condition (a 1.40 N dead load) and the
-isometric rig the plant uses (wire at its pre-strain, rigid load cell).
+Analytic checks use a slack wire (zero stress) or a wire held at a fixed stress, on the
+default wire reduced to one transformation class and a constant h (``P``), where the
+bands are single cosines and the thermal step is an exact exponential; the class
+kinetics and h(T) have their own checks (test_kinetics.py, test_convection.py). The
+datasheet reality checks use the default wire (``WIRE``) under the datasheet's own
+condition (a 1.40 N dead load) and the isometric rig the plant uses (wire at its
+pre-strain, rigid load cell).
 """
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -14,7 +19,10 @@ from smamuscle.physics.wire import FLEXINOL_100_LT, PER_UNIT_FIELDS, Variability
 
 pytestmark = pytest.mark.physics
 
-P = WireParams()
+WIRE = WireParams()
+#: the default wire with one class and h = 145 W/(m²·K) (Churchill–Chu at about 60 K above ambient)
+P = WIRE.replace(convection_W_m2K=145.0, transition_spread_low_K=0.0, transition_spread_high_K=0.0,
+                 width_spread_K=0.0)
 DT = 1e-3
 SLACK = -0.01                       # strain of a slack wire: zero stress, zero tension
 A_S0, A_F0, M_S0, M_F0 = P.zero_stress_temperatures_K()
@@ -73,7 +81,7 @@ def test_energy_balance_over_a_heating_cooling_cycle():
     """Joule in = Δ(sensible + latent) + convected out, through the full hysteresis loop."""
     n_on, n = 1500, 8000
     current = np.where(np.arange(n) < n_on, P.rated_current_A, 0.0)
-    tr = run(P, current, np.full(n, P.pre_strain))
+    tr = run(P, current, np.full(n, SLACK))                 # slack: no stress, so no work
     states = tr["states"]
     joule = sum(sma.joule_power_W(P, s, i) * DT for s, i in zip(states[:-1], current))
     exact = np.array([sma.step_energy_J(P, s, i, DT) for s, i in zip(states[:-1], current)])
@@ -89,6 +97,33 @@ def test_energy_balance_over_a_heating_cooling_cycle():
     rel = abs(joule[0] - trapezoid - stored[0]) / joule[0]
     assert rel < 1e-8, f"energy balance off by {rel:.2e} of the Joule input {joule[0] * 1e3:.2f} mJ"
     assert 0.1 * joule[0] < latent < joule[0]             # latent heat matters in this cycle
+
+
+def test_the_heat_of_transformation_pays_for_the_work_under_a_dead_load():
+    """The default wire under 172 MPa (1.35 N), heated 2.5 s at 0.2 A (4 ms steps): the
+    Joule heat that neither the air took nor the wire stored as sensible and latent heat is
+    the work the recovered strain did, σ ε_L V Δη = 5.40 mJ, to the step's first-order error
+    (3.9 % at 4 ms, 1.9 % at 2 ms, measured: the step's work uses the stress at fixed strain,
+    which the dead load then restores); cooled back to 7 s, the load's work on the forming
+    martensite returns it (a net 0.33 mJ of the 5.4)."""
+    sigma, dt, n_on, n = 172e6, 4e-3, 625, 1750
+    state = sma.initial_state(WIRE, (1,), sma.oriented_share(WIRE, sigma))
+    states, currents = [state], np.where(np.arange(n) < n_on, WIRE.rated_current_A, 0.0)
+    for current in currents:
+        state, _ = datasheet.step_at_stress(WIRE, state, current, sigma, dt)
+        states.append(state)
+    energy = np.array([sma.step_energy_J(WIRE, s, i, dt) for s, i in zip(states[:-1], currents)])[:, :, 0]
+    volume = WIRE.area_m2 * WIRE.length_m
+
+    def unpaid(k):
+        joule, convected = energy[:k].sum(axis=0)
+        return joule - convected - (sma.stored_energy_J(WIRE, states[k]) - sma.stored_energy_J(WIRE, states[0]))[0]
+
+    work = sigma * WIRE.max_recoverable_strain * volume * (states[0].detwinned_fraction[0]
+                                                          - states[n_on].detwinned_fraction[0])
+    assert states[n_on].martensite_fraction[0] == 0.0 and work == pytest.approx(5.40e-3, rel=0.01)
+    assert unpaid(n_on) == pytest.approx(work, rel=0.05)
+    assert states[n].martensite_fraction[0] == 1.0 and abs(unpaid(n)) < 0.1 * work
 
 
 # --- phase kinetics -----------------------------------------------------------------------
@@ -286,6 +321,21 @@ def test_a_large_stretch_of_twinned_martensite_orients_it_only_as_far_as_the_str
     assert np.all((sigma > P.detwinning_start_Pa) & (sigma < P.detwinning_finish_Pa))
 
 
+def test_a_partly_oriented_wire_stretched_in_one_step_lands_on_its_orientation_root():
+    """From η = 0.206 (cold, at ambient) to 1.2 % strain in one step: η solves
+    η = ξ g(σ(η)), found here by bisection on the public stress law (the step used to stop
+    short of it after 8 Newton steps, at 0.2706 against 0.2667)."""
+    T = np.array([P.ambient_temperature_K])
+    start = sma.SMAState(T, np.ones(1), np.array([0.206]))
+    new, _ = sma.step(P, start, 0.0, 0.012, DT)
+    low, high = 0.206, 1.0
+    for _ in range(200):
+        mid = 0.5 * (low + high)
+        sigma = sma.stress_Pa(P, 0.012, new.temperature_K, 1.0, mid)
+        low, high = (mid, high) if mid < sma.oriented_share(P, sigma)[0] else (low, mid)
+    assert new.detwinned_fraction[0] == pytest.approx(low, abs=1e-9)
+
+
 def test_the_driver_takes_scalars_and_arrays():
     hold = P.ambient_temperature_K + 50
     one = sma.driver_current_A(P, P.ambient_temperature_K, 1.0, hold, 0.2, 0.1, DT)
@@ -330,22 +380,28 @@ def test_driver_holds_its_set_point(hold_C, dt_s):
 
 # --- datasheet reality checks ------------------------------------------------------------
 
+@functools.cache
+def default_rows() -> dict:
+    """The datasheet rows of the default wire, by id (computed once: about 30 s)."""
+    return {row.id: row for row in datasheet.checks(WIRE)}
+
+
 @pytest.mark.parametrize("row_id, bound", [("resistance_ohm_per_m", 0.10), ("contraction_time_s", 0.30),
                                            ("relaxation_time_s", 0.30), ("pull_force_N", 0.10)])
 def test_datasheet_rows_hold_their_floor(row_id, bound):
     """The default wire under the datasheet's conditions: the times within ±30 % (the
     floor; the goal is ±20 %), the pull and the resistance within ±10 %."""
-    row = next(r for r in datasheet.checks() if r.id == row_id)
+    row = default_rows()[row_id]
     assert abs(row.model / row.datasheet - 1) <= bound, \
         f"{row_id}: model {row.model:.3g} {row.unit} vs datasheet {row.datasheet:g} ({row.conditions})"
 
 
 def test_isometric_pull_is_strain_limited_and_below_the_recovery_stress_limit():
-    force, n_on, cold = datasheet.isometric_cycle(P)
+    force, n_on, cold = datasheet.isometric_cycle(WIRE)
     hot = force[n_on - 1]
     assert 0.0 < cold < 0.15 * hot, f"cold preload {cold:.3f} N should be small against {hot:.2f} N"
     assert hot / P.area_m2 < 300e6, "recovery stress must stay well below the ~600 MPa maximum"
-    settled, *_ = datasheet.isometric_cycle(P, heat_s=6.0, total_s=6.0)
+    settled, *_ = datasheet.isometric_cycle(WIRE, heat_s=6.0, total_s=6.0)
     assert settled[-1] < hot, "held on, the hotter wire pulls less (thermal expansion)"
 
 
@@ -378,8 +434,9 @@ def test_step_takes_any_layout_and_dtype_and_per_unit_params_of_one_run():
 
     def heat(state, convert, steps=400):
         for _ in range(steps):
-            state, tension = sma.step(params, sma.SMAState(*map(convert, (
-                state.temperature_K, state.martensite_fraction, state.detwinned_fraction))), current, P.pre_strain, DT)
+            state, tension = sma.step(params, sma.SMAState(*(None if a is None else convert(a) for a in (
+                state.temperature_K, state.martensite_fraction, state.detwinned_fraction,
+                state.class_fractions))), current, P.pre_strain, DT)
         return state, tension
 
     ref = heat(sma.initial_state(params, shape), np.asarray)
@@ -387,6 +444,8 @@ def test_step_takes_any_layout_and_dtype_and_per_unit_params_of_one_run():
     for convert in (np.asfortranarray, lambda a: a[:, ::-1].copy()[:, ::-1]):
         got = heat(sma.initial_state(params, shape), convert)
         for a, b in zip((*ref[0].__dict__.values(), ref[1]), (*got[0].__dict__.values(), got[1])):
+            if a is None and b is None:                   # one transformation class: no class fractions
+                continue
             np.testing.assert_array_equal(a, b)
             assert b.dtype == np.float64 and b.flags.c_contiguous
     whole = sma.SMAState(np.full(shape, P.ambient_temperature_K), np.ones(shape, dtype=int), np.zeros(shape))
@@ -412,7 +471,8 @@ def test_with_variability_draws_from_rng_and_zero_spread_is_nominal():
     (dict(austenite_start_K=68.0), "kelvin"),
     (dict(max_recoverable_strain=0.1), "lower max_recoverable_strain"),
     (dict(detwinning_finish_Pa=10e6), "must exceed detwinning_start_Pa"),
-    (dict(clausius_austenite_Pa_K=14e6), "cannot overlap"),
+    (dict(width_spread_K=15.0), "narrowest transformation class's bands overlap"),
+    (dict(clausius_austenite_Pa_K=40e6, transformation_stress_Pa=0.0), "bands overlap"),
     (dict(convection_W_m2K=np.array([1.0, 2.0])), "must be a scalar"),
     (dict(diameter_m=np.full(3, 1e-4), length_m=np.full(4, 0.1)), "broadcast"),
 ])
@@ -435,10 +495,10 @@ def test_params_are_frozen_and_step_is_pure():
 
 
 def test_the_datasheet_table_is_the_checks_above():
-    rows = {row.id: row for row in datasheet.checks()}
+    rows = default_rows()
     assert list(rows)[:5] == ["resistance_ohm_per_m", "contraction_time_s", "relaxation_time_s", "pull_force_N",
                               "stroke_percent"]
-    contraction, relaxation, stroke = datasheet.dead_load_times(P)
+    contraction, relaxation, stroke = datasheet.dead_load_times(WIRE)
     assert (rows["contraction_time_s"].model, rows["relaxation_time_s"].model) == (contraction, relaxation)
     assert rows["stroke_percent"].model == 100 * stroke and rows["pull_force_N"].datasheet == 1.40
     assert all(row.conditions for row in rows.values())

@@ -147,6 +147,7 @@ def test_set_wire_runs_an_sma_scenario_on_that_wire(tmp_path, capsys):
     out = tmp_path / "run.json"
     assert main(["run", "sma-kalman", "--steps", "3", "--set", f"wire={path}", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["parameters"]["wire"] == str(path)
+    capsys.readouterr()                             # the run's lines (its rated-stress warning among them)
     assert main(["run", "sma-kalman", "--steps", "3", "--set", f"wire={tmp_path / 'nope.toml'}"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nope.toml': no such file" in err

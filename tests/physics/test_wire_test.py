@@ -116,16 +116,17 @@ def test_more_stress_shifts_the_temperatures_by_delta_sigma_over_c(rows):
 @pytest.mark.physics
 def test_the_furnace_step_is_the_heated_wire_model_without_its_lag():
     """Along the temperatures a Joule-heated wire under the same dead load goes through
-    (sma.step, 2 ms), the furnace step (sma.step_at_temperature, exact) finds the same
-    phase, up to the heated scheme's first-order lag (largest difference 0.045 at 4 ms,
-    0.020 at 2 ms, 0.011 at 1 ms)."""
-    sigma, n, n_on = 172e6, 3500, 1250
+    (sma.step, 4 ms), the furnace step (sma.step_at_temperature, exact) finds the same
+    phase, up to the heated scheme's lag: the largest difference is 0.0008 at 4 ms, 0.0002
+    at 2 ms, below 0.0001 at 1 ms (the implicit phase step; the linear step it replaced
+    lagged by 0.045, 0.020, 0.011)."""
+    sigma, n, n_on = 172e6, 1750, 625
     heated = furnace = sma.initial_state(P, (1,), sma.oriented_share(P, sigma))
     for k in range(n):
-        heated, _ = datasheet.step_at_stress(P, heated, P.rated_current_A if k < n_on else 0.0, sigma, 2e-3)
+        heated, _ = datasheet.step_at_stress(P, heated, P.rated_current_A if k < n_on else 0.0, sigma, 4e-3)
         furnace, strain = sma.step_at_temperature(P, furnace, heated.temperature_K, sigma)
-        assert abs(heated.martensite_fraction[0] - furnace.martensite_fraction[0]) < 0.025
-        assert abs(heated.detwinned_fraction[0] - furnace.detwinned_fraction[0]) < 0.025
+        assert abs(heated.martensite_fraction[0] - furnace.martensite_fraction[0]) < 0.002
+        assert abs(heated.detwinned_fraction[0] - furnace.detwinned_fraction[0]) < 0.002
     assert furnace.temperature_K[0] == heated.temperature_K[0] and furnace.martensite_fraction[0] == 1.0
     stress = sma.stress_Pa(P, strain, furnace.temperature_K, furnace.martensite_fraction, furnace.detwinned_fraction)
     assert stress[0] == pytest.approx(sigma, rel=1e-12)               # the load is held exactly
