@@ -323,6 +323,17 @@ def build(cell: Cell, n_threads: int | None = None):
     return scenario, run_as.setup()
 
 
+def wire_rating(cell: Cell) -> tuple[str, float] | None:
+    """``(name, rated stress in MPa)`` of the wire a physics cell sets up (its ``wire``
+    parameter, as every sma-* scenario has), without building it; None for a cell without."""
+    parameters = _scenario(cell.scenario).with_parameters(**dict(cell.values)).parameters
+    if "wire" not in parameters:
+        return None
+    from .physics.wire import load_wire
+    wire = load_wire(parameters.wire)
+    return wire.name, float(wire.rated_stress_Pa) * 1e-6
+
+
 def n_units(cell: Cell) -> int:
     """The cell's bundle size, as far as it is known before the cell is checked (1 for a
     scenario without one)."""

@@ -442,7 +442,7 @@ def _value_text(value) -> str:
 
 
 def cmd_run(args) -> int:
-    from .simulate import simulate, wear, wear_entries
+    from .simulate import simulate, wear, wear_entries, wire_rating
     if args.spawn:
         from .viz.streams import display_problem
         problem = display_problem()
@@ -466,6 +466,8 @@ def cmd_run(args) -> int:
     else:
         trace = simulate(scenario, seed=args.seed, runs=[args.run_index], n_steps=args.steps, setup=setup)
     settling, over, rms = int(trace.settling_step()[0]), float(trace.overshoot()[0]), float(trace.rms_error()[0])
+    wear_json = wear_entries(wear(setup.plant, 1), lambda a: float(a[0]))
+    rating = wire_rating(setup.plant) if wear_json["peak_stress_MPa"] is not None else None
     if args.json:                             # the files first: a closed stdout must not cost them
         _write_json(args.json, {"scenario": scenario.name, "seed": args.seed, "run": args.run_index,
                                 "reference": "tracking" if trace.is_tracking else "constant",
@@ -477,7 +479,7 @@ def cmd_run(args) -> int:
                                 "nis_mean": None if trace.nis is None else _nan_mean(trace.nis[1:, 0]),
                                 "dead_fraction_estimate": None if trace.dead_fraction is None
                                 else float(trace.dead_fraction[-1, 0]),
-                                **wear_entries(wear(setup.plant, 1), lambda a: float(a[0])),
+                                **wear_json, "rated_stress_MPa": rating[1] if rating else None,
                                 "y_ref": trace.y_ref.tolist(),
                                 "metadata": trace.metadata})
     if args.plot:
@@ -487,7 +489,16 @@ def cmd_run(args) -> int:
     print(f"  {trace.summary()}")
     if args.rrd:
         _print_viewing_advice(args.rrd)
+    if rating and wear_json["peak_stress_MPa"] > rating[1]:
+        _warn_over_rated_stress(f"the peak wire stress {wear_json['peak_stress_MPa']:.0f} MPa exceeds", *rating)
     return 0
+
+
+def _warn_over_rated_stress(what: str, wire: str, rated_MPa: float) -> None:
+    """One line on stderr, after the results: a wire stress past the wire's rating."""
+    print(f"smamuscle: warning: {what} the {rated_MPa:.4g} MPa rated stress of {wire} (its recommended maximum "
+          f"for long life), beyond which the model has no fatigue, plastic strain or stroke decay (docs/physics.md "
+          f"§6); lower the load or the pre-strain, or spread the load over more units", file=sys.stderr)
 
 
 def _print_viewing_advice(path: Path) -> None:
@@ -530,6 +541,10 @@ def cmd_montecarlo(args) -> int:
               f"{_percent(w['heater_on_fraction']['mean'])}, peak stress max {w['peak_stress_MPa']['max']:.4g} MPa")
     if args.rrd:
         _print_viewing_advice(args.rrd)
+    if result.runs_over_rated_stress:
+        _warn_over_rated_stress(f"in {result.runs_over_rated_stress} of {result.runs} runs the peak wire stress "
+                                f"(up to {w['peak_stress_MPa']['max']:.0f} MPa) exceeds", result.wire_name,
+                                result.rated_stress_MPa)
     return 0
 
 
@@ -728,7 +743,23 @@ def cmd_campaign(args) -> int:
         print(f"  cell {cell['cell']}{shown}: settling median {_fmt(s['median'], 'g')}, mean {_fmt(s['mean'])}, "
               f"p90 {_fmt(s['p90'], '.4g')}, unsettled {s['unsettled']}")
     print(f"  results in {args.out}: runs/ (Parquet), summary.json, summary.parquet, overview.png, figures/")
+    _warn_campaign_over_rated_stress(spec, summary, campaigns)
     return 0
+
+
+def _warn_campaign_over_rated_stress(spec, summary: dict, campaigns) -> None:
+    """One line: the cells in which some run's peak wire stress exceeded its wire's rating."""
+    over = []
+    for cell, entry in zip(spec.cells, summary["cells"]):
+        peak = entry["peak_stress_MPa"]["max"]
+        rating = campaigns.wire_rating(cell) if peak is not None else None
+        if rating and peak > rating[1]:
+            over.append((cell.index, peak, *rating))
+    if over:
+        worst = max(over, key=lambda o: o[1])
+        cells = ", ".join(str(o[0]) for o in over[:10]) + (", ..." if len(over) > 10 else "")
+        _warn_over_rated_stress(f"in {len(over)} of {len(spec.cells)} cells ({cells}) the peak wire stress "
+                                f"(up to {worst[1]:.0f} MPa, cell {worst[0]}) exceeds", *worst[2:])
 
 
 #: memory, roughly: per run of the runs table (read whole for the summaries and figures),

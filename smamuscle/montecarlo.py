@@ -18,7 +18,7 @@ import numpy as np
 from . import metrics
 from .plant import WEAR, run_seeds
 from .progress import ProgressBar
-from .simulate import closed_loop, run_metadata, wear, wear_entries
+from .simulate import closed_loop, run_metadata, wear, wear_entries, wire_rating
 
 
 class _PeakExcess:
@@ -82,6 +82,10 @@ DEFINITIONS = {
                                  "summarised over the runs",
     "peak_stress_MPa": "physics plant: the largest tensile stress of any wire of the run, sampled at every "
                        "physics step up to retirement (MPa)",
+    "rated_stress_MPa": "physics plant: the wire's rated stress (its recommended maximum for long life, "
+                        "WireParams.rated_stress_Pa; MPa); null without physics",
+    "runs_over_rated_stress": "physics plant: the runs whose peak_stress_MPa exceeds rated_stress_MPa; "
+                              "null without physics",
 }
 
 
@@ -103,6 +107,8 @@ class MonteCarloResult:
     nis_means: np.ndarray | None = None     # (runs,) each run's mean NIS (Kalman filters), NaN if none
     dead_fractions: np.ndarray | None = None  # (runs,) the estimated dead fraction at each run's last step
     wear: dict | None = None    # (runs,) arrays of smamuscle.plant.WEAR up to retirement; None without physics
+    rated_stress_MPa: float | None = None     # the wire's rated stress (MPa); None without physics
+    wire_name: str | None = None
 
     @property
     def dead_fraction_statistics(self) -> dict | None:
@@ -149,6 +155,13 @@ class MonteCarloResult:
         over the runs (null without physics)."""
         return wear_entries(self.wear, _mean_p90_max)
 
+    @property
+    def runs_over_rated_stress(self) -> int | None:
+        """The runs whose peak wire stress exceeds the wire's rated stress (None without physics)."""
+        if self.wear is None or self.rated_stress_MPa is None:
+            return None
+        return int(np.count_nonzero(self.wear["peak_stress_MPa"] > self.rated_stress_MPa))
+
     def to_json(self) -> dict:
         """The campaign as strict JSON-ready values (None where a statistic is undefined);
         the metadata's other entries (output unit, states, versions, ...) follow."""
@@ -158,6 +171,7 @@ class MonteCarloResult:
                 "settling_step": self.settling_statistics, "histogram": self.histogram,
                 "overshoot_before_settling": self.overshoot_statistics, "nis": self.nis_statistics,
                 "dead_fraction_estimate": self.dead_fraction_statistics, **self.wear_statistics,
+                "rated_stress_MPa": self.rated_stress_MPa, "runs_over_rated_stress": self.runs_over_rated_stress,
                 "settling_steps": self.settling_steps.tolist(), "overshoots": self.overshoots.tolist(),
                 "wall_time_s": float(self.wall_time_s)}
         return head | {k: v for k, v in self.metadata.items() if k not in head and k != "runs"}
@@ -217,12 +231,13 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
     result = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     nis, dead = result["nis_mean"], result["dead_fraction"]
     physical = np.isfinite(result[WEAR[0]]).all()
+    wire, rated = (wire_rating(setup.plant) if physical else None) or (None, None)
     return MonteCarloResult(scenario.name, int(seed), int(n_steps), _read_only(result["settling_step"]),
                             _read_only(result["overshoot"]), time.perf_counter() - started,
                             run_metadata(scenario, setup, seed, []),
                             _read_only(nis) if np.isfinite(nis).any() else None,
                             _read_only(dead) if np.isfinite(dead).all() else None,
-                            {k: _read_only(result[k]) for k in WEAR} if physical else None)
+                            {k: _read_only(result[k]) for k in WEAR} if physical else None, rated, wire)
 
 
 def _mean_p90_max(values: np.ndarray) -> dict:

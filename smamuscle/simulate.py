@@ -187,6 +187,15 @@ def wear(plant: Plant, n_runs: int) -> dict:
     return {k: np.full(n_runs, np.nan) for k in WEAR}
 
 
+def wire_rating(plant: Plant) -> tuple[str, float] | None:
+    """``(name, rated stress in MPa)`` of a physics plant's wire (``WireParams.rated_stress_Pa``,
+    e.g. Dynalloy's recommended maximum pull); None for a plant without wires."""
+    wire = getattr(getattr(plant, "rig", None), "wire", None)
+    if wire is None or not hasattr(wire, "rated_stress_Pa"):
+        return None
+    return str(wire.name), float(wire.rated_stress_Pa) * 1e-6
+
+
 def wear_entries(values: dict | None, statistic) -> dict:
     """The JSON entries of :func:`wear` ``values``, each ``statistic(per-run array)``; null
     without physics (NaN, or no ``values``). ``actuation_cycles_per_unit`` holds the units'

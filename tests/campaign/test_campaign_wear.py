@@ -71,7 +71,9 @@ def test_a_chunk_without_the_new_columns_is_named_and_run_again(mixed, tmp_path,
     err = capsys.readouterr().err
     assert f"3 of 4 chunks verified; {name} (wrong columns)" in err and err.count("\n") == 1, err
     assert main(["campaign", str(path), "--out", str(copy), "--resume", "--workers", "1"]) == 0
-    assert capsys.readouterr().err == f"smamuscle: re-running 1 damaged or foreign chunk: {name} (wrong columns)\n"
+    lines = capsys.readouterr().err.splitlines()          # and the physics cell's rated-stress warning
+    assert lines[0] == f"smamuscle: re-running 1 damaged or foreign chunk: {name} (wrong columns)"
+    assert len(lines) == 2 and lines[1].startswith("smamuscle: warning: in 1 of 2 cells (1) the peak wire stress")
     again, first = campaigns.read_runs(copy), campaigns.read_runs(out)
     for column in first.column_names:                                      # NaN equal to NaN
         np.testing.assert_array_equal(again.column(column).to_numpy(), first.column(column).to_numpy())
