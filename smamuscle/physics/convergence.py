@@ -1,14 +1,27 @@
 """Step-size convergence of each scene: the study behind the default ``physics_step_s``.
 
-Each scene runs one seeded open-loop schedule (a broadcast drawn every control period
-drives a small bundle, as the golden traces do) at a fine reference step and at the
-candidate steps, and compares the measured output at every control period. A step
-passes when it stays within :data:`TOLERANCE` of the reference: 0.5 % of the largest
-force (force output) or 0.01 mm (lift). The default of a scene is the largest
-candidate that passes and keeps a 10 % margin to the stable limit (2/ω of the scene's
-fastest mode, computed for nominal wires: stiffer units and guide friction eat into it).
+Each scene runs two seeded open-loop schedules (:data:`PATTERNS`) on a small bundle, at a
+fine reference step and at the candidate steps, and compares the measured output at
+every control period:
 
-    python -m smamuscle.physics.convergence       # the table in the README
+- ``random``: a broadcast drawn every control period, so units switch at random, a few
+  at a time (as the golden traces do);
+- ``together``: every unit switches at once, heated for :data:`TOGETHER_PERIODS` control
+  periods, then off for as many, repeated. The broadcast p_RC = 1, p_CR = 0 moves every
+  relaxed unit of the refractory model (:func:`~smamuscle.markov.refractory`) to C1, and
+  the forced chain C1 → C2 → C carries them on together (its heater on throughout);
+  p_RC = 0, p_CR = 1 moves them all on from C to R1 → R2 → R (heater off). A probability
+  of 0 or 1 is a deterministic draw, so every unit is in the same state at every period.
+  This is the hardest case for a step: the whole bundle transforms in the same steps.
+
+A step passes a pattern when the output stays within :data:`TOLERANCE` of that pattern's
+reference: 0.5 % of the reference's largest force (force output) or 0.01 mm (lift); a
+step passes when it passes every pattern. The default of a scene is the largest candidate that passes,
+all smaller candidates passing too, and keeps a 10 % margin to the stable limit (2/ω of
+the scene's fastest mode, computed for nominal wires: stiffer units and guide friction
+eat into it).
+
+    python -m smamuscle.physics.convergence       # every candidate step, then the README's table
 """
 from __future__ import annotations
 
@@ -27,18 +40,61 @@ STABLE_MARGIN = 0.9
 #: output unit -> (tolerance, relative to the largest |output| of the reference?)
 TOLERANCE = {"N": (0.005, True), "mm": (0.01, False)}
 N_UNITS, N_PERIODS, SEED = 8, 12, 2009
+#: the study's open-loop schedules (see the module docstring)
+PATTERNS = ("random", "together")
+#: control periods the ``together`` pattern heats every unit, then keeps all off: one more
+#: than the refractory model's delay states, so every unit runs each forced chain to its end
+TOGETHER_PERIODS = 3
+#: the agent model of the study's bundle
+AGENT_MODEL = markov.refractory()
 
 
-def trace(scene: str, physics_step_s: float) -> np.ndarray:
-    """The measured output at the end of every control period of the study's schedule."""
+def schedule(pattern: str) -> np.ndarray:
+    """The broadcasts ``(N_PERIODS, 2)``, (p_RC, p_CR), of one of :data:`PATTERNS`."""
+    if pattern == "random":
+        return np.random.default_rng(SEED).uniform(0.0, 0.6, size=(N_PERIODS, 2))
+    if pattern == "together":
+        heated = (np.arange(N_PERIODS) // TOGETHER_PERIODS) % 2 == 0
+        return np.where(heated[:, None], [1.0, 0.0], [0.0, 1.0])
+    raise ValueError(f"unknown pattern {pattern!r}; valid patterns: {', '.join(PATTERNS)}")
+
+
+def trace(scene: str, physics_step_s: float, patterns=PATTERNS) -> dict[str, np.ndarray]:
+    """The measured output at the end of every control period of each pattern's schedule,
+    ``{pattern: (N_PERIODS,)}``. The patterns are runs of one plant with the same seed, so
+    the same wires (a run's trace does not depend on the others in its batch)."""
     the_rig = rig(scene, rig_parameters(scene).with_values(physics_step_s=physics_step_s))
-    plant = PhysicsPlant(markov.refractory(), N_UNITS, the_rig, n_threads=1)
-    plant.reset(run_seeds(SEED, [0]))
+    plant = PhysicsPlant(AGENT_MODEL, N_UNITS, the_rig, n_threads=1)
+    plant.reset(run_seeds(SEED, [0] * len(patterns)))
+    commands = np.stack([schedule(p) for p in patterns], axis=1)        # (N_PERIODS, patterns, 2)
     out = []
-    for command in np.random.default_rng(SEED).uniform(0.0, 0.6, size=(N_PERIODS, 1, 2)):
+    for command in commands:
         plant.advance(command)
-        out.append(plant.measure()[0])
-    return np.array(out)
+        out.append(plant.measure())
+    out = np.array(out)
+    return {p: out[:, k] for k, p in enumerate(patterns)}
+
+
+def _candidate_trace(scene: str, physics_step_s: float) -> dict[str, np.ndarray | str]:
+    """:func:`trace`, with a pattern whose physics fails at this step (the plant's
+    RuntimeError: diverged, or a MuJoCo warning) given as the error's text instead."""
+    try:
+        return trace(scene, physics_step_s)
+    except RuntimeError:
+        pass
+    out = {}
+    for p in PATTERNS:
+        try:
+            out[p] = trace(scene, physics_step_s, (p,))[p]
+        except RuntimeError as failure:
+            out[p] = str(failure)
+    return out
+
+
+def _dividing(scene: str) -> list[float]:
+    """The candidate steps that divide ``scene``'s control period."""
+    period = rig_parameters(scene).control_period_s
+    return [dt for dt in CANDIDATE_STEPS_S if abs(period / dt - round(period / dt)) <= 1e-9]
 
 
 def _unit(scene: str) -> str:
@@ -47,47 +103,102 @@ def _unit(scene: str) -> str:
 
 def stable_limit_s(scene: str) -> float:
     the_rig = rig(scene, rig_parameters(scene).with_values(physics_step_s=REFERENCE_STEP_S))
-    return PhysicsPlant(markov.refractory(), N_UNITS, the_rig).stable_step_s
+    return PhysicsPlant(AGENT_MODEL, N_UNITS, the_rig).stable_step_s
 
 
 def study(scene: str, echo=None) -> list[dict]:
-    """One row per candidate step within the stable margin: step, worst deviation (in the
-    output's unit and as a fraction of the tolerance), and whether it passes."""
+    """One row per candidate step within the stable margin: the step, and per pattern
+    (``row["patterns"][pattern]``) the worst deviation (in the output's unit and as a
+    fraction of the tolerance) and whether it passes; ``passes``: under every pattern."""
     reference, limit, unit = trace(scene, REFERENCE_STEP_S), stable_limit_s(scene), _unit(scene)
     tolerance, relative = TOLERANCE[unit]
-    scale = tolerance * (np.max(np.abs(reference)) if relative else 1.0)
-    period = rig_parameters(scene).control_period_s
+    scale = {p: tolerance * (np.max(np.abs(r)) if relative else 1.0) for p, r in reference.items()}
     rows = []
-    for dt in CANDIDATE_STEPS_S:
-        if dt > STABLE_MARGIN * limit or abs(period / dt - round(period / dt)) > 1e-9:
+    for dt in _dividing(scene):
+        if dt > STABLE_MARGIN * limit:
             continue
-        worst = float(np.max(np.abs(trace(scene, dt) - reference)))
-        rows.append({"scene": scene, "physics_step_s": dt, "worst": worst, "unit": unit,
-                     "of_tolerance": worst / scale, "passes": worst <= scale})
+        candidate, patterns = _candidate_trace(scene, dt), {}
+        for p in PATTERNS:
+            if isinstance(candidate[p], str):           # the physics failed at this step
+                patterns[p] = {"worst": np.inf, "of_tolerance": np.inf, "passes": False, "period": None,
+                               "failure": candidate[p]}
+                continue
+            deviation = np.abs(candidate[p] - reference[p])
+            worst = float(np.max(deviation))
+            patterns[p] = {"worst": worst, "of_tolerance": worst / scale[p], "passes": worst <= scale[p],
+                           "period": int(np.argmax(deviation)), "failure": None}
+        rows.append({"scene": scene, "physics_step_s": dt, "unit": unit, "patterns": patterns,
+                     "passes": all(v["passes"] for v in patterns.values())})
         if echo:
             echo(rows[-1])
     return rows
 
 
-def chosen_step_s(rows: list[dict]) -> float:
-    """The largest passing step of a study, all smaller candidates passing too."""
+def chosen_step_s(rows: list[dict], pattern: str | None = None) -> float | None:
+    """The largest passing step of a study, all smaller candidates passing too: under every
+    pattern, or under ``pattern`` alone."""
     best = None
     for row in rows:
-        if not row["passes"]:
+        if not (row["passes"] if pattern is None else row["patterns"][pattern]["passes"]):
             break
         best = row["physics_step_s"]
     return best
 
 
+def _limit_text(limit: float) -> str:
+    if not np.isfinite(limit):
+        return "none (no degree of freedom)"
+    return f"{limit * 1e3:.2f} ms ({2.0 / limit:.0f} rad/s)"
+
+
+def _cell(row: dict, pattern: str, digits: int) -> str:
+    """One pattern's worst deviation at a row's step: value, share of the tolerance, verdict."""
+    v = row["patterns"][pattern]
+    if v["failure"]:
+        return "diverged (fails)"
+    share = f"{v['of_tolerance'] * 100:.0f} %{'' if v['passes'] else ', fails'}"
+    return f"{v['worst']:#.{digits}g} {row['unit']} ({share})"
+
+
+def row_line(row: dict, limit: float) -> str:
+    """A line of the whole study's table: one candidate step of one scene."""
+    cells = " | ".join(_cell(row, p, 4) for p in PATTERNS)
+    return (f"| {row['scene']} | {_limit_text(limit)} | {row['physics_step_s'] * 1e3:g} ms | {cells} | "
+            f"{'yes' if row['passes'] else 'no'} |")
+
+
+def summary_line(scene: str, rows: list[dict], limit: float) -> str:
+    """The README's line of ``scene``: its chosen step, the deviation there under each
+    pattern, and why the next candidate is not chosen."""
+    chosen = chosen_step_s(rows)
+    here = [r for r in rows if r["physics_step_s"] == chosen]
+    deviations = " | ".join(_cell(here[0], p, 2) if here else "-" for p in PATTERNS)
+    later = [r for r in rows if chosen is None or r["physics_step_s"] > chosen]
+    beyond = [dt for dt in _dividing(scene) if chosen is None or dt > chosen]
+    if later:
+        failing = [p for p in PATTERNS if not later[0]["patterns"][p]["passes"]]
+        next_text = f"{later[0]['physics_step_s'] * 1e3:g} ms: " + ", ".join(
+            f"{p} {_cell(later[0], p, 2)}" for p in failing)
+    else:
+        next_text = f"{beyond[0] * 1e3:g} ms: past the 10 % margin" if beyond else "none"
+    step = f"{chosen * 1e3:g} ms" if chosen else "none"
+    return f"| {scene} | {_limit_text(limit)} | {step} | {deviations} | {next_text} |"
+
+
 def main() -> None:
-    print("| scene | stable limit | step | worst deviation | of tolerance |")
-    print("|---|---|---|---|---|")
+    """The whole study (every candidate step, as it runs), then the README's table."""
+    print("| scene | stable limit | step | " + " | ".join(f"{p}: worst deviation" for p in PATTERNS) + " | passes |")
+    print("|---|---|---" + "|---" * len(PATTERNS) + "|---|")
+    studies = {}
     for scene in RIGS:
         limit = stable_limit_s(scene)
-        limit_text = "none (no degree of freedom)" if not np.isfinite(limit) else f"{limit * 1e3:.2f} ms"
-        for row in study(scene):
-            print(f"| {scene} | {limit_text} | {row['physics_step_s'] * 1e3:g} ms | {row['worst']:.4g} {row['unit']} | "
-                  f"{row['of_tolerance']:.0%}{'' if row['passes'] else ' (fails)'} |", flush=True)
+        studies[scene] = limit, study(scene, echo=lambda row, limit=limit: print(row_line(row, limit), flush=True))
+    print()
+    print("| scene | stable limit | default step | " + " | ".join(f"worst deviation there, {p}" for p in PATTERNS)
+          + " | next candidate |")
+    print("|---|---|---" + "|---" * len(PATTERNS) + "|---|")
+    for scene, (limit, rows) in studies.items():
+        print(summary_line(scene, rows, limit))
 
 
 if __name__ == "__main__":

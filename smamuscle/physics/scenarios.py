@@ -4,7 +4,7 @@ Isometric (``sma-two-state``, ``sma-kalman``): N = 50 Flexinol 0.100 mm LT (70 �
 wires (:class:`~smamuscle.physics.wire.WireParams`), installed at 0.35 % and trained in
 place, heated at up to the datasheet's 0.2 A with the driver holding a heated wire at
 90 °C (9 K above A_f at the ~205 MPa hot isometric stress, so a unit 3σ warm still
-finishes; well below Flexinol's ~100 °C overheating), 0.4 s control period, 10 ms
+finishes; well below Flexinol's ~100 °C overheating), 0.4 s control period, 5 ms
 physics step (the convergence study, :mod:`smamuscle.physics.convergence`), per-unit
 manufacturing variability on (:class:`~smamuscle.physics.wire.Variability`: 1.5 %
 diameter, 0.02 % length, 2 K transformation temperatures). With these, calibration
@@ -67,12 +67,12 @@ class RigDefaults:
 #: control period. The wire is the same in every rig; a loaded rig's bias (weight,
 #: spring preload) stretches and orients the cold wire, so its stroke is the full ε_L.
 #:
-#: isometric: no degree of freedom, so nothing for MuJoCo to integrate: 10 ms steps.
+#: isometric: no degree of freedom, so nothing for MuJoCo to integrate: 5 ms steps.
 #: isotonic: output ``"position"``, the load's lift in mm (the load cell reads the 29.4 N
 #:   weight whatever the wires do). Hold 70 °C, 2 K above the datasheet A_s: a heated
 #:   wire transforms fully only while the weight it shares is light enough (the A band
 #:   shifts by σ/C_A), so the lift grows with the count of heated wires instead of
-#:   all-or-nothing. Period 0.6 s, step 3 ms (stable limit 6.4 ms). Calibration finds
+#:   all-or-nothing. Period 0.6 s, step 1 ms (stable limit 6.4 ms). Calibration finds
 #:   1 heating and 3 cooling delay states (K = 4), 4.1 mm for the whole bundle.
 #:   Staircase 0.5-3.5 mm; the cold loaded bundle rests at 0 mm.
 #: spring: output ``"force"``, the load cell, = the bias-spring force at rest, an affine
@@ -84,7 +84,7 @@ class RigDefaults:
 RIGS = {
     "isometric": RigDefaults("force", {}),
     "isotonic": RigDefaults("position", {"control_period_s": 0.6, "hold_temperature_C": 70.0,
-                                         "physics_step_s": 0.003}),
+                                         "physics_step_s": 0.001}),
     "spring": RigDefaults("force", {"control_period_s": 0.6, "hold_temperature_C": 70.0, "physics_step_s": 0.005}),
 }
 assert set(RIGS) == set(mjcf.SCENES), "every scene needs a rig"
@@ -95,11 +95,17 @@ RIG_PARAMETERS = (
     WIRE_PARAMETER.replace(help=WIRE_PARAMETER.help + "; ambient_temperature_C overrides the file's ambient"),
     Param("control_period_s", float, 0.4, "control period: one broadcast, then the physics runs for it; "
           "an integer multiple of physics_step_s", unit="s", above=0.0, maximum=60.0),
-    Param("physics_step_s", float, 0.01, "physics step of the SMA model and MuJoCo; below the scene's "
+    Param("physics_step_s", float, 0.005, "physics step of the SMA model and MuJoCo; below the scene's "
           "stable limit (2/ω of its fastest mode)", unit="s", above=0.0, maximum=0.1),
     Param("heater_current_A", float, 0.2, "the driver's maximum current (heating a cold wire), in the "
-          "contracting states; 0.2 A is the datasheet's current for a ~1 s contraction", unit="A",
-          above=0.0, maximum=1.0),
+          "contracting states; 0.2 A is the datasheet's current for a ~1 s contraction (drive=current only)",
+          unit="A", above=0.0, maximum=1.0),
+    Param("drive", str, "current", "the heater driver: 'current', an ideal current source of up to "
+          "heater_current_A; 'voltage', PWM switching supply_voltage_V, so a wire takes at most V/R(ξ, ε) "
+          "rms, R = ρ_e(ξ) ℓ (1+ε)²/A rising 25 % as it turns to austenite", choices=("current", "voltage")),
+    Param("supply_voltage_V", float, 2.5, "the PWM driver's supply voltage (drive=voltage only); 2.5 V "
+          "drives the datasheet's 0.2 A through a hot 100 mm wire (R = ρ_A ℓ/A = 12.7 Ω), 0.25 A through "
+          "a cold one (10.2 Ω)", unit="V", above=0.0, maximum=48.0),
     Param("hold_temperature_C", float, 90.0, "temperature the heater driver holds a heated wire at "
           "(feed-forward of the steady-state loss plus feedback, no droop)", unit="°C", minimum=20.0, maximum=150.0),
     Param("ambient_temperature_C", float, 20.0, "still-air temperature around the wires", unit="°C",
@@ -164,7 +170,8 @@ def rig(scene: str, p: Parameters) -> Rig:
     defaults = RIGS[scene]
     wire = load_wire(p.wire).replace(ambient_temperature_K=p.ambient_temperature_C + ZERO_CELSIUS_K)
     return Rig(scene, defaults.output, wire, p.control_period_s, p.physics_step_s, p.heater_current_A,
-               p.hold_temperature_C, Variability(p.diameter_cv, p.length_cv, p.temperature_sd_K))
+               p.hold_temperature_C, Variability(p.diameter_cv, p.length_cv, p.temperature_sd_K),
+               drive=p.drive, supply_voltage_V=p.supply_voltage_V)
 
 
 

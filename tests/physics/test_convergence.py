@@ -1,15 +1,41 @@
-"""The convergence study backs each scene's default physics step (smamuscle.physics.convergence)."""
+"""The convergence study backs each scene's default physics step (smamuscle.physics.convergence):
+under both of its patterns, units switching at random and every unit switching at once."""
+import numpy as np
 import pytest
 
 from smamuscle.physics import convergence
 from smamuscle.physics.scenarios import RIGS, rig_parameters
+from smamuscle.plant import MarkovPlant, run_seeds
 
-pytestmark = [pytest.mark.physics, pytest.mark.slow]
+
+def test_the_together_pattern_switches_every_unit_at_once():
+    model, period = convergence.AGENT_MODEL, convergence.TOGETHER_PERIODS
+    plant = MarkovPlant(model, convergence.N_UNITS)
+    plant.reset(run_seeds(convergence.SEED, [0]))
+    heated = []
+    for command in convergence.schedule("together"):
+        plant.advance(command[None])
+        states = plant.unit_states()[0]
+        assert np.all(states == states[0]), states                  # one state for every unit
+        heated.append(bool(model.heater_mask[states[0]]))
+    expected = [(k // period) % 2 == 0 for k in range(convergence.N_PERIODS)]
+    assert heated == expected and sum(heated) == convergence.N_PERIODS // 2
 
 
+def test_the_random_pattern_is_the_seeded_draw():
+    commands = convergence.schedule("random")
+    assert commands.shape == (convergence.N_PERIODS, 2) and np.all((commands >= 0) & (commands <= 0.6))
+    np.testing.assert_array_equal(commands, convergence.schedule("random"))
+
+
+@pytest.mark.physics
+@pytest.mark.slow
 @pytest.mark.parametrize("scene", list(RIGS))
-def test_default_step_is_the_largest_that_converges(scene):
+def test_default_step_is_the_largest_that_converges_under_both_patterns(scene):
     rows = convergence.study(scene)
     default = rig_parameters(scene).physics_step_s
-    assert convergence.chosen_step_s(rows) == default, rows
-    assert all(row["passes"] for row in rows if row["physics_step_s"] <= default)
+    table = "\n".join(convergence.row_line(row, convergence.stable_limit_s(scene)) for row in rows)
+    assert convergence.chosen_step_s(rows) == default, table
+    for pattern in convergence.PATTERNS:
+        assert convergence.chosen_step_s(rows, pattern) >= default, table
+    assert all(row["passes"] for row in rows if row["physics_step_s"] <= default), table
