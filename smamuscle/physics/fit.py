@@ -23,13 +23,14 @@ thermal expansion, the detwinning band, and everything thermal; they keep ``base
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import lsq_linear
+from scipy.optimize import least_squares
 
-from . import datasheet, e3097, sma
+from . import datasheet, e3097
 from .wire import ZERO_CELSIUS_K, WireParams
 
 #: accepted header names per column (case-insensitive); the stress is in MPa, the strain in m/m
@@ -41,7 +42,8 @@ STRESS_TOLERANCE, WINDOW = 0.10, 25
 MIN_GAP_K = 0.5
 #: the fields a fit sets (the rest keep the base wire's values and sources)
 FITTED_FIELDS = ("austenite_start_K", "austenite_finish_K", "martensite_start_K", "martensite_finish_K",
-                 "clausius_austenite_Pa_K", "clausius_martensite_Pa_K", "max_recoverable_strain")
+                 "clausius_austenite_Pa_K", "clausius_martensite_Pa_K", "transition_spread_low_K",
+                 "transition_spread_high_K", "max_recoverable_strain", "detwinning_finish_Pa")
 
 
 class DataError(ValueError):
@@ -169,40 +171,47 @@ def features(heating: dict, cooling: dict) -> np.ndarray:
     return np.array([*heating.values(), *cooling.values()], dtype=float)
 
 
-def design(stresses_MPa) -> np.ndarray:
-    """d(crossings)/d(parameters) of eq P's cosine bands, the rows of :func:`features` per
-    stress. Parameters p = (M_s⁰, A_s⁰ − M_s⁰, A_f⁰ − A_s⁰, M_s⁰ − M_f⁰, 1/C_M, 1/C_A − 1/C_M)
-    (°C, K, K/MPa): the crossings are linear in them, and :data:`BOUNDS` keep the wire
-    valid (A_s⁰ − M_s⁰ >= MIN_GAP_K, bands >= 1 K, C_A <= C_M)."""
-    z = np.arccos(2 * np.array([0.9, 0.5, 0.1]) - 1) / np.pi          # heating: 0.205, 0.5, 0.795
-    rows = []
-    for s in stresses_MPa:
-        rows += [[1, 1, zi, 0, s, s] for zi in z]
-        rows += [[1, 0, 0, -zi, s, 0] for zi in z]                       # cooling 0.1/0.5/0.9: the same z
-    return np.array(rows, dtype=float)
+#: the parameters the fit moves, in order, with their units (°C at zero stress, K, K/MPa, %, MPa)
+PARAMETERS = ("M_s⁰ (°C)", "A_s⁰ − M_s⁰ beyond the narrowest class (K)", "A band (K)", "M band (K)",
+              "1/C_M (K/MPa)", "1/C_A − 1/C_M (K/MPa)", "spread below (K)", "spread above (K)", "ε_L (%)",
+              "σ_f (MPa)")
+LOWER = np.array([-np.inf, MIN_GAP_K, 1.0, 1.0, 1e-3, -0.05, 0.0, 0.0, 0.5, -np.inf])
+UPPER = np.array([np.inf, np.inf, 80.0, 80.0, 1.0, 0.5, 40.0, 40.0, 8.0, 400.0])
+#: the parameters' typical scales (the optimiser's steps)
+SCALE = np.array([5.0, 5.0, 5.0, 5.0, 0.02, 0.01, 2.0, 2.0, 0.5, 20.0])
+#: a stroke residual of 0.1 % strain weighs as much as 1 K at a crossing
+STROKE_WEIGHT = 1000.0
 
 
-BOUNDS = (np.array([-np.inf, MIN_GAP_K, 1.0, 1.0, 1e-3, 0.0]), np.full(6, np.inf))
+def wire_from(p, base: WireParams, sources: dict | None = None) -> WireParams:
+    """``base`` with the fitted parameters ``p`` (:data:`PARAMETERS`): the band ends at its
+    transformation stress, C_A, C_M, the class spreads, ε_L and σ_f."""
+    m_s0, gap, band_a, band_m, k_m, dk, low, high, strain_percent, sigma_f = p
+    k_a, sigma_r = k_m + dk, base.transformation_stress_Pa / 1e6
+    narrowest = base.replace(transition_spread_low_K=low, transition_spread_high_K=high).class_offsets_K()
+    a_s0 = m_s0 + gap - float(np.min(narrowest[0] - narrowest[1]))
+    a_s, m_s = a_s0 + sigma_r * k_a + ZERO_CELSIUS_K, m_s0 + sigma_r * k_m + ZERO_CELSIUS_K
+    return base.replace(austenite_start_K=a_s, austenite_finish_K=a_s + band_a, martensite_start_K=m_s,
+                        martensite_finish_K=m_s - band_m, clausius_austenite_Pa_K=1e6 / k_a,
+                        clausius_martensite_Pa_K=1e6 / k_m, transition_spread_low_K=low,
+                        transition_spread_high_K=high, max_recoverable_strain=strain_percent / 100,
+                        detwinning_finish_Pa=sigma_f * 1e6,
+                        sources={**base.sources, **(sources or {})})
 
 
-def wire_from(p, strain_limit: float, base: WireParams, sources: dict) -> WireParams:
-    """``base`` with the band ends at its transformation stress, C_A, C_M and ε_L from ``p``."""
-    m_s0, gap, width_a, width_m, k_m, dk = p
-    sigma_r = base.transformation_stress_Pa / 1e6
-    k_a = k_m + dk
-    a_s = m_s0 + gap + sigma_r * k_a + ZERO_CELSIUS_K
-    m_s = m_s0 + sigma_r * k_m + ZERO_CELSIUS_K
-    return base.replace(austenite_start_K=a_s, austenite_finish_K=a_s + width_a, martensite_start_K=m_s,
-                        martensite_finish_K=m_s - width_m, clausius_austenite_Pa_K=1e6 / k_a,
-                        clausius_martensite_Pa_K=1e6 / k_m, max_recoverable_strain=strain_limit,
-                        sources={**base.sources, **sources})
+def parameters_of(wire: WireParams) -> np.ndarray:
+    """The inverse of :func:`wire_from`: ``wire``'s values of :data:`PARAMETERS`."""
+    a_s0, a_f0, m_s0, m_f0 = (float(np.mean(t)) - ZERO_CELSIUS_K for t in wire.zero_stress_temperatures_K())
+    heating, cooling = wire.class_offsets_K()
+    k_a, k_m = 1e6 / wire.clausius_austenite_Pa_K, 1e6 / wire.clausius_martensite_Pa_K
+    return np.array([m_s0, a_s0 - m_s0 + float(np.min(heating - cooling)), a_f0 - a_s0, m_s0 - m_f0, k_m, k_a - k_m,
+                     wire.transition_spread_low_K, wire.transition_spread_high_K,
+                     100 * wire.max_recoverable_strain, wire.detwinning_finish_Pa / 1e6])
 
 
 def cycle_range_C(wire: WireParams, stresses_MPa, low_C: float, high_C: float) -> tuple[float, float]:
     """(start, top) of a virtual cycle: the data's, widened to span the bands at every stress."""
-    _, a_f, _, m_f = wire.zero_stress_temperatures_K()
-    top = a_f + max(stresses_MPa) * 1e6 / wire.clausius_austenite_Pa_K - ZERO_CELSIUS_K
-    bottom = m_f + min(stresses_MPa) * 1e6 / wire.clausius_martensite_Pa_K - ZERO_CELSIUS_K
+    top, bottom = datasheet.transformation_span_C(wire, stresses_MPa)
     return min(low_C, bottom - 2.0), max(high_C, top + 2.0)
 
 
@@ -211,34 +220,60 @@ def virtual_rows(wire: WireParams, stresses_MPa, low_C: float, high_C: float) ->
     return datasheet.thermal_cycle_rows(wire, stresses_MPa, *cycle_range_C(wire, stresses_MPa, low_C, high_C))
 
 
-def fit_wire(loops, base: WireParams | None = None, iterations: int = 6) -> Fit:
-    """The wire whose virtual cycle reproduces the loops' crossings and strokes (module
-    docstring); ValueError with fewer than two stresses 10 % apart."""
+def loop_features(wire: WireParams, stresses_MPa, low_C: float, high_C: float) -> np.ndarray:
+    """The six crossings (°C) and the stroke (m/m) of each stress's major loop, rows per
+    stress, from :func:`datasheet.major_loop_strain` (the virtual cycle in closed form)."""
+    programme = datasheet.furnace_programme(*cycle_range_C(wire, stresses_MPa, low_C, high_C))
+    strain = datasheet.major_loop_strain(wire, np.asarray(stresses_MPa) * 1e6, programme + ZERO_CELSIUS_K)
+    rows = []
+    for eps in strain.T:
+        loop = e3097.characterise(programme, eps)
+        rows.append([*features(loop.heating, loop.cooling), loop.actuation_strain])
+    return np.array(rows)
+
+
+def fit_wire(loops, base: WireParams | None = None) -> Fit:
+    """The wire whose major loops reproduce the measured crossings and strokes in least
+    squares (module docstring); ValueError with fewer than two stresses 10 % apart."""
     base = WireParams() if base is None else base
     stresses = [m.stress_MPa for m in loops]
     if max(stresses) <= (1 + STRESS_TOLERANCE) * min(stresses):
         raise ValueError(f"every file is at about {np.median(stresses):.4g} MPa; C_A and C_M need loops at two "
                          f"stresses more than {STRESS_TOLERANCE:.0%} apart")
-    measured = np.concatenate([features(m.loop.heating, m.loop.cooling) for m in loops])
-    strokes = np.array([m.loop.actuation_strain for m in loops])
-    matrix, low, high = design(stresses), min(m.temperature_C.min() for m in loops), \
-        max(m.temperature_C.max() for m in loops)
-    p = lsq_linear(matrix, measured, bounds=BOUNDS).x
-    share = sma.oriented_share(base, np.array(stresses) * 1e6)          # d stroke / d ε_L (eq D)
-    strain_limit = float(np.clip(np.dot(share, strokes) / np.dot(share, share), 0.005, 0.08))
-    sources = _sources(base, loops)
-    for _ in range(iterations):                   # Gauss–Newton on the virtual cycle's residuals
-        wire = wire_from(p, strain_limit, base, sources)
-        rows = virtual_rows(wire, stresses, low, high)
-        miss = measured - np.concatenate([features(r["heating_C"], r["cooling_C"]) for r in rows])
-        stroke_miss = strokes - np.array([r["actuation_strain_percent"] / 100 for r in rows])
-        p = p + lsq_linear(matrix, miss, bounds=(BOUNDS[0] - p, BOUNDS[1] - p)).x
-        strain_limit = float(np.clip(strain_limit + np.dot(share, stroke_miss) / np.dot(share, share), 0.005, 0.08))
-        if np.max(np.abs(miss)) < 0.01 and np.max(np.abs(stroke_miss)) < 1e-6:
-            break
-    wire = wire_from(p, strain_limit, base, sources)
+    measured = np.array([[*features(m.loop.heating, m.loop.cooling), m.loop.actuation_strain] for m in loops])
+    low, high = min(m.temperature_C.min() for m in loops), max(m.temperature_C.max() for m in loops)
+    weights = np.array([1.0] * 6 + [STROKE_WEIGHT])
+
+    def misses(p):
+        try:
+            wire = wire_from(p, base)
+        except ValueError:                         # bands that overlap: far from any data
+            return np.full(measured.size, 1e3)
+        return ((loop_features(wire, stresses, low, high) - measured) * weights).ravel()
+
+    best = None
+    for start in _starts(measured, stresses, base):     # the crossings have local minima: a few starts
+        found = least_squares(misses, start, bounds=(LOWER, UPPER), x_scale=SCALE, diff_step=1e-3)
+        if best is None or found.cost < best.cost:
+            best = found
+    wire = wire_from(best.x, base, _sources(base, loops))
     rows = virtual_rows(wire, stresses, low, high)
-    return Fit(wire, tuple(residual(m, r) for m, r in zip(loops, rows)), _notes(matrix, measured, p))
+    return Fit(wire, tuple(residual(m, r) for m, r in zip(loops, rows)), ())
+
+
+def _starts(measured, stresses, base: WireParams):
+    """First guesses: each branch's 0.5 crossings on a line in the stress (C_A, C_M), ε_L
+    from the mean stroke, σ_f below the lowest stress, and a grid of bands and spreads."""
+    s = np.asarray(stresses, dtype=float)
+    heat, cool = np.polyfit(s, measured[:, 1], 1), np.polyfit(s, measured[:, 4], 1)
+    span_a, span_m = np.mean(measured[:, 2] - measured[:, 0]), np.mean(measured[:, 3] - measured[:, 5])
+    k_a, k_m = max(heat[0], 2e-3), max(cool[0], 2e-3)
+    m_s0 = cool[1] + 0.5 * span_m * 0.6
+    a_s0 = heat[1] - 0.5 * span_a * 0.6
+    for band, low, high in itertools.product((0.3, 0.6), (0.2, 0.45), (0.1, 0.3)):
+        yield np.clip([m_s0, max(a_s0 - m_s0, MIN_GAP_K + 1), band * span_a, band * span_m, k_m, k_a - k_m,
+                       low * span_a, high * span_a, 100 * np.mean(measured[:, 6]),
+                       min(base.detwinning_finish_Pa / 1e6, 0.8 * min(stresses))], LOWER, UPPER)
 
 
 def residual(loop: Measured, row: dict) -> Residual:
@@ -266,17 +301,3 @@ def _sources(base: WireParams, loops) -> dict:
     fitted = "fitted by smamuscle wire fit to " + files
     at = f" (band ends at {base.transformation_stress_Pa / 1e6:g} MPa)"
     return {name: fitted + (at if name.endswith("_K") and "clausius" not in name else "") for name in FITTED_FIELDS}
-
-
-def _notes(matrix, measured, p) -> tuple[str, ...]:
-    """What the bounds changed: the unconstrained least-squares fit of the same features."""
-    free = np.linalg.lstsq(matrix, measured, rcond=None)[0]
-    notes = []
-    if free[5] < 0:
-        notes.append(f"the data give C_A = {1 / (free[4] + free[5]):.2f} > C_M = {1 / free[4]:.2f} MPa/K; the model "
-                     f"needs C_A <= C_M, so both are fitted as one slope, C = {1 / p[4]:.2f} MPa/K")
-    if free[1] < MIN_GAP_K or min(free[2], free[3]) < 1.0:
-        notes.append(f"the measured bands overlap (unconstrained, A_s⁰ − M_s⁰ = {free[1]:.1f} K, bands "
-                     f"{free[2]:.1f} / {free[3]:.1f} K); the model needs M_s < A_s, so the fit keeps them "
-                     f"{p[1]:.1f} K apart with bands of {p[2]:.1f} / {p[3]:.1f} K, narrower than the measured spans")
-    return tuple(notes)

@@ -52,7 +52,7 @@ def test_the_models_own_loops_give_back_its_wire(tmp_path, capsys):
     table = capsys.readouterr().out
     assert "| austenite_start_C | 73 | °C |" in table and "| clausius_martensite_MPa_K | 9 | MPa/K |" in table
     assert "| model_200.csv | 200 | +0.0 / +0.0 / +0.0 | +0.0 / +0.0 / +0.0 | +0.00 | 0.00 |" in table
-    assert main(["wire", "test", "--set", f"wire={out}", "--stress-MPa", "150"]) == 0    # a wire every command reads
+    assert main(["wire", "test", "--set", f"wire={out}", "--stress-MPa", "150", "--from-C", "10"]) == 0  # read by all
 
 
 # --- an independent oracle: logistic branches whose midpoints shift by σ/C -------------------------
