@@ -2,64 +2,66 @@
 
 Pure functions of immutable state: ``step(params, state, current_A, strain, dt_s)``
 returns a new :class:`SMAState` and the wire tensions (``step_at_temperature``: a dead load
-in a furnace, quasi-static). Equations (docs/physics.md §2, §4):
+in a furnace, quasi-static). Equations (docs/physics.md §2, integration §4):
 
 Thermal, per unit length, A = π d²/4 (eq T)::
 
-    ρ c A dT/dt = I² ρ_e(ξ)/A − h π d (T − T_amb) + ρ ΔH A dξ/dt,   ρ_e = ξ ρ_M + (1 − ξ) ρ_A
+    ρ c A dT/dt = I² ρ_e(ξ)/A − h(T) π d (T − T_amb) + (ρ ΔH + σ⁺ ε_L dη/dξ) A dξ/dt,
+    ρ_e = ξ ρ_M + (1 − ξ) ρ_A
 
-(ξ = martensite fraction; M→A, dξ < 0, absorbs latent heat).
+(ξ = martensite fraction; M→A, dξ < 0, absorbs the latent heat and the work of the
+transformation strain). h(T) is Churchill & Chu's natural convection from a horizontal
+cylinder in still air (:func:`convection_W_m2K`) when ``params.convection_W_m2K`` is None
+(the default), else that constant.
 
-Phase (Liang & Rogers 1990 cosine curves bound the state; eq P). With the zero-stress
-temperatures A_s⁰ … M_f⁰ and σ⁺ = max(σ, 0), the major loop is::
+Phase (eq P): K = 8 transformation classes of equal share (:meth:`WireParams.class_offsets_K`),
+class k a pair of Liang & Rogers (1990) cosine branches shifted by a_k (A band) and m_k
+(M band). With the zero-stress temperatures A_s⁰ … M_f⁰ and σ⁺ = max(σ, 0)::
 
-    ξ_A(x) = ½[1 + cos π z_A],  z_A = clip((x − A_s⁰)/(A_f⁰ − A_s⁰), 0, 1),  x = T − σ⁺/C_A
-    ξ_M(y) = ½[1 − cos π z_M],  z_M = clip((M_s⁰ − y)/(M_s⁰ − M_f⁰), 0, 1),  y = T − σ⁺/C_M
+    ξ_A,k(x) = ½[1 + cos π clip((x − A_s⁰ − a_k)/(A_f⁰ − A_s⁰), 0, 1)],  x = T − σ⁺/C_A
+    ξ_M,k(y) = ½[1 − cos π clip((M_s⁰ + m_k − y)/(M_s⁰ − M_f⁰), 0, 1)],  y = T − σ⁺/C_M
+    ξ_k ← clip(ξ_k, ξ_M,k(y), ξ_A,k(x)),   ξ = mean_k ξ_k
 
-and ξ is kept inside it: ξ ← clip(ξ, ξ_M(y), ξ_A(x)). Heating moves ξ only once it reaches
-the heating curve, cooling only once it reaches the cooling curve; in between ξ is kept.
-So the model has return-point memory: a reversal inside a band leaves ξ where it is until
-the state meets the other curve, and coming back to the reversal point finds the same ξ;
-any back-and-forth inside the loop traces a closed minor loop (docs/physics.md §2).
+A class moves only once the state reaches one of its bounds, so return-point memory and
+wiping-out hold class by class, and so for ξ; the classes give the major loop its tails
+and round its inner loops. All spreads zero: one class, the plain cosine bands.
 
 Detwinning (Brinson 1993's split, eq D): η ≤ ξ is the stress-oriented (detwinned)
 martensite, the only part that carries the transformation strain ε_L η. Below M_s⁰
-(Brinson's detwinning regime; above it stress acts through the shifted M band) a stress
-σ orients the martensite up to the share g(σ⁺) = ½[1 − cos π clip((σ⁺ − σ_s)/(σ_f − σ_s),
-0, 1)]: η ← max(η, ξ g(σ⁺)); orientation is kept on unloading. Martensite formed on cooling
-is oriented by the stress it forms under; on heating both kinds revert in proportion.
-So a wire cooled slack is twinned and shows no stroke, and one cooled under a bias of
-σ_f or more recovers the whole ε_L.
+(above it stress acts through the shifted M band) a stress orients martensite up to the
+share g(σ⁺) = ½[1 − cos π clip((σ⁺ − σ_s)/(σ_f − σ_s), 0, 1)]: η ← max(η, ξ g(σ⁺));
+orientation is kept on unloading. Martensite formed on cooling is oriented by the stress
+it forms under; on heating both kinds revert in proportion.
 
 Constitutive (Brinson 1993 with a thermal strain, eq C)::
 
     σ = E(ξ) [ε − ε_L η − α(ξ) (T − T_0)],   E = E_A + ξ (E_M − E_A),  α = α_A + ξ (α_M − α_A)
 
-(T_0 = ``params.reference_temperature_K``, the installation temperature: the ambient
-unless the ambient has changed since)
-
-``strain`` ε is the engineering strain of the wire relative to its stress-free austenite
-length at ambient temperature. A plant passes ``strain = pre_strain + (L − L_rest)/length_m``.
-Tension = max(0, σ) · A. At fixed length the thermoelastic coefficient is
+(T_0 = ``params.reference_temperature_K``, the installation temperature). ``strain`` ε is
+relative to the wire's stress-free austenite length; a plant passes
+``strain = pre_strain + (L − L_rest)/length_m``. Tension = max(0, σ) · A. At fixed length
 Θ = ∂σ/∂T = −E α < 0: a held wire pulls less as it warms.
 
 Integration scheme, one step of dt (docs/physics.md §4):
 
-1. Thermal: exact exponential update with the Joule power frozen at the start-of-step ξ.
-2. Phase: ξ moves to the bound by one linearly implicit (Newton) step that includes the
-   latent heat (T = T* + (ΔH/c) Δξ) and the stress feedback at fixed strain; both oppose
-   the transformation, so the step lands between ξ and the bound at (T*, σ*), first-order
-   accurate (the step size comes from a convergence study, docs/physics.md §4).
-3. Detwinning: η moves to the root of η = ξ g(σ(η)) by safeguarded Newton (orienting
-   martensite relaxes the stress at fixed strain).
+1. Thermal: exponential step with the Joule power at the start-of-step ξ and h frozen at
+   the start-of-step T (the exact exponential for a constant h).
+2. Stress σ* from eq C at T*; the wires past a bound of their first class to move.
+3. Phase: implicit. m = |Δξ| is the root of m = |mean_k move_k(m)|, each class moved to
+   its bound after the latent heat, the work at the step's mean stress and the stress
+   feedback at fixed strain have moved it back (safeguarded Newton with bisection,
+   ``ROOT_STEPS``, ``ROOT_TOLERANCE``); then T = T* + L Δξ, the heat applied exactly.
+4. Detwinning: η to the root of η = ξ g(σ(η)) by safeguarded Newton.
 
-The heat of transformation (latent heat and work) is switched off by
-``params.replace(latent_heat_J_kg=0.0)``; resistivity is
-made phase-independent by ``resistivity_martensite_ohm_m = resistivity_austenite_ohm_m``.
+``params.replace(latent_heat_J_kg=0.0)`` switches the heat of transformation (latent heat
+and work) off; ``resistivity_martensite_ohm_m = resistivity_austenite_ohm_m`` makes the
+resistivity phase-independent. :func:`driver_current_A` is the heater driver that holds
+a wire at a temperature (docs/physics.md §2).
 
 Speed: no loop over units. Every wire gets the thermal step, its stress and its band
 test; the phase and detwinning steps only the wires that can move (a few percent in a
-controlled bundle), gathered by index. The cosine is an exact-to-1e-11 polynomial.
+controlled bundle), gathered by index. The cosine is an exact-to-1e-11 polynomial, h(T)'s
+sixth root a table of |ΔT|.
 """
 from __future__ import annotations
 
@@ -544,12 +546,13 @@ def _detwin(c, at, xi, eta, sigma, iterations: int = ROOT_STEPS, tolerance: floa
     for _ in range(iterations):
         g, dg = _oriented(c, s0 - stiffness * (e - e0))
         f = e - x * g
-        if np.all(np.abs(f) <= tolerance):
+        done = np.abs(f) <= tolerance                      # per wire: a wire's steps are its own
+        if np.all(done):
             break
         low, high = np.where(f < 0.0, e, low), np.where(f < 0.0, high, e)
         newton = e - f / (1.0 + x * dg * stiffness)
         inside = (newton > low) & (newton < high)
-        e = np.where(inside, newton, 0.5 * (low + high))   # bisect where Newton leaves the bracket
+        e = np.where(done, e, np.where(inside, newton, 0.5 * (low + high)))   # bisect outside the bracket
     e = np.maximum(e, e0)
     eta_f[at] = e
     sig_f[at] = s0 - stiffness * (e - e0)

@@ -151,9 +151,9 @@ DEFAULT_SOURCES = MappingProxyType({
     "transformation_stress_Pa": "[D] working stress (143 g pull); reading the temperatures at it is a choice",
     "clausius_austenite_Pa_K": "[EA] for Flexinol (literature 6–14)",
     "clausius_martensite_Pa_K": "[EA] for Flexinol (literature 6–14)",
-    "transition_spread_low_K": "choice: the long low-temperature tails of measured Flexinol isobaric loops "
-                               "[ML]; the E3097 tangents at 172 MPa land within 1.6 K of [D]'s",
-    "transition_spread_high_K": "choice: the shorter high-temperature tails of measured Flexinol loops [ML]",
+    "transition_spread_low_K": "choice: tails like those of measured Flexinol isobaric loops [ML] (their HT "
+                               "lot fits 13 K); 2 K keeps [D]'s relaxation time within 20 % (4 K: +23 %)",
+    "transition_spread_high_K": "choice: the tails above, as below (the [ML] lot fits 9 K)",
     "width_spread_K": "choice: rounds inner loops (reversed half-way through heating, ξ starts back after "
                       "23 K of cooling, not 26 K); not measured yet (first-order reversal curves would)",
     "modulus_austenite_Pa": "[EA] ([B]: 67)",
@@ -214,12 +214,13 @@ class WireParams:
         clausius_austenite_Pa_K, clausius_martensite_Pa_K : C_A = C_M = 10.3 MPa/K
             (Elahinia & Ahmadian 2005, for Flexinol; literature 6–14). C_A may exceed C_M
             as long as every class's bands stay apart up to twice ``rated_stress_Pa``.
-        transition_spread_low_K, transition_spread_high_K, width_spread_K : 4, 2, 4 K,
+        transition_spread_low_K, transition_spread_high_K, width_spread_K : 2, 2, 4 K,
             the spreads of the transformation classes (:meth:`class_offsets_K`): the
-            temperatures of the wire's grains scatter below (4 K) and above (2 K) the
+            temperatures of the wire's grains scatter below (2 K) and above (2 K) the
             bands above, which gives the major loop its tails (measured Flexinol loops
-            have long low-temperature tails); their hysteresis widths scatter by 4 K,
-            which rounds inner loops. All zero: one class, the plain cosine bands.
+            have long tails; wider ones here slow the datasheet's relaxation past 20 %);
+            their hysteresis widths scatter by 4 K, which rounds inner loops. All zero:
+            one class, the plain cosine bands.
     Orientation (eq D)
         detwinning_start_Pa, detwinning_finish_Pa : σ_s = 20, σ_f = 70 MPa. Dynalloy's
             cooling (reset) force is "based on ~70 MPa", so the stroke is complete there;
@@ -265,7 +266,7 @@ class WireParams:
     transformation_stress_Pa: float = 172e6
     clausius_austenite_Pa_K: float = 10.3e6
     clausius_martensite_Pa_K: float = 10.3e6
-    transition_spread_low_K: float = 4.0
+    transition_spread_low_K: float = 2.0
     transition_spread_high_K: float = 2.0
     width_spread_K: float = 4.0
     modulus_austenite_Pa: float = 75e9

@@ -141,7 +141,7 @@ def test_a_calibration_with_too_low_a_supply_voltage_exits_1_naming_it(capsys):
     line, = captured.err.strip().splitlines()
     assert captured.out == "" and line.startswith("smamuscle: calibration failed: ")
     assert "the supply voltage 1 V is too low for the 90 °C hold" in line and "raise supply_voltage_V" in line
-    assert "2.03 V across a hot wire" in line
+    assert "2.07 V across a hot wire" in line
 
 
 def test_the_rig_refuses_a_bad_drive_or_supply_voltage():
