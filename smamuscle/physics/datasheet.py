@@ -55,7 +55,7 @@ def step_at_stress(params: WireParams, state: sma.SMAState, current_A, stress_Pa
     high = sma.strain_for_stress(params, stress_Pa, T, 1.0, 1.0) + 2e-3
 
     def excess(strain):
-        new, tension = sma.step(params, state, current_A, strain, dt_s)
+        new, _ = sma.step(params, state, current_A, strain, dt_s)
         return new, sma.stress_Pa(params, strain, new.temperature_K, new.martensite_fraction,
                                   new.detwinned_fraction) - stress_Pa
 
