@@ -1,8 +1,10 @@
-"""The scenario catalog: every registered scenario by name, and scenario scripts by path.
+"""The scenario catalog: every registered scenario, a plant recipe × a controller recipe ×
+a reference, by name; and scenario scripts by path.
 
-Importing this module imports no scenario: each name maps to the ``module:function``
-that builds it, imported when first named. So the paper's scenarios load without
-MuJoCo, and the physics ones import it only when asked for.
+Importing this module imports no plant: each row names its plant recipe as
+``module:attribute``, imported when the scenario is first loaded. So the paper's
+scenarios load without MuJoCo, and the physics ones import it only when asked for. The
+controller recipes are :data:`smamuscle.controllers.RECIPES`.
 """
 from __future__ import annotations
 
@@ -11,30 +13,73 @@ import difflib
 import importlib
 import importlib.util
 from pathlib import Path
+from typing import NamedTuple
 
-from .scenario import Scenario
+from .scenario import CONSTANT, STAIRCASE, ReferenceRecipe, Scenario, compose
 
-#: name -> "module:function" returning the Scenario
+
+class Entry(NamedTuple):
+    """One catalog row: the plant recipe (``module:attribute``), the
+    controller recipe's name, the reference, a description and the defaults it changes."""
+
+    plant: str
+    controller: str
+    reference: ReferenceRecipe
+    description: str
+    defaults: dict
+
+
+PAPER, TWO_STATE_UNITS = "smamuscle.paper:REFRACTORY", "smamuscle.paper:TWO_STATE"
+ISOMETRIC, ISOTONIC, SPRING = (f"smamuscle.physics.rigs:{rig}" for rig in ("ISOMETRIC", "ISOTONIC", "SPRING"))
+ON_PAPER = "on the six-state Markov plant"
+ON_CELL = "on the SMA physics, isometric load cell"
+#: name -> Entry
 CATALOG = {
-    "paper-two-state": "smamuscle.paper:two_state_scenario",
-    "paper-kalman": "smamuscle.paper:kalman_scenario",
-    "paper-mmse": "smamuscle.paper:mmse_scenario",
-    "paper-mpc": "smamuscle.paper:mpc_scenario",
-    "paper-cautious": "smamuscle.paper:cautious_scenario",
-    "two-state-onestep": "smamuscle.paper:two_state_onestep_scenario",
-    "two-state-dp": "smamuscle.paper:two_state_dp_scenario",
-    "sma-two-state": "smamuscle.physics.scenarios:sma_two_state",
-    "sma-kalman": "smamuscle.physics.scenarios:sma_kalman",
-    "sma-mmse": "smamuscle.physics.scenarios:sma_mmse",
-    "sma-mpc": "smamuscle.physics.scenarios:sma_mpc",
-    "sma-cautious": "smamuscle.physics.scenarios:sma_cautious",
-    "sma-isotonic-staircase": "smamuscle.physics.scenarios:sma_isotonic_staircase",
-    "sma-spring-staircase": "smamuscle.physics.scenarios:sma_spring_staircase",
+    "paper-two-state": Entry(PAPER, "two-state", CONSTANT, "Odhner & Asada 2009, Sec. V, policy 1: two-state "
+                             f"model, algebraic inverse (eq 6), one-step look-ahead (eq 4-5), {ON_PAPER}", {}),
+    "paper-kalman": Entry(PAPER, "kalman", CONSTANT, "Odhner & Asada 2009, Sec. V, policy 2: six-state model, "
+                          f"Kalman filter (eq 18-20), K-step look-ahead (eq 26-28), {ON_PAPER}", {}),
+    "paper-mmse": Entry(PAPER, "mmse", CONSTANT, "policy 2 with the variance-aware K-step look-ahead: the broadcast "
+                        "minimising E[(y(t+K) − y_ref)²], the squared mean error plus the multinomial variance "
+                        f"(eq 15), {ON_PAPER}", {}),
+    "paper-mpc": Entry(PAPER, "mpc", CONSTANT, "policy 2 with receding-horizon stochastic MPC: the first broadcast "
+                       "searched on a grid, then the K-step look-ahead on the predicted means, costing the settled "
+                       f"output's squared error and variance over the horizon, {ON_PAPER}", {}),
+    "paper-cautious": Entry(PAPER, "cautious", CONSTANT, "policy 2 with the overshoot-aware K-step look-ahead: "
+                            "while the units just switched on could not be switched off, it aims at the quantile "
+                            f"of the settled output that costs least, below y_ref, {ON_PAPER}", {}),
+    "two-state-onestep": Entry(TWO_STATE_UNITS, "two-state", CONSTANT, "policy 1 (algebraic inverse, one-step "
+                               "look-ahead) on a plant of N equal two-state units, whose output reveals N_C", {}),
+    "two-state-dp": Entry(TWO_STATE_UNITS, "dp", CONSTANT, "the exact optimum on a plant of N equal two-state "
+                          "units: value iteration on N_C minimises the expected settling step (without sensor "
+                          "noise, a bound no policy beats there)", {}),
+    "sma-two-state": Entry(ISOMETRIC, "two-state", CONSTANT, "policy 1 on the SMA physics: two-state model, "
+                           "algebraic inverse, one-step look-ahead, isometric load cell", {}),
+    "sma-kalman": Entry(ISOMETRIC, "kalman", CONSTANT, "policy 2 on the SMA physics: calibrated refractory model, "
+                        "Kalman filter, K-step look-ahead, isometric load cell", {}),
+    "sma-mmse": Entry(ISOMETRIC, "mmse", CONSTANT, "policy 2 with the variance-aware K-step look-ahead (minimum "
+                      f"mean-square error) {ON_CELL}", {}),
+    "sma-mpc": Entry(ISOMETRIC, "mpc", CONSTANT, f"policy 2 with receding-horizon stochastic MPC {ON_CELL}", {}),
+    "sma-cautious": Entry(ISOMETRIC, "cautious", CONSTANT, f"policy 2 with the overshoot-aware K-step look-ahead "
+                          f"{ON_CELL}", {}),
+    "sma-isotonic-staircase": Entry(ISOTONIC, "kalman", STAIRCASE, "policy 2 lifting a 3 kg hanging load: load "
+                                    "position (mm) tracks a rising staircase", {"y_ref_start": 0.5}),
+    "sma-spring-staircase": Entry(SPRING, "kalman", STAIRCASE, "policy 2 against a bias spring: load-cell force "
+                                  "(N) tracks a rising staircase", {"y_ref_start": 28.0}),
 }
 
 
 def names() -> list[str]:
     return sorted(CATALOG)
+
+
+def scenario(name: str) -> Scenario:
+    """The registered scenario ``name``, composed from its row."""
+    from .controllers import RECIPES
+    entry = CATALOG[name]
+    module, attribute = entry.plant.split(":")
+    plant = getattr(importlib.import_module(module), attribute)
+    return compose(name, entry.description, plant, RECIPES[entry.controller], entry.reference, **entry.defaults)
 
 
 class ScenarioScriptError(ValueError):
@@ -44,8 +89,7 @@ class ScenarioScriptError(ValueError):
 def load(name_or_path: str) -> Scenario:
     """A registered scenario by name, or the ``SCENARIO`` of a scenario script (a .py path)."""
     if name_or_path in CATALOG:
-        module, function = CATALOG[name_or_path].split(":")
-        return getattr(importlib.import_module(module), function)()
+        return scenario(name_or_path)
     path = Path(name_or_path)
     if path.suffix == ".py":
         if not path.is_file():

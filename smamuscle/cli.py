@@ -550,7 +550,7 @@ def cmd_montecarlo(args) -> int:
 
 def cmd_calibrate(args) -> int:
     from .physics.calibrate import calibrate
-    from .physics.scenarios import rig, rig_parameters
+    from .physics.rigs import rig, rig_parameters
     settings = list(args.settings)
     if args.control_period:
         settings.append(f"control_period_s={args.control_period!r}")

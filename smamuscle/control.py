@@ -20,6 +20,7 @@ import functools
 import itertools
 import statistics
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -54,6 +55,23 @@ def expected_output(model: AgentModel, row: np.ndarray, counts: np.ndarray, broa
     """c A(u) N̂ ``(n_runs,)`` for the output row c: the output a broadcast is expected to reach."""
     A = with_broadcast_loss(model.transition_matrix(broadcast), broadcast_loss)
     return (counts[:, None, :] * A * np.asarray(row, dtype=float)[None, :, None]).sum(axis=(-1, -2))
+
+
+class Policy(Protocol):
+    """What the closed loop needs from a policy: the broadcast for the estimated counts."""
+
+    @property
+    def model(self) -> AgentModel:
+        """The agent model whose states it estimates (or plans on)."""
+        ...
+
+    def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        """The broadcast ``(n_runs, n_params)`` for counts N̂ ``(n_runs, m)`` and y_ref ``(n_runs,)``."""
+        ...
+
+    def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
+        """c·A(u)·N̂ ``(n_runs,)``: the output the policy expects ``broadcast`` to reach."""
+        ...
 
 
 @dataclass(frozen=True)

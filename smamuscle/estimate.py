@@ -19,6 +19,7 @@ a row that carries no information. After each update N̂ is projected onto
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -79,6 +80,23 @@ def process_noise(counts: np.ndarray, A: np.ndarray, choice: str, n_total: float
     Q_ij = N_total Σ_k A_ik (δ_ij − A_jk))."""
     weights = np.maximum(counts, 0.0) if choice == "estimated" else np.full_like(counts, n_total)
     return transition_covariance(weights, A)
+
+
+class Estimator(Protocol):
+    """What the closed loop needs from an estimator of the counts N̂ of its ``model``'s states."""
+
+    @property
+    def model(self) -> AgentModel:
+        """The agent model whose states it estimates (or plans on)."""
+        ...
+
+    def initial(self, n_runs: int) -> EstimatorState:
+        """The estimate before the first sample: every unit relaxed."""
+        ...
+
+    def step(self, state: EstimatorState, y: np.ndarray, broadcast_prev: np.ndarray | None) -> EstimatorState:
+        """N̂(t|t) from N̂(t−1|t−1), the sample y(t) ``(n_runs,)`` (NaN: dropped) and u(t−1)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -233,7 +251,7 @@ class LatencyCompensated:
     the state at the measurement's time, then the estimate is predicted forward through
     the broadcasts sent since (eq 18 without the update), which is what the policy needs."""
 
-    inner: object
+    inner: Estimator
     latency: int
 
     @property
@@ -325,6 +343,6 @@ def with_engine(estimator, engine: str):
     return replace(estimator, engine=engine) if isinstance(estimator, Kalman) else estimator
 
 
-def compensating(estimator, latency: int):
+def compensating(estimator: Estimator, latency: int) -> Estimator:
     """``estimator``, compensated for a known measurement latency (unchanged if 0)."""
     return LatencyCompensated(estimator, latency) if latency else estimator

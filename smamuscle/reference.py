@@ -2,8 +2,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
+
+
+class Reference(Protocol):
+    """A reference profile: y_ref(t) for t = 0 … n_steps − 1."""
+
+    def values(self, n_steps: int) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)

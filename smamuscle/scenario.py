@@ -6,6 +6,14 @@ plant, estimator, policy and reference of one closed-loop experiment). Changing 
 parameter (``Scenario.with_parameters``, the CLI's ``--set``) changes everything built
 from it together: ``n_units`` sizes the plant, the estimator and the policy at once.
 
+Every registered scenario is a product of three recipes (:func:`compose`):
+
+- a :class:`PlantRecipe` (its parameters, and build → the plant, the agent model the
+  controller is given and the per-state output variance r_j of eq 17);
+- a :class:`ControllerRecipe` (its parameters, and build(agent model, n_units,
+  parameters, r_j) → estimator and policy; the rows are in :mod:`smamuscle.controllers`);
+- a :class:`ReferenceRecipe` (a constant y_ref or a rising staircase).
+
 Scenarios are found by name in :mod:`smamuscle.catalog`; a scenario script is any
 Python file that defines a module-level ``SCENARIO``, for example::
 
@@ -15,14 +23,18 @@ Python file that defines a module-level ``SCENARIO``, for example::
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import markov
+from . import reference as references
+from .control import Policy
+from .estimate import Estimator
+from .markov import AgentModel
 from .params import Param, ParameterError, Parameters
-from .plant import Sensor
+from .plant import Plant, Sensor
+from .reference import Reference
 
 
 @dataclass(frozen=True)
@@ -33,10 +45,10 @@ class Setup:
     Monte Carlo campaign (settled runs retire early), both in control steps.
     """
 
-    plant: object
-    estimator: object
-    policy: object
-    reference: object
+    plant: Plant
+    estimator: Estimator
+    policy: Policy
+    reference: Reference
     n_steps: int
     montecarlo_steps: int | None = None
 
@@ -99,6 +111,102 @@ class Scenario:
         return setup
 
 
+# --- recipes: a scenario is a plant × a controller × a reference ---------------------------
+
+#: r_j of eq 17: the variance of one unit's output in each state of the agent model (None: 0)
+UnitVariance = Sequence[float] | None
+
+
+@dataclass(frozen=True)
+class PlantBuild:
+    """What a plant recipe builds: the plant, the agent model its controller is given (the
+    plant's own chain, or the calibrated model of a physics rig) and r_j (eq 17)."""
+
+    plant: Plant
+    model: AgentModel
+    unit_variance: UnitVariance = None
+
+
+@dataclass(frozen=True)
+class PlantRecipe:
+    """A plant and its parameters. ``y_ref`` is the reference spec in the plant's output unit
+    (its default the plant's usual target); ``n_steps`` and ``montecarlo_steps`` the horizons
+    of one run and of a Monte Carlo under a constant reference."""
+
+    name: str
+    parameters: tuple[Param, ...]
+    y_ref: Param
+    build: Callable[[Parameters], PlantBuild]
+    n_steps: int
+    montecarlo_steps: int | None = None
+
+
+@dataclass(frozen=True)
+class ControllerRecipe:
+    """A controller: its parameters, and build(agent model, n_units, parameters, r_j) →
+    (estimator, policy)."""
+
+    name: str
+    parameters: tuple[Param, ...]
+    build: Callable[[AgentModel, int, Parameters, UnitVariance], tuple[Estimator, Policy]]
+
+
+@dataclass(frozen=True)
+class ReferenceRecipe:
+    """A reference profile from the plant's ``y_ref`` spec: its parameters, and build →
+    (the reference, its own horizon or None to keep the plant's)."""
+
+    name: str
+    parameters: Callable[[Param], tuple[Param, ...]]
+    build: Callable[[Parameters], tuple[Reference, int | None]]
+
+
+def _constant_parameters(y_ref: Param) -> tuple[Param, ...]:
+    return (y_ref,)
+
+
+def _constant(p: Parameters) -> tuple[Reference, int | None]:
+    return references.Constant(p.y_ref), None
+
+
+def _staircase_parameters(y_ref: Param) -> tuple[Param, ...]:
+    return (y_ref.replace(help=f"last (highest) level of the staircase: {y_ref.help}"),
+            Param("y_ref_start", float, 0.0, "first level of the staircase", unit=y_ref.unit),
+            Param("staircase_levels", int, 5, "levels of the staircase, evenly spaced from y_ref_start to "
+                  "y_ref", minimum=2, maximum=100),
+            Param("level_steps", int, 24, "control steps each level is held", unit="control steps", minimum=1,
+                  maximum=10_000))
+
+
+def _staircase(p: Parameters) -> tuple[Reference, int | None]:
+    if not p.y_ref_start < p.y_ref:
+        raise ParameterError(f"parameter y_ref_start={p.y_ref_start:g} must lie below y_ref={p.y_ref:g}: "
+                             "the staircase rises (SMA hysteresis makes the loaded rigs sticky downward)")
+    rise = (p.y_ref - p.y_ref_start) / (p.staircase_levels - 1)
+    steps = p.staircase_levels * p.level_steps
+    return references.staircase(p.y_ref_start, rise, p.staircase_levels, p.level_steps), steps
+
+
+CONSTANT = ReferenceRecipe("constant", _constant_parameters, _constant)
+STAIRCASE = ReferenceRecipe("staircase", _staircase_parameters, _staircase)
+
+
+def compose(name: str, description: str, plant: PlantRecipe, controller: ControllerRecipe,
+            reference: ReferenceRecipe = CONSTANT, **defaults) -> Scenario:
+    """The scenario ``plant`` × ``controller`` × ``reference``, with other ``defaults``."""
+    n_units, *rest = plant.parameters
+    specs = (n_units, *reference.parameters(plant.y_ref), *rest, *controller.parameters)
+
+    def build(p: Parameters) -> Setup:
+        built = plant.build(p)
+        estimator, policy = controller.build(built.model, p.n_units, p, built.unit_variance)
+        profile, steps = reference.build(p)
+        if steps is not None:
+            return Setup(built.plant, estimator, policy, profile, steps)
+        return Setup(built.plant, estimator, policy, profile, plant.n_steps, plant.montecarlo_steps)
+    return Scenario(name, description, Parameters(specs).with_defaults(**defaults), build)
+
+
 # --- parameters every scenario has -------------------------------------------------------
 
 N_UNITS = Param("n_units", int, 50, "motor units in the ensemble (N_total): plant, estimator and policy",
@@ -128,57 +236,9 @@ UNIT_FAULTS = (
 LATENCY_PERIODS = Param("latency_periods", int, 0, "whole control periods by which the measurement lags",
                         unit="control periods", minimum=0, maximum=1000)
 
-#: the Kalman scenarios' online estimate of an unknown dead fraction
-DEAD_ESTIMATE = (
-    Param("estimate_dead_fraction", bool, False, "whether the Kalman filter estimates the dead fraction "
-          "online: every state of its model gets a dead twin that gives no output (the run JSON and "
-          "recordings report the estimate)"),
-    Param("dead_fraction_prior_sd", float, 0.2, "the filter's prior standard deviation of the dead "
-          "fraction (prior mean 0)", above=0.0, maximum=1.0),
-)
-
-
-def dead_aware(p: Parameters, model: markov.AgentModel, unit_output_variance=None):
-    """The Kalman filter's model, its r_j (eq 17) and dead-fraction prior sd: ``model`` itself,
-    or, with ``estimate_dead_fraction``, ``model`` with dead twins (zero output, zero variance)."""
-    if not p.estimate_dead_fraction:
-        return model, unit_output_variance, 0.0
-    r = None if unit_output_variance is None else tuple(unit_output_variance) + (0.0,) * model.n_states
-    return markov.with_dead_units(model), r, p.dead_fraction_prior_sd
-
-
-def known_latency(p: Parameters, latency_periods: int) -> int:
-    """The latency the estimator compensates (0 if it is told nothing)."""
-    return latency_periods if p.controller_knows_faults else 0
-
-
-def known_broadcast_loss(p: Parameters) -> float:
-    """The broadcast loss the controller's model includes (0 if it is told nothing)."""
-    return p.broadcast_loss if p.controller_knows_faults else 0.0
-
-
 def sensor(p: Parameters, latency_periods: int):
     """The Sensor of a scenario's parameters (noise and the sensor faults)."""
     return Sensor(p.sensor_noise_sd, latency_periods, p.sensor_bias, p.sensor_drift_per_step, p.dropout)
-
-
-VARIANCE_WEIGHT = Param("variance_weight", float, 1.0, "weight w of the predicted multinomial variance in "
-                        "the MMSE policy's cost (c A(u) N̂ − y_ref)² + w c Q(u) cᵀ; 0 gives the K-step look-ahead",
-                        minimum=0.0, maximum=1e6)
-OVERSHOOT_WEIGHT = Param("overshoot_weight", float, 1.0, "beta of the overshoot-aware look-ahead: a miss "
-                         "above y_ref costs 1 + beta W steps against 1 below, W the steps before an overshoot "
-                         "could be undone; 0 gives the K-step look-ahead", minimum=0.0, maximum=1e6)
-MPC_PARAMETERS = (
-    Param("mpc_horizon", int, 5, "steps the receding-horizon plan looks ahead (>= K)", unit="control steps",
-          minimum=1, maximum=50),
-    Param("mpc_variance_weight", float, 0.3, "weight of the predicted output variance in the plan's cost",
-          minimum=0.0, maximum=1e6),
-    Param("transition_weight", float, 0.0, "cost per unit of broadcast probability (fewer transitions)",
-          minimum=0.0, maximum=1e6),
-)
-PROCESS_NOISE = Param("process_noise", str, "estimated", "the Kalman prediction's Q: eq 20 with N̂ "
-                      "substituted ('estimated') or the conservative bound with N_total ('bound', eq 21 "
-                      "corrected)", choices=("estimated", "bound"))
 
 
 def check_reachable(parameters: Parameters, force_row) -> None:

@@ -30,7 +30,7 @@ import numpy as np
 from .. import markov
 from ..plant import run_seeds
 from .plant import PhysicsPlant
-from .scenarios import RIGS, rig, rig_parameters
+from .rigs import RIGS, rig, rig_parameters
 
 REFERENCE_STEP_S = 0.0005
 #: candidate steps (s), each a divisor of every rig's control period

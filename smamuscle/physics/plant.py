@@ -89,8 +89,8 @@ class Rig:
 
     ``control_period_s`` must be an integer multiple of ``physics_step_s``, which must lie
     below the scene's stable limit (checked by :class:`PhysicsPlant`). The defaults are the
-    isometric scenarios' (:data:`smamuscle.physics.scenarios.RIGS`), except the step: 2 ms
-    is stable in every scene.
+    isometric rig's, and the physics parameters' defaults (:data:`smamuscle.physics.rigs.RIGS`
+    sets the other rigs' own).
 
     ``drive`` (:data:`DRIVES`): ``"current"`` limits the driver's current to
     ``heater_current_A``; ``"voltage"`` switches ``supply_voltage_V`` (PWM, duty d gives
@@ -103,7 +103,7 @@ class Rig:
     output: str = "force"
     wire: WireParams = WireParams()
     control_period_s: float = 0.4
-    physics_step_s: float = 0.002
+    physics_step_s: float = 0.005
     heater_current_A: float = 0.2
     hold_temperature_C: float = 90.0
     variability: Variability = Variability()

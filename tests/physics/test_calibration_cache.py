@@ -4,7 +4,7 @@ import json
 import pytest
 
 from smamuscle.physics import calibrate
-from smamuscle.physics.scenarios import rig, rig_parameters
+from smamuscle.physics.rigs import rig, rig_parameters
 
 pytestmark = pytest.mark.physics
 

@@ -5,7 +5,7 @@ import pytest
 from smamuscle.cli import main
 from smamuscle.errors import CalibrationError
 from smamuscle.physics import calibrate
-from smamuscle.physics.scenarios import rig, rig_parameters
+from smamuscle.physics.rigs import rig, rig_parameters
 
 pytestmark = pytest.mark.physics
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from smamuscle.physics import convergence
-from smamuscle.physics.scenarios import RIGS, rig_parameters
+from smamuscle.physics.rigs import RIGS, rig_parameters
 from smamuscle.plant import MarkovPlant, run_seeds
 
 

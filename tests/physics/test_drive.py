@@ -11,7 +11,7 @@ from smamuscle import catalog, markov
 from smamuscle.cli import main
 from smamuscle.physics import calibrate, sma
 from smamuscle.physics.plant import DRIVES, PhysicsPlant, Rig
-from smamuscle.physics.scenarios import rig, rig_parameters
+from smamuscle.physics.rigs import rig, rig_parameters
 from smamuscle.physics.wire import ZERO_CELSIUS_K, Variability, WireParams
 from smamuscle.plant import run_seeds
 

@@ -8,7 +8,7 @@ from smamuscle import catalog, markov
 from smamuscle.montecarlo import montecarlo
 from smamuscle.physics import calibrate, executor
 from smamuscle.physics.plant import PhysicsPlant, Rig
-from smamuscle.physics.scenarios import rig, rig_parameters
+from smamuscle.physics.rigs import rig, rig_parameters
 from smamuscle.physics.wire import Variability
 from smamuscle.plant import PhysicalPlant, Sensor, run_seeds
 

@@ -7,7 +7,7 @@ import pytest
 
 from smamuscle.cli import main
 from smamuscle.physics import calibrate
-from smamuscle.physics.scenarios import rig, rig_parameters
+from smamuscle.physics.rigs import rig, rig_parameters
 from smamuscle.physics.wire import load_wire
 
 pytestmark = pytest.mark.physics

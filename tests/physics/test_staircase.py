@@ -12,7 +12,7 @@ import pytest
 from smamuscle import catalog, markov, metrics
 from smamuscle.physics.calibrate import CALIBRATION_UNITS, cached_calibration, calibrate
 from smamuscle.physics.plant import PhysicsPlant, Rig
-from smamuscle.physics.scenarios import rig, rig_parameters
+from smamuscle.physics.rigs import rig, rig_parameters
 from smamuscle.physics.wire import WireParams
 from smamuscle.plant import run_seeds
 from smamuscle.simulate import simulate

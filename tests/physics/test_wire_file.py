@@ -128,7 +128,7 @@ def test_per_unit_arrays_are_not_written():
 @pytest.mark.physics
 def test_the_calibration_key_follows_the_wire_values_not_its_path(tmp_path):
     from smamuscle.physics.calibrate import cache_key
-    from smamuscle.physics.scenarios import rig, rig_parameters
+    from smamuscle.physics.rigs import rig, rig_parameters
     base = rig_parameters("isometric")
     default = cache_key(rig("isometric", base))
     copy = tmp_path / "copy.toml"
