@@ -52,6 +52,7 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from . import catalog, metrics
+from .errors import ConfigError
 from .files import replace_atomically, strict, write_json
 from .params import ParameterError
 from .plant import WEAR
@@ -65,11 +66,9 @@ RUN_TYPES = {"cell": np.int32, "run": np.int64, "settling_step": np.int32, "over
 RUN_COLUMNS = tuple(RUN_TYPES)
 #: the per-run columns summarised for every cell in summary.json, beside the settling step
 SUMMARISED = ("overshoot", "rms_error", *WEAR)
-#: parameters an executor sets (they change how fast a run goes, never what it gives)
-EXECUTION_PARAMETERS = ("n_threads",)
 
 
-class CampaignError(ValueError):
+class CampaignError(ConfigError):
     """A campaign file that cannot run (CLI exit code 2); the message names file and line."""
 
 

@@ -15,6 +15,7 @@ import importlib.util
 from pathlib import Path
 from typing import NamedTuple
 
+from .errors import ConfigError
 from .scenario import CONSTANT, STAIRCASE, ReferenceRecipe, Scenario, compose
 
 
@@ -82,7 +83,7 @@ def scenario(name: str) -> Scenario:
     return compose(name, entry.description, plant, RECIPES[entry.controller], entry.reference, **entry.defaults)
 
 
-class ScenarioScriptError(ValueError):
+class ScenarioScriptError(ConfigError):
     """A scenario script that could not be loaded (CLI exit code 2); the message names it."""
 
 

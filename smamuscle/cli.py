@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import CalibrationError, ConfigError, PhysicsError
+
 
 class UsageError(Exception):
     """A problem with the command's input; reported in one line, exit code 2."""
@@ -264,8 +266,17 @@ def _run(argv: list[str]) -> int:
     except UsageError as problem:
         print(f"smamuscle: error: {_one_line(problem)}", file=sys.stderr)
         return 2
+    except ConfigError as problem:           # input refused below a command's own checks
+        print(f"smamuscle: error: {_one_line(problem)}", file=sys.stderr)
+        return 2
     except Failure as problem:
         print(f"smamuscle: {_one_line(problem)}", file=sys.stderr)
+        return 1
+    except CalibrationError as problem:
+        print(f"smamuscle: calibration failed: {_one_line(problem)}", file=sys.stderr)
+        return 1
+    except PhysicsError as problem:
+        print(f"smamuscle: the physics failed: {_one_line(problem)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("smamuscle: interrupted", file=sys.stderr)
@@ -368,13 +379,16 @@ def _scenario(name: str, settings=()):
 
 def _setup(scenario):
     """Build the scenario once, before any output is opened: bad parameters exit with 2, a
-    rig that cannot be calibrated with 1."""
+    rig that cannot be calibrated, or whose physics fails while it is, with 1 (any other
+    error is unexpected: the generic message, or the traceback with --debug)."""
     try:
         return scenario.setup()
     except ValueError as problem:
         raise UsageError(f"{scenario.name}: {problem}") from None
-    except RuntimeError as problem:          # the physics could not be calibrated for these values
+    except CalibrationError as problem:
         raise Failure(f"{scenario.name}: calibration failed: {problem}") from None
+    except PhysicsError as problem:
+        raise Failure(f"{scenario.name}: the physics failed while calibrating: {problem}") from None
 
 
 def available_memory_bytes() -> int:
@@ -563,7 +577,7 @@ def cmd_calibrate(args) -> int:
         result = calibrate(the_rig)
     except ValueError as problem:                    # a setting the plant refuses (the step guard)
         raise UsageError(f"calibrate: {problem}") from None
-    except RuntimeError as problem:
+    except (CalibrationError, PhysicsError) as problem:
         raise Failure(f"calibration failed: {problem}") from None
     if args.json:                             # the file first: a closed stdout must not cost it
         _write_json(args.json, {**result.as_dict(), "parameters": parameters.as_dict()})

@@ -17,10 +17,12 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+from .errors import ConfigError
+
 TYPE_NAMES = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
 
 
-class ParameterError(ValueError):
+class ParameterError(ConfigError):
     """A parameter name or value that the scenario does not accept (CLI exit code 2)."""
 
 

@@ -22,6 +22,7 @@ from importlib import metadata as importlib_metadata
 import numpy as np
 
 from . import metrics
+from .errors import PhysicsError
 from .estimate import EstimatorState, dead_fraction
 from .markov import AgentModel
 from .plant import WEAR, MeteredPlant, Plant, run_seeds
@@ -88,7 +89,7 @@ def closed_loop(plant: Plant, estimator, policy, y_ref: np.ndarray, seeds,
         y, y_true = plant.measure(), plant.true_output()
         if not np.all(np.isfinite(y_true)):          # NaN in y is a dropped sample; in y_true, a broken plant
             bad = int(active[np.flatnonzero(~np.isfinite(y_true))[0]])
-            raise RuntimeError(f"the plant's output is not finite at step {t} in run position {bad}")
+            raise PhysicsError(f"the plant's output is not finite at step {t} in run position {bad}")
         state = estimator.step(state, y, previous)
         broadcast = policy.choose(state.counts, np.full(len(active), reference))
         step = Step(t, active, y, y_true, float(reference), plant.counts(), state, broadcast, plant, estimator,

@@ -47,6 +47,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from ..errors import PhysicsError
 from ..markov import AgentModel
 from ..plant import (
     VARIABILITY,
@@ -626,7 +627,7 @@ class PhysicsPlant:
             shard.batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
         except mujoco.batch.SimulationError as failure:
             run = first_row + int(np.flatnonzero(shard.active == failure.ids[0])[0])
-            raise RuntimeError(f"MuJoCo failed near t = {self.time_s + k * self.rig.physics_step_s:.3f} s "
+            raise PhysicsError(f"MuJoCo failed near t = {self.time_s + k * self.rig.physics_step_s:.3f} s "
                                f"in run position {run}: {shard.batch.error(int(failure.ids[0]))}") from None
 
     def _check_health(self):
@@ -639,7 +640,7 @@ class PhysicsPlant:
                 tendon = int(np.flatnonzero(self.index.actuator_ids == info)[0])
                 where = f", unit {int(self._fascicle_starts[tendon])}"
             text = f": {MUJOCO_WARNINGS[-1].strip()}" if MUJOCO_WARNINGS else ""
-            raise RuntimeError(f"MuJoCo warning {kind.name} by t = {self.time_s:.3f} s "
+            raise PhysicsError(f"MuJoCo warning {kind.name} by t = {self.time_s:.3f} s "
                                f"in run position {run}{where}{text}")
 
     def _check_divergence(self):
@@ -654,7 +655,7 @@ class PhysicsPlant:
             bad = ~ok(values)
             if bad.any():
                 run, unit_index = np.argwhere(bad)[0]
-                raise RuntimeError(f"the physics diverged: {quantity} {values[run, unit_index]:.4g} {unit} at "
+                raise PhysicsError(f"the physics diverged: {quantity} {values[run, unit_index]:.4g} {unit} at "
                                    f"t = {self.time_s:.3f} s in run position {run}, unit {unit_index} "
                                    f"(physics_step_s={self.rig.physics_step_s:g} s; try a smaller one)")
 

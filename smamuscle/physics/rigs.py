@@ -88,8 +88,8 @@ assert set(RIGS) == set(mjcf.SCENES), "every scene needs a rig"
 #: are :class:`Rig`'s, the isometric rig's
 RIG_PARAMETERS = (
     WIRE_PARAMETER.replace(help=WIRE_PARAMETER.help + "; ambient_temperature_C overrides the file's ambient"),
-    Param("control_period_s", float, Rig.control_period_s, "control period: one broadcast, then the physics runs for it; "
-          "an integer multiple of physics_step_s", unit="s", above=0.0, maximum=60.0),
+    Param("control_period_s", float, Rig.control_period_s, "control period: one broadcast, then the physics runs for "
+          "it; an integer multiple of physics_step_s", unit="s", above=0.0, maximum=60.0),
     Param("physics_step_s", float, Rig.physics_step_s, "physics step of the SMA model and MuJoCo; below the scene's "
           "stable limit (2/ω of its fastest mode)", unit="s", above=0.0, maximum=0.1),
     Param("heater_current_A", float, Rig.heater_current_A, "the driver's maximum current (heating a cold wire), in the "
@@ -98,8 +98,8 @@ RIG_PARAMETERS = (
     Param("drive", str, Rig.drive, "the heater driver: 'current', an ideal current source of up to "
           "heater_current_A; 'voltage', PWM switching supply_voltage_V, so a wire takes at most V/R(ξ, ε) "
           "rms, R = ρ_e(ξ) ℓ (1+ε)²/A rising 25 % as it turns to austenite", choices=("current", "voltage")),
-    Param("supply_voltage_V", float, Rig.supply_voltage_V, "the PWM driver's supply voltage (drive=voltage only); 2.5 V "
-          "drives the datasheet's 0.2 A through a hot 100 mm wire (R = ρ_A ℓ/A = 12.7 Ω), 0.25 A through "
+    Param("supply_voltage_V", float, Rig.supply_voltage_V, "the PWM driver's supply voltage (drive=voltage "
+          "only); 2.5 V drives the datasheet's 0.2 A through a hot 100 mm wire (R = ρ_A ℓ/A = 12.7 Ω), 0.25 A through "
           "a cold one (10.2 Ω)", unit="V", above=0.0, maximum=48.0),
     Param("hold_temperature_C", float, Rig.hold_temperature_C, "temperature the heater driver holds a heated wire at "
           "(feed-forward of the steady-state loss plus feedback, no droop)", unit="°C", minimum=20.0, maximum=150.0),

@@ -17,7 +17,7 @@ def test_every_catalog_entry_builds_and_runs_a_few_steps(name):
     scenario = catalog.load(name)
     entry = catalog.CATALOG[name]
     recipe = controllers.RECIPES[entry.controller]
-    assert {p.name for p in recipe.parameters} <= set(scenario.parameters), "the controller's parameters are the scenario's"
+    assert {p.name for p in recipe.parameters} <= set(scenario.parameters)
     trace = simulate(scenario, seed=0, runs=(0, 1), n_steps=3)
     assert trace.y.shape[:2] in ((2, 3), (3, 2)) and np.isfinite(trace.y).all()
 

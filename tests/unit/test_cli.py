@@ -320,3 +320,23 @@ def test_an_absurd_noise_level_is_refused_not_overflowed(capsys):
     """Found by hypothesis: a noise SD of 1.3e154 overflowed when squared (exit 1)."""
     assert main(["run", "paper-kalman", "--set", "sensor_noise_sd=1.3407807929942597e+154"]) == 2
     assert "sensor_noise_sd" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("raised,code,needle", [
+    ("CalibrationError('the wires do not transform')", 1, "calibration failed: the wires do not transform"),
+    ("PhysicsError('the physics diverged at t = 1 s')", 1, "the physics failed while calibrating: the physics"),
+    ("ConfigError('hold_temperature_C must lie above ambient')", 2, "hold_temperature_C must lie above ambient"),
+    ("RuntimeError('a bug of the scenario')", 1, "failed: RuntimeError: a bug of the scenario"),
+])
+def test_setup_errors_exit_with_their_class_code_and_message(tmp_path, raised, code, needle):
+    """The CLI maps smamuscle.errors, not builtin classes: a RuntimeError is not a calibration."""
+    script = tmp_path / "setup_fails.py"
+    script.write_text("from dataclasses import replace\nfrom smamuscle import catalog\n"
+                      "from smamuscle.errors import CalibrationError, ConfigError, PhysicsError\n"
+                      "def fail(p):\n    raise " + raised + "\n"
+                      "SCENARIO = replace(catalog.load('paper-kalman'), name='setup-fails', build=fail)\n")
+    result = _cli("run", str(script), cwd=tmp_path)
+    assert result.returncode == code and "Traceback" not in result.stderr, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+    assert ("calibration failed" in lines[0]) == raised.startswith("Calibration"), lines[0]

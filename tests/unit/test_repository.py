@@ -124,3 +124,25 @@ def test_readme_shows_both_setup_commands_and_the_test_command():
     assert ".venv/bin/smamuscle run sma-kalman --rrd sma-kalman.rrd" in readme
     assert "pip install '.[test,dask,gym]' && .venv/bin/pytest" in readme      # what .ci/run runs
     assert "'.[test,dask,gym]'" in (ROOT / ".ci" / "run").read_text()
+
+
+def _module_constants(path: Path) -> set[str]:
+    names = set()
+    for node in ast.parse(path.read_text()).body:
+        targets = node.targets if isinstance(node, ast.Assign) else []
+        targets += [node.target] if isinstance(node, ast.AnnAssign) else []
+        for target in targets:
+            for name in ast.walk(target):
+                if isinstance(name, ast.Name) and re.fullmatch(r"[A-Z][A-Z0-9_]*", name.id):
+                    names.add(name.id)
+    return names
+
+
+def test_no_dead_constant():
+    """Every module-level constant of the package is read somewhere: code, tests, scripts or docs."""
+    corpus = "\n".join(p.read_text() for p in [*PACKAGE.rglob("*.py"), *ROOT.glob("tests/**/*.py"),
+                                                *ROOT.glob("scenarios/**/*.py"), *ROOT.glob("docs/*.md"),
+                                                ROOT / "README.md"])
+    dead = [f"{path.relative_to(ROOT)}: {name}" for path in sorted(PACKAGE.rglob("*.py"))
+            for name in sorted(_module_constants(path)) if len(re.findall(rf"\b{name}\b", corpus)) < 2]
+    assert not dead, f"constants nothing reads: {dead}"
