@@ -53,6 +53,13 @@ class Row:
         return row
 
 
+def _period_s(plant) -> float:
+    """The control period of a physics plant (an abstract plant has none)."""
+    if plant.control_period_s is None:
+        raise ValueError("this row needs a physics plant, which has a control period")
+    return plant.control_period_s
+
+
 def _timed(fn) -> float:
     started = time.perf_counter()
     fn()
@@ -76,7 +83,8 @@ class Bench:
                  physics_periods: int = 6, repeats: int = 3):
         self.runs, self.physics_runs = runs, physics_runs
         self.physics_batch, self.physics_periods, self.repeats = physics_batch, physics_periods, repeats
-        self._paper, self._costs = {}, {}
+        self._paper: dict = {}
+        self._costs: dict = {}
 
     def paper(self, name: str) -> tuple[float, float]:
         """Seconds of ``runs`` runs: batched engine, and a per-run loop around filterpy (measured once)."""
@@ -109,7 +117,7 @@ class Bench:
         sc = catalog.load("sma-kalman")
         setup = sc.setup()
         one = _timed(lambda: simulate(sc, seed=0))
-        simulated = setup.n_steps * setup.plant.control_period_s
+        simulated = setup.n_steps * _period_s(setup.plant)
         return Row("sma_kalman_single_run", f"sma-kalman, one N = 50 run ({simulated:.0f} s simulated)", one, "s",
                    ratio=simulated / one, ratio_text=f"real-time factor {simulated / one:.1f}x")
 
@@ -178,9 +186,12 @@ class Bench:
         setup = sc.setup()
         periods = 20
         wall = min(_timed(lambda: simulate(sc, 0, n_steps=periods, setup=setup)) for _ in range(self.repeats))
-        simulated = periods * setup.plant.control_period_s
+        simulated = periods * _period_s(setup.plant)
+        from .physics.plant import PhysicsPlant
+        assert isinstance(setup.plant, PhysicsPlant)
+        tendons = setup.plant.n_tendons
         return Row("physics_fascicles_1e4", f"physics plant, one N = 10^4 spring-rig run on "
-                   f"{setup.plant.n_tendons} fascicle tendons ({simulated:.0f} s simulated)", wall, "s",
+                   f"{tendons} fascicle tendons ({simulated:.0f} s simulated)", wall, "s",
                    ratio=simulated / wall, ratio_text=f"real-time factor {simulated / wall:.1f}x")
 
     def sma_kalman_montecarlo_10000(self) -> Row:

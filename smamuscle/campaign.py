@@ -44,7 +44,7 @@ import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -117,7 +117,7 @@ class Campaign:
     fixed: tuple[tuple[str, object], ...]
     axis_types: tuple[tuple[str, str], ...]        # axis -> "int", "float", "bool" or "str"
     tables: int = 0                                # [[cells]] tables
-    where: _Locator = field(default=None, compare=False, repr=False)
+    where: _Locator = field(default=None, compare=False, repr=False)  # type: ignore[assignment]  # set by load
 
     def chunks(self) -> list[Chunk]:
         return [Chunk(cell, first, min(self.chunk_runs, self.runs - first))
@@ -133,9 +133,16 @@ class Campaign:
                 "steps": self.steps, "chunk_runs": self.chunk_runs, "axes": list(self.axes), "set": dict(self.fixed),
                 "cells": len(self.cells)}
 
+    @property
+    def locator(self) -> _Locator:
+        """Where the keys are in the file (a campaign is made by :func:`load`, which sets it)."""
+        if self.where is None:
+            raise ValueError("this Campaign was not loaded from a file; use smamuscle.campaign.load(path)")
+        return self.where
+
     def line(self, key: str) -> int:
         """The line of a top-level key in the file (1 if it is not there)."""
-        return self.where.line_of(key, "") or 1
+        return self.locator.line_of(key, "") or 1
 
     def table_of(self, cell: Cell) -> str:
         """The table that defines the cell's values: its [[cells]] table, or the [grid]."""
@@ -221,7 +228,7 @@ def read(path, check_size=None) -> Campaign:
         cells.append(Cell(index, references[name], tuple(values.items()), line, label))
     campaign = Campaign(path, hashlib.sha256(raw).hexdigest(), runs, seed, steps, chunk_runs, axes, tuple(grid),
                         tuple(cells), tuple(fixed.items()), (), len(listed or ()), where)
-    first = {}
+    first: dict = {}
     for cell in cells:
         first.setdefault(cell.scenario, cell)
     for cell in first.values():               # each scenario loads once; a bad one names its line
@@ -249,7 +256,7 @@ def check(campaign: Campaign, cells=None, progress: bool = False) -> None:
 
 def _cell_error(campaign: Campaign, cell: Cell, problem: Exception) -> CampaignError:
     """The error of a cell whose setup failed: at the line of its bad value, if one is, else its own."""
-    where, table = campaign.where, campaign.table_of(cell)
+    where, table = campaign.locator, campaign.table_of(cell)
     for name, value in cell.values:
         try:
             _scenario(cell.scenario).with_parameters(**{name: value})
@@ -260,7 +267,7 @@ def _cell_error(campaign: Campaign, cell: Cell, problem: Exception) -> CampaignE
 
 
 def _load_scenario(campaign: Campaign, cell: Cell) -> None:
-    where, table = campaign.where, campaign.table_of(cell)
+    where, table = campaign.locator, campaign.table_of(cell)
     try:
         _scenario(cell.scenario)
     except Exception as problem:  # a script that fails to load
@@ -392,7 +399,7 @@ class _Locator:
     @functools.cached_property
     def _headers(self) -> dict:
         """Each table's header line (found once: a file may hold thousands of [[cells]])."""
-        headers = {}
+        headers: dict = {}
         for number, table, line in self._tables():
             if line is None:
                 headers.setdefault(table, number)
@@ -826,7 +833,7 @@ def _summaries(campaign: Campaign, table: pa.Table) -> tuple[dict, list[dict]]:
     """``summary.json``'s content and ``summary.parquet``'s rows, from the runs (by cell and run)."""
     edges = np.searchsorted(table.column("cell").to_numpy(), np.arange(len(campaign.cells) + 1))
     columns = {k: table.column(k).to_numpy() for k in ("settling_step", *SUMMARISED)}
-    cells = []
+    cells: list[dict[str, Any]] = []
     for cell in campaign.cells:
         rows = slice(edges[cell.index], edges[cell.index + 1])
         stats = {k: v for k, v in metrics.settling_statistics(columns["settling_step"][rows]).items()

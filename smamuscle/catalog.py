@@ -109,6 +109,8 @@ def load_script(path: Path) -> Scenario:
     ``paper-kalman``). Whatever the script raises, ``sys.exit()`` and KeyboardInterrupt
     included, is a :class:`ScenarioScriptError` naming it."""
     spec = importlib.util.spec_from_file_location(f"smamuscle_scenario_{path.stem}", path)
+    if spec is None or spec.loader is None:
+        raise ScenarioScriptError(f"{path} cannot be loaded as a Python module; give a .py file that defines SCENARIO")
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)

@@ -413,10 +413,11 @@ def _check_memory(flag: str, count: int, bytes_each: float) -> None:
 
 
 def _bytes(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n < 1024 or unit == "PiB":
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024:
             return f"{n:.1f} {unit}"
         n /= 1024
+    return f"{n:.1f} PiB"
 
 
 def _states(setup) -> int:
@@ -508,7 +509,7 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _warn_over_rated_stress(what: str, wire: str, rated_MPa: float) -> None:
+def _warn_over_rated_stress(what: str, wire: str | None, rated_MPa: float | None) -> None:
     """One line on stderr, after the results: a wire stress past the wire's rating."""
     print(f"smamuscle: warning: {what} the {rated_MPa:.4g} MPa rated stress of {wire} (its recommended maximum "
           f"for long life), beyond which the model has no fatigue, plastic strain or stroke decay (docs/physics.md "

@@ -103,7 +103,7 @@ def advance_agents(states: np.ndarray, keys: np.ndarray, step: int, A: np.ndarra
         return move(slice(None))
     edges = np.linspace(0, n_units, n_threads + 1).astype(int)
     parts = list(_pool(n_threads).map(move, [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]))
-    return np.concatenate([p[0] for p in parts], axis=1), sum(p[1] for p in parts)
+    return np.concatenate([p[0] for p in parts], axis=1), np.sum([p[1] for p in parts], axis=0)
 
 
 def counts_of(states: np.ndarray, n_states: int) -> np.ndarray:
@@ -223,10 +223,10 @@ def step_counts(counts: np.ndarray, A: np.ndarray, keys: np.ndarray, step: int,
         p = A[:, destination, columns]
         share = np.divide(p, left, out=np.zeros_like(p), where=left > 1e-300)
         draw = binomial(remaining, np.where(fresh, np.minimum(share, 1.0), 0.0), keys[..., s - 1], step)
-        np.add.at(moved, (slice(None), destination), draw)  # into destination, from each column
+        np.add.at(moved.T, destination, draw.T)  # into destination, from each column (of each run)
         remaining -= draw
         left = left - np.where(fresh, p, 0.0)
-    np.add.at(moved, (slice(None), support[:, 0]), remaining)
+    np.add.at(moved.T, support[:, 0], remaining.T)
     return moved
 
 

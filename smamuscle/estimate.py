@@ -18,7 +18,7 @@ a row that carries no information. After each update N̂ is projected onto
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -236,8 +236,8 @@ class LaggedState(EstimatorState):
     time of the last measurement (``at_measurement``) and the broadcasts since, oldest
     first (``since``, ``(n_runs, k, n_params)``, k ≤ latency)."""
 
-    at_measurement: EstimatorState | None = None
-    since: np.ndarray | None = None
+    at_measurement: EstimatorState = field(default_factory=lambda: EstimatorState(np.zeros((0, 0))))
+    since: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
 
     def take(self, runs: np.ndarray) -> LaggedState:
         now = EstimatorState.take(self, runs)
@@ -251,7 +251,7 @@ class LatencyCompensated:
     the state at the measurement's time, then the estimate is predicted forward through
     the broadcasts sent since (eq 18 without the update), which is what the policy needs."""
 
-    inner: Estimator
+    inner: PseudoInverse | Kalman
     latency: int
 
     @property
@@ -267,7 +267,8 @@ class LatencyCompensated:
         none_yet = np.zeros((n_runs, 0, len(self.model.parameter_names)))
         return LaggedState(start.counts, start.covariance, at_measurement=start, since=none_yet)
 
-    def step(self, state: LaggedState, y: np.ndarray, broadcast_prev) -> LaggedState:
+    def step(self, state: EstimatorState, y: np.ndarray, broadcast_prev) -> LaggedState:
+        assert isinstance(state, LaggedState), "LatencyCompensated.step takes the state its initial() gave"
         since = state.since if broadcast_prev is None else np.concatenate(
             [state.since, np.asarray(broadcast_prev, dtype=float)[:, None, :]], axis=1)
         lagged = state.at_measurement
@@ -343,6 +344,6 @@ def with_engine(estimator, engine: str):
     return replace(estimator, engine=engine) if isinstance(estimator, Kalman) else estimator
 
 
-def compensating(estimator: Estimator, latency: int) -> Estimator:
+def compensating(estimator: PseudoInverse | Kalman, latency: int) -> Estimator:
     """``estimator``, compensated for a known measurement latency (unchanged if 0)."""
     return LatencyCompensated(estimator, latency) if latency else estimator

@@ -21,7 +21,9 @@ and measures.
   after the end, or before the first reset, raises ``gymnasium.error.ResetNeeded``:
   call ``reset()``.
 - **Seeds**: ``reset(seed=S, options={"run_index": k})`` is run k of seed S, the same run
-  as ``smamuscle run SCENARIO --seed S --run-index k``. Without a seed, seed 0.
+  as ``smamuscle run SCENARIO --seed S --run-index k``. Without a seed, a fresh episode:
+  its seed is drawn from the environment's ``np_random`` (Gymnasium's contract), so
+  ``reset(seed=S)`` followed by seedless resets replays the same sequence of episodes.
 
 ``gymnasium.make_vec("smamuscle/Recruitment-v0", num_envs=n,
 vectorization_mode="vector_entry_point", ...)`` gives :class:`RecruitmentVectorEnv`: one
@@ -38,15 +40,23 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import catalog, metrics
 from .plant import run_seeds
+from .simulate import Sample, Stepper
 
 ENV_ID = "smamuscle/Recruitment-v0"
 OBSERVATIONS = ("output", "estimate")
 
 
-class _Loop:
-    """The closed loop of ``n`` runs without its policy: plant, estimator, reference."""
+def episode_seed(np_random: np.random.Generator, seed: int | None) -> int:
+    """The campaign seed of an episode: ``seed`` itself, or, without one, drawn from the
+    environment's generator (seeded by the last ``reset(seed=...)``, else by the OS)."""
+    return int(seed) if seed is not None else int(np_random.integers(0, 2**63 - 1))
 
-    def __init__(self, scenario: str, observe: str, max_steps: int | None, parameters: dict):
+
+class _Loop:
+    """The closed loop of ``n`` runs without its policy: the scenario's plant and estimator on
+    :class:`~smamuscle.simulate.Stepper`, the agent's action as the broadcast."""
+
+    def __init__(self, scenario: str, observe: str, max_steps: int | None, parameters: dict, observers=()):
         if observe not in OBSERVATIONS:
             raise ValueError(f"observe must be one of {OBSERVATIONS}, got {observe!r}")
         self.scenario = catalog.load(scenario).with_parameters(**parameters)
@@ -55,8 +65,9 @@ class _Loop:
         self.horizon = setup.horizon if max_steps is None else int(max_steps)
         if self.horizon < 2:
             raise ValueError(f"max_steps must be >= 2 (the first step is the reset), got {max_steps!r}")
-        self.y_ref = setup.reference_values(self.horizon)
-        self.ended = True                                 # until the first reset
+        self.stepper = Stepper(self.plant, self.estimator, setup.reference_values(self.horizon), observers)
+        self._sample: Sample | None = None                # None until the first reset
+        self._ended = True
         self.n_params = len(self.plant.agent_model.parameter_names)
         self.m = self.estimator.model.n_states
 
@@ -64,42 +75,52 @@ class _Loop:
     def observation_size(self) -> int:
         return 2 + (2 * self.m if self.observe == "estimate" else 0)
 
-    def start(self, seed: int, first_run: int, n: int) -> np.ndarray:
-        self.plant.reset(run_seeds(seed, range(first_run, first_run + n)))
-        self.t, self.streak = 0, np.zeros(n, dtype=int)
-        self.settled = np.full(n, metrics.UNSETTLED)
-        self.state = self.estimator.initial(n)
-        self.ended = False
-        return self._measure(None)
+    @property
+    def sample(self) -> Sample:
+        if self._sample is None:
+            raise gymnasium.error.ResetNeeded("the episode has not begun: call reset() before step()")
+        return self._sample
 
-    def _measure(self, previous) -> np.ndarray:
-        y, self.y_true = self.plant.measure(), self.plant.true_output()
-        self.state = self.estimator.step(self.state, y, previous)
-        reference = self.y_ref[self.t]
-        inside = metrics.within_band(self.y_true[None], np.array([reference]))[0]
-        self.streak = np.where(inside, self.streak + 1, 0)
-        newly = (self.streak >= metrics.WINDOW) & (self.settled == metrics.UNSETTLED)
-        self.settled[newly] = self.t - metrics.WINDOW + 1
-        parts = [y[:, None], np.full((len(y), 1), reference)]
+    @property
+    def settled(self) -> np.ndarray:
+        return self.sample.settled_at
+
+    @property
+    def y_true(self) -> np.ndarray:
+        return self.sample.y_true
+
+    @property
+    def t(self) -> int:
+        return self.sample.t
+
+    def start(self, seed: int, first_run: int, n: int) -> np.ndarray:
+        self._sample, self._ended = self.stepper.reset(run_seeds(seed, range(first_run, first_run + n))), False
+        return self._observation()
+
+    def _observation(self) -> np.ndarray:
+        sample = self.sample
+        parts = [sample.y[:, None], np.full((len(sample.y), 1), sample.y_ref)]
         if self.observe == "estimate":
-            P = self.state.covariance
-            variance = np.zeros_like(self.state.counts) if P is None else np.diagonal(P, axis1=-2, axis2=-1)
-            parts += [self.state.counts, variance]
+            P = sample.estimate.covariance
+            counts = sample.estimate.counts
+            variance = np.zeros_like(counts) if P is None else np.diagonal(P, axis1=-2, axis2=-1)
+            parts += [counts, variance]
         return np.concatenate(parts, axis=1).astype(np.float64)
 
     def advance(self, action: np.ndarray):
-        if self.ended:
+        if self._ended:
             raise gymnasium.error.ResetNeeded("the episode has ended (terminated or truncated) or not begun: "
                                               "call reset() before step()")
         action = np.clip(np.asarray(action, dtype=float).reshape(-1, self.n_params), 0.0, 1.0)
-        self.plant.advance(action)
-        self.t += 1
-        observation = self._measure(action)
-        reference = self.y_ref[self.t]
-        reward = -np.abs(self.y_true - reference) / (abs(reference) if reference else 1.0)
-        terminated = self.settled != metrics.UNSETTLED
-        truncated = np.full(len(reward), self.t >= self.horizon - 1) & ~terminated
-        self.ended = bool(np.all(terminated | truncated))
+        sample = self.stepper.step(action)
+        assert sample is not None, "the horizon ends the episode before the stepper's last sample"
+        self._sample = sample
+        observation = self._observation()
+        reference = sample.y_ref
+        reward = -np.abs(sample.y_true - reference) / (abs(reference) if reference else 1.0)
+        terminated = sample.settled_at != metrics.UNSETTLED
+        truncated = np.full(len(reward), sample.t >= self.horizon - 1) & ~terminated
+        self._ended = bool(np.all(terminated | truncated))
         return observation, reward, terminated, truncated
 
     def spaces(self):
@@ -114,14 +135,14 @@ class RecruitmentEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: str = "paper-kalman", observe: str = "output", max_steps: int | None = None,
-                 **parameters):
-        self.loop = _Loop(scenario, observe, max_steps, parameters)
+                 observers=(), **parameters):
+        self.loop = _Loop(scenario, observe, max_steps, parameters, observers)
         self.observation_space, self.action_space = self.loop.spaces()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         run_index = int((options or {}).get("run_index", 0))
-        observation = self.loop.start(0 if seed is None else int(seed), run_index, 1)
+        observation = self.loop.start(episode_seed(self.np_random, seed), run_index, 1)
         return observation[0], self._info(0)
 
     def step(self, action):
@@ -142,9 +163,9 @@ class RecruitmentVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.DISABLED}
 
     def __init__(self, num_envs: int = 1, scenario: str = "paper-kalman", observe: str = "output",
-                 max_steps: int | None = None, **parameters):
+                 max_steps: int | None = None, observers=(), **parameters):
         self.num_envs = int(num_envs)
-        self.loop = _Loop(scenario, observe, max_steps, parameters)
+        self.loop = _Loop(scenario, observe, max_steps, parameters, observers)
         self.single_observation_space, self.single_action_space = self.loop.spaces()
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
@@ -156,7 +177,7 @@ class RecruitmentVectorEnv(VectorEnv):
             raise ValueError("RecruitmentVectorEnv resets every sub-environment together (its runs share one "
                              "batched plant); call reset() without a partial reset_mask")
         super().reset(seed=seed)
-        observation = self.loop.start(0 if seed is None else int(seed), int(options.get("run_index", 0)),
+        observation = self.loop.start(episode_seed(self.np_random, seed), int(options.get("run_index", 0)),
                                       self.num_envs)
         return observation, {}
 

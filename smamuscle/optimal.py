@@ -149,4 +149,4 @@ class ExactOptimum:
         return out
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
-        return expected_output(self.model, self.model.force_row, counts, broadcast)
+        return expected_output(self.model, np.asarray(self.model.force_row), counts, broadcast)

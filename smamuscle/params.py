@@ -83,6 +83,7 @@ class Param:
     def parse(self, text: str):
         """A value given on the command line."""
         text = text.strip()
+        value: object
         if self.type is bool:
             value = {"true": True, "false": False, "1": True, "0": False}.get(text.lower(), text)
         elif self.type in (int, float):
@@ -132,17 +133,17 @@ class Parameters(Mapping):
     __slots__ = ("_specs", "_values", "_aliases")
 
     def __init__(self, specs: Iterable[Param], values: Mapping | None = None):
-        specs = {p.name: p for p in specs}
-        aliases = {old: p.name for p in specs.values() for old in p.aliases}
+        by_name = {p.name: p for p in specs}
+        aliases = {old: p.name for p in by_name.values() for old in p.aliases}
         values = _canonical(dict(values or {}), aliases)
-        unknown = sorted(set(values) - set(specs))
+        unknown = sorted(set(values) - set(by_name))
         if unknown:
-            raise ParameterError(_unknown_message(unknown[0], specs))
-        object.__setattr__(self, "_specs", specs)
+            raise ParameterError(_unknown_message(unknown[0], by_name))
+        object.__setattr__(self, "_specs", by_name)
         object.__setattr__(self, "_aliases", aliases)
         object.__setattr__(self, "_values", {
             name: spec.convert(values[name]) if name in values else spec.default
-            for name, spec in specs.items()})
+            for name, spec in by_name.items()})
 
     def __getattr__(self, name):
         if name.startswith("_"):
@@ -225,7 +226,7 @@ class Parameters(Mapping):
 
 def _canonical(values: dict, aliases: Mapping) -> dict:
     """``values`` under the parameters' current names (an old name gives way to the new one)."""
-    out = {}
+    out: dict = {}
     for name, value in values.items():
         new = aliases.get(name, name)
         if new in out and out[new] != value:

@@ -17,7 +17,7 @@ never move).
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Protocol, runtime_checkable
@@ -35,7 +35,7 @@ UNIT_FORCES = "unit forces"
 PLANT_MODES = ("per-agent", "aggregate")
 
 
-def run_seeds(seed: int, runs: Sequence[int]) -> list[np.random.SeedSequence]:
+def run_seeds(seed: int, runs: Iterable[int] | np.ndarray) -> list[np.random.SeedSequence]:
     """The seed of each run index k: ``SeedSequence(seed, spawn_key=(k,))``."""
     return [np.random.SeedSequence(seed, spawn_key=(int(k),)) for k in runs]
 
@@ -48,10 +48,23 @@ def subsystem_seeds(seeds: Sequence[np.random.SeedSequence], subsystem: int):
 class Plant(Protocol):
     """What the closed loop needs from a plant. Shapes lead with ``n_runs``."""
 
-    agent_model: AgentModel
-    n_units: int
-    output_unit: str                    # unit of measure(), e.g. "N", "mm", "unit forces"
-    control_period_s: float | None      # None for an abstract plant with no time scale
+    @property
+    def agent_model(self) -> AgentModel:
+        """The units' state machine."""
+        ...
+
+    @property
+    def n_units(self) -> int: ...
+
+    @property
+    def output_unit(self) -> str:
+        """The unit of measure(), e.g. "N", "mm", "unit forces"."""
+        ...
+
+    @property
+    def control_period_s(self) -> float | None:
+        """The control period; None for an abstract plant with no time scale."""
+        ...
 
     def reset(self, seeds: Sequence[np.random.SeedSequence]) -> None:
         """Start every run relaxed, one seed per run."""
@@ -156,10 +169,10 @@ class SensorReadings:
         sensor, y = self.sensor, self.history[0]
         if sensor.bias or sensor.drift_per_step:
             y = y + (sensor.bias + sensor.drift_per_step * self.period)
-        if sensor.noise_sd > 0:
+        if self.keys is not None:                   # noise_sd > 0
             u = ensemble.uniforms(self.keys, self.period)
             y = y + sensor.noise_sd * np.sqrt(-2 * np.log1p(-u[:, 0])) * np.cos(2 * np.pi * u[:, 1])
-        if sensor.dropout > 0:
+        if self.drop_keys is not None:              # dropout > 0
             y = np.where(ensemble.uniforms(self.drop_keys, self.period)[:, 0] < sensor.dropout, np.nan, y)
         return y
 

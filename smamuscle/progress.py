@@ -37,9 +37,9 @@ class ProgressBar:
 
 class _Retirements:
     def __init__(self, bar: ProgressBar):
-        self.bar, self.base, self.size = bar, bar.done, None
+        self.bar, self.base = bar, bar.done
+        self.size: int | None = None
 
     def __call__(self, step) -> None:
-        if self.size is None:
-            self.size = step.active.size
-        self.bar.set_done(self.base + self.size - step.active.size)
+        size = self.size = step.active.size if self.size is None else self.size
+        self.bar.set_done(self.base + size - step.active.size)

@@ -22,8 +22,9 @@ from importlib import metadata as importlib_metadata
 import numpy as np
 
 from . import metrics
+from .control import Policy
 from .errors import PhysicsError
-from .estimate import EstimatorState, dead_fraction
+from .estimate import Estimator, EstimatorState, dead_fraction
 from .markov import AgentModel
 from .plant import WEAR, MeteredPlant, Plant, run_seeds
 from .trace import Trace
@@ -46,8 +47,8 @@ class Step:
     estimate: EstimatorState      # N̂(t|t) and P of the active runs
     broadcast: np.ndarray         # (n_active, n_params) u(t)
     plant: Plant
-    estimator: object
-    policy: object
+    estimator: Estimator
+    policy: Policy | None         # None: a policy outside the loop (a Gymnasium agent)
 
     @property
     def model(self) -> AgentModel:
@@ -66,11 +67,90 @@ class Step:
 
     @functools.cached_property
     def prediction(self) -> np.ndarray:
-        """c·A(u)·N̂ ``(n_active,)``: the output the policy expects its broadcast to reach."""
+        """c·A(u)·N̂ ``(n_active,)``: the output the policy expects its broadcast to reach (NaN
+        without a policy)."""
+        if self.policy is None:
+            return np.full(len(self.active), np.nan)
         return self.policy.predicted_output(self.estimate.counts, self.broadcast)
 
 
-def closed_loop(plant: Plant, estimator, policy, y_ref: np.ndarray, seeds,
+@dataclass(frozen=True)
+class Sample:
+    """What the loop knows at step t before it broadcasts; arrays cover the ``active`` runs."""
+
+    t: int
+    active: np.ndarray            # (n_active,) positions into the run list
+    y: np.ndarray                 # (n_active,) measured output
+    y_true: np.ndarray            # (n_active,) the plant's true output
+    y_ref: float
+    estimate: EstimatorState      # N̂(t|t)
+    settled_at: np.ndarray        # (n_runs,) the settling step of every run so far (UNSETTLED: not yet)
+    newly_settled: np.ndarray     # (n_active,) bool: settled at this sample
+
+
+class Stepper:
+    """THE loop, for a policy outside it: ``reset(seeds)`` starts the runs and takes the first
+    sample; ``step(broadcast)`` shows the step to the observers, retires the runs that have
+    just settled (``retire_settled``), broadcasts, advances one control period and takes the
+    next sample, or returns None after the last one (the plant still advances, so its wear
+    covers every broadcast). :func:`closed_loop` and the Gymnasium environment drive it."""
+
+    def __init__(self, plant: Plant, estimator: Estimator, y_ref: np.ndarray, observers=(),
+                 policy: Policy | None = None, retire_settled: bool = False):
+        self.plant, self.estimator, self.policy = plant, estimator, policy
+        self.y_ref = np.asarray(y_ref, dtype=float)
+        self.observers, self.retire_settled = tuple(observers), retire_settled
+        self.sample: Sample | None = None
+        self._streak = np.zeros(0, dtype=int)
+        self._previous: np.ndarray | None = None
+
+    def reset(self, seeds) -> Sample:
+        n_runs = len(seeds)
+        self.plant.reset(seeds)
+        self._streak, self._previous = np.zeros(n_runs, dtype=int), None  # u(t − 1): none before t = 0
+        return self._measure(0, np.arange(n_runs), self.estimator.initial(n_runs), np.full(n_runs, metrics.UNSETTLED))
+
+    def step(self, broadcast: np.ndarray) -> Sample | None:
+        sample = self.sample
+        if sample is None:
+            raise RuntimeError("Stepper.step before reset, or after the last sample")
+        step = Step(sample.t, sample.active, sample.y, sample.y_true, sample.y_ref, self.plant.counts(),
+                    sample.estimate, broadcast, self.plant, self.estimator, self.policy)
+        for observer in self.observers:
+            observer(step)
+        active, state = sample.active, sample.estimate
+        if self.retire_settled and sample.newly_settled.any():
+            keep = np.flatnonzero(~sample.newly_settled)
+            active, broadcast, state = active[keep], broadcast[keep], state.take(keep)
+            self._streak = self._streak[keep]
+            self.plant.keep(keep)
+            if active.size == 0:
+                self.sample = None
+                return None
+        self.plant.advance(broadcast)
+        self._previous = broadcast
+        if sample.t + 1 >= len(self.y_ref):
+            self.sample = None
+            return None
+        return self._measure(sample.t + 1, active, state, sample.settled_at)
+
+    def _measure(self, t: int, active: np.ndarray, state: EstimatorState, settled_at: np.ndarray) -> Sample:
+        y, y_true = self.plant.measure(), self.plant.true_output()
+        if not np.all(np.isfinite(y_true)):          # NaN in y is a dropped sample; in y_true, a broken plant
+            bad = int(active[np.flatnonzero(~np.isfinite(y_true))[0]])
+            raise PhysicsError(f"the plant's output is not finite at step {t} in run position {bad}")
+        state = self.estimator.step(state, y, self._previous)
+        reference = float(self.y_ref[t])
+        inside = metrics.within_band(y_true[None], np.array([reference]))[0]
+        self._streak = np.where(inside, self._streak + 1, 0)
+        newly = (self._streak >= metrics.WINDOW) & (settled_at[active] == metrics.UNSETTLED)
+        settled_at = settled_at.copy()
+        settled_at[active[newly]] = t - metrics.WINDOW + 1
+        self.sample = Sample(t, active, y, y_true, reference, state, settled_at, newly)
+        return self.sample
+
+
+def closed_loop(plant: Plant, estimator: Estimator, policy: Policy, y_ref: np.ndarray, seeds,
                 observers=(), retire_settled: bool = False) -> np.ndarray:
     """Run the loop for ``len(y_ref)`` steps over one run per seed.
 
@@ -78,37 +158,11 @@ def closed_loop(plant: Plant, estimator, policy, y_ref: np.ndarray, seeds,
     plant's true output (the controller sees only the measurement).
     """
     _check_compatible(plant, estimator, policy)
-    n_runs = len(seeds)
-    plant.reset(seeds)
-    state = estimator.initial(n_runs)
-    active = np.arange(n_runs)
-    streak = np.zeros(n_runs, dtype=int)
-    settled_at = np.full(n_runs, metrics.UNSETTLED)
-    previous = None
-    for t, reference in enumerate(y_ref):
-        y, y_true = plant.measure(), plant.true_output()
-        if not np.all(np.isfinite(y_true)):          # NaN in y is a dropped sample; in y_true, a broken plant
-            bad = int(active[np.flatnonzero(~np.isfinite(y_true))[0]])
-            raise PhysicsError(f"the plant's output is not finite at step {t} in run position {bad}")
-        state = estimator.step(state, y, previous)
-        broadcast = policy.choose(state.counts, np.full(len(active), reference))
-        step = Step(t, active, y, y_true, float(reference), plant.counts(), state, broadcast, plant, estimator,
-                    policy)
-        for observer in observers:
-            observer(step)
-        inside = metrics.within_band(y_true[None], np.array([reference]))[0]
-        streak = np.where(inside, streak + 1, 0)
-        newly = (streak >= metrics.WINDOW) & (settled_at[active] == metrics.UNSETTLED)
-        settled_at[active[newly]] = t - metrics.WINDOW + 1
-        if retire_settled and newly.any():
-            keep = np.flatnonzero(~newly)
-            active, streak, broadcast = active[keep], streak[keep], broadcast[keep]
-            state = state.take(keep)
-            plant.keep(keep)
-            if active.size == 0:
-                break
-        plant.advance(broadcast)
-        previous = broadcast
+    stepper = Stepper(plant, estimator, y_ref, observers, policy, retire_settled)
+    sample: Sample | None = stepper.reset(seeds)
+    while sample is not None:
+        settled_at = sample.settled_at
+        sample = stepper.step(policy.choose(sample.estimate.counts, np.full(len(sample.active), sample.y_ref)))
     return settled_at
 
 
@@ -117,10 +171,10 @@ class TraceRecorder:
 
     def __init__(self, n_steps: int, n_runs: int, keep_covariances: bool = True):
         self.n_steps, self.n_runs, self.keep_covariances = n_steps, n_runs, keep_covariances
-        self._arrays = None
+        self._arrays: dict[str, np.ndarray] = {}
 
     def __call__(self, step: Step):
-        if self._arrays is None:
+        if not self._arrays:
             self._allocate(step)
         a, t, i = self._arrays, step.t, step.active
         for name, values in (("y", step.y), ("y_true", step.y_true), ("counts", step.counts),
@@ -210,7 +264,7 @@ def wear_entries(values: dict | None, statistic) -> dict:
 
 
 def versions() -> dict:
-    found = {}
+    found: dict[str, str | None] = {}
     for package in ("smamuscle", "numpy", "filterpy", "mujoco", "rerun-sdk"):
         try:
             found[package] = importlib_metadata.version(package)

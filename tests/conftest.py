@@ -1,11 +1,34 @@
 """Hermetic tests: the calibration cache and hypothesis's folder live in session temporary
-folders, and every test runs in its own temporary working directory."""
+folders, and every test runs in its own temporary working directory.
+
+Tiers: every test in ``tests/physics/``, and every test of an ``sma-*`` scenario (its id
+names one), is marked ``physics`` here; any other test that runs MuJoCo carries the mark
+itself. ``pytest -m "not physics"`` then passes where MuJoCo
+cannot be imported (``.ci/run`` checks it with MuJoCo blocked).
+"""
 import os
 import shutil
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+PHYSICS_FOLDER = Path(__file__).parent / "physics"
+
+
+def pytest_ignore_collect(collection_path, config):
+    """Under ``-m "not physics"`` the physics folder is not even imported (it imports MuJoCo)."""
+    if "not physics" in (config.getoption("markexpr") or "") and (
+            collection_path == PHYSICS_FOLDER or PHYSICS_FOLDER in collection_path.parents):
+        return True
+    return None
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if PHYSICS_FOLDER in Path(item.fspath).parents or "sma-" in item.name:
+            item.add_marker(pytest.mark.physics)
 
 
 @pytest.fixture(scope="session", autouse=True)

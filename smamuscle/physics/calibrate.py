@@ -51,6 +51,7 @@ import os
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -156,7 +157,7 @@ class Calibration:
         if missing:
             raise ValueError(f"field {missing[0]!r} is missing")
         names = {f.name for f in dataclasses.fields(cls)}
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items() if k in names}
+        values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items() if k in names}
         for name in ("delay_states_heating", "delay_states_cooling", "K"):
             if isinstance(values[name], bool) or not isinstance(values[name], int) or values[name] < 0:
                 raise ValueError(f"field {name!r} must be an integer >= 0, got {values[name]!r}")
@@ -216,20 +217,20 @@ def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12
         raise ValueError("calibrating from the measured output needs n_runs >= 2 (its variance is across runs)")
     plant = PhysicsPlant(markov.two_state(), n_units, rig, n_threads=1)
     plant.reset(run_seeds(seed, range(n_runs)))
-    samples, wires = [], [_wire_means(plant)]
+    sampled, means = [], [_wire_means(plant)]
     with ProgressBar(2 * hold_periods, "periods", description=f"calibrating the {rig.scene} rig") as bar:
         for command in ([1.0, 0.0], [0.0, 1.0]):
             for _ in range(hold_periods):
                 plant.advance(np.tile(command, (n_runs, 1)))
                 if source == "tensions":
-                    samples.append(plant.unit_signals()["tension_N"].ravel())
+                    sampled.append(plant.unit_signals()["tension_N"].ravel())
                 else:
-                    samples.append(np.asarray(plant.measure(), dtype=float) / plant.n_units)
-                wires.append(_wire_means(plant))
-                bar.set_done(len(samples))
-    wires = np.array(wires)                             # (2 * hold + 1, 2): martensite, °C
+                    sampled.append(np.asarray(plant.measure(), dtype=float) / plant.n_units)
+                means.append(_wire_means(plant))
+                bar.set_done(len(sampled))
+    wires = np.array(means)                             # (2 * hold + 1, 2): martensite, °C
     check_transformation(rig, wires, hold_periods)
-    samples = np.array(samples)                         # (2 * hold, n_runs * n_units) or (2 * hold, n_runs)
+    samples = np.array(sampled)                         # (2 * hold, n_runs * n_units) or (2 * hold, n_runs)
     per_sample = 1 if source == "tensions" else plant.n_units   # units behind one sample
     heating, cooling = samples[:hold_periods], samples[hold_periods:]
     unit_output, relaxed = heating[-1].mean(), cooling[-1].mean()

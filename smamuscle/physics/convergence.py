@@ -67,22 +67,23 @@ def trace(scene: str, physics_step_s: float, patterns=PATTERNS) -> dict[str, np.
     plant = PhysicsPlant(AGENT_MODEL, N_UNITS, the_rig, n_threads=1)
     plant.reset(run_seeds(SEED, [0] * len(patterns)))
     commands = np.stack([schedule(p) for p in patterns], axis=1)        # (N_PERIODS, patterns, 2)
-    out = []
+    rows = []
     for command in commands:
         plant.advance(command)
-        out.append(plant.measure())
-    out = np.array(out)
+        rows.append(plant.measure())
+    out = np.array(rows)
     return {p: out[:, k] for k, p in enumerate(patterns)}
 
 
 def _candidate_trace(scene: str, physics_step_s: float) -> dict[str, np.ndarray | str]:
     """:func:`trace`, with a pattern whose physics fails at this step (the plant's
     RuntimeError: diverged, or a MuJoCo warning) given as the error's text instead."""
+    out: dict[str, np.ndarray | str] = {}
     try:
-        return trace(scene, physics_step_s)
+        out.update(trace(scene, physics_step_s))
+        return out
     except RuntimeError:
         pass
-    out = {}
     for p in PATTERNS:
         try:
             out[p] = trace(scene, physics_step_s, (p,))[p]

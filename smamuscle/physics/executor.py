@@ -16,6 +16,7 @@ from __future__ import annotations
 import threading
 from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
+from typing import Generic, Protocol, TypeVar
 
 import mujoco
 import mujoco.batch
@@ -35,8 +36,20 @@ STEP_FIELDS = ("ctrl", "ten_length")
 PERIOD_FIELDS = ("qpos", "sensordata", "site_xpos", "xpos", "xquat")
 
 
+class RunState(Protocol):
+    """The caller's state of a block of runs."""
+
+    @property
+    def n_runs(self) -> int: ...
+
+    def take(self, rows: np.ndarray): ...
+
+
+S = TypeVar("S", bound=RunState)
+
+
 @dataclass
-class Shard:
+class Shard(Generic[S]):
     """A contiguous block of runs: its Batch, bound fields and the caller's per-run state.
 
     ``active`` lists the batch's simulations still running (retired runs stay in the
@@ -46,7 +59,7 @@ class Shard:
 
     batch: mujoco.batch.Batch
     fields: dict
-    state: object
+    state: S
     active: np.ndarray
     period_data: dict = field(default_factory=dict)
     _data: mujoco.MjData | None = None
@@ -74,14 +87,14 @@ class Shard:
         self.state = self.state.take(rows)
 
 
-class Shards:
+class Shards(Generic[S]):
     """The shards of one batch of runs, and the threads that step them."""
 
-    def __init__(self, model: mujoco.MjModel, states: list, n_threads: int):
+    def __init__(self, model: mujoco.MjModel, states: list[S], n_threads: int):
         """One shard per entry of ``states`` (each the caller's state of a block of runs)."""
         self.n_threads = n_threads
         self.numpy_turn = threading.Lock()
-        self._pool = None
+        self._pool: ThreadPoolExecutor | None = None
         batch_threads = n_threads if len(states) == 1 else 1      # one shard: MuJoCo's own threads
         self.shards = [self._new_shard(model, state, batch_threads) for state in states]
 
@@ -92,7 +105,7 @@ class Shards:
         return np.array_split(np.arange(n_runs), n_shards)
 
     @staticmethod
-    def _new_shard(model, state, threads: int) -> Shard:
+    def _new_shard(model, state: S, threads: int) -> Shard[S]:
         batch = mujoco.batch.Batch(model, state.n_runs, threads, persistent=True)
         fields = {name: batch.bind(name) for name in STEP_FIELDS}   # before the first call, or outputs read 0
         batch.reset()

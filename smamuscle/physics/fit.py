@@ -26,6 +26,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -251,7 +252,7 @@ def fit_wire(loops, base: WireParams | None = None) -> Fit:
             return np.full(measured.size, 1e3)
         return ((loop_features(wire, stresses, low, high) - measured) * weights).ravel()
 
-    best = None
+    best: Any = None
     for start in _starts(measured, stresses, base):     # the crossings have local minima: a few starts
         found = least_squares(misses, start, bounds=(LOWER, UPPER), x_scale=SCALE, diff_step=1e-3)
         if best is None or found.cost < best.cost:

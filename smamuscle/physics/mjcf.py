@@ -141,22 +141,30 @@ def build_model(scene: str = "isometric", n_units: int = 50, wire_length_m: floa
 
 # --- composition (XML) ---------------------------------------------------------------
 
+def _child(element: ET.Element, tag: str) -> ET.Element:
+    """The first ``tag`` child of ``element``; a ValueError names it if there is none."""
+    found = element.find(tag)
+    if found is None:
+        raise ValueError(f"<{element.tag}> has no <{tag}>; the scene and muscle templates need one")
+    return found
+
+
 def _compose(scene: str, n_units: int) -> str:
     """The scene's XML with the n-unit muscle in place of its two <attach> elements."""
     folder = models_dir()
     scene_root = ET.fromstring((folder / f"scene_{scene}.xml").read_text())
-    models = {m.get("name"): m for m in scene_root.iterfind("asset/model")}
+    models = {m.get("name", ""): m for m in scene_root.iterfind("asset/model")}
     if set(models) != {MUSCLE_MODEL}:
         raise ValueError(f"scene_{scene}.xml must declare exactly one model asset named "
                          f"{MUSCLE_MODEL!r}, found {sorted(models)}")
-    muscle_root = ET.fromstring((folder / models[MUSCLE_MODEL].get("file")).read_text())
+    muscle_root = ET.fromstring((folder / models[MUSCLE_MODEL].get("file", "")).read_text())
     _replicate_units(muscle_root, n_units)
 
-    bodies = {b.get("name"): b for b in muscle_root.find("worldbody").findall("body")}
+    bodies = {b.get("name", ""): b for b in _child(muscle_root, "worldbody").findall("body")}
     parents = {child: parent for parent in scene_root.iter() for child in parent}
     attached = []
     for attach in list(scene_root.iter("attach")):
-        name = attach.get("body")
+        name = attach.get("body", "")
         if attach.get("model") != MUSCLE_MODEL or name not in bodies or name in attached:
             raise ValueError(f"scene_{scene}.xml: each <attach> must name model "
                              f"{MUSCLE_MODEL!r} and one of the bodies {sorted(bodies)} once")
@@ -169,7 +177,7 @@ def _compose(scene: str, n_units: int) -> str:
         raise ValueError(f"scene_{scene}.xml attaches {sorted(attached)}; "
                          f"it must attach every muscle body {sorted(bodies)}")
 
-    assets = scene_root.find("asset")
+    assets = _child(scene_root, "asset")
     assets.remove(models[MUSCLE_MODEL])
     if len(assets) == 0:
         scene_root.remove(assets)

@@ -41,7 +41,6 @@ import collections
 import dataclasses
 import functools
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 import mujoco
 import mujoco.batch
@@ -69,11 +68,15 @@ OUTPUTS = {"force": "N", "position": "mm"}
 #: of a resistance-sensing driver, 5x faster than the wire's own thermal time constant
 DRIVER_RESPONSE_S = 0.1
 #: MuJoCo's recent warning texts. MuJoCo's default handler prints them and appends them to
-#: MUJOCO_LOG.TXT in the current folder; the plant reports them in its errors instead
-#: (unless the user installed a handler of their own).
+#: MUJOCO_LOG.TXT in the current folder; a plant, once built, reports them in its errors
+#: instead (unless the user installed a handler of their own).
 MUJOCO_WARNINGS: collections.deque[str] = collections.deque(maxlen=16)
-if mujoco.get_mju_user_warning() is None:
-    mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
+
+
+def capture_mujoco_warnings() -> None:
+    """Collect MuJoCo's warnings in :data:`MUJOCO_WARNINGS`, unless a handler is installed."""
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
 #: above this many wires, the MuJoCo model has this many tendons, each a fascicle of parallel
 #: wires (every wire keeps its own thermal and phase state; a fascicle's share its length)
 FASCICLES_AUTO = 100
@@ -232,7 +235,7 @@ class _Meter:
         """The totals at the end of the period: the energy is ``sma.joule_power_W``'s I² R(ξ)
         (at 1 A, R(ξ); R(1) − R(0) weighs the sum of I² ξ)."""
         w = self.wear
-        austenite, martensite = (sma.joule_power_W(self.params, sma.SMAState(None, xi, None), 1.0) for xi in (0, 1))
+        austenite, martensite = (sma.joule_power_at_W(self.params, xi, 1.0) for xi in (0.0, 1.0))
         period = (austenite * self.current_squared + (martensite - austenite) * self.squared_xi) * dt_s
         return _Wear(w.energy_J + period, w.on_steps + self.on_steps + self.steady * self.heated,
                      w.cycles + self.switches, self.peak, self.was_on, period)
@@ -253,6 +256,25 @@ class _Wires:
 
     def take(self, rows) -> _Wires:
         return _Wires(_take(self.params, rows), self.state.take(rows), self.tension_N[rows], self.wear.take(rows))
+
+
+@dataclass
+class _Runs:
+    """The runs since the last :meth:`PhysicsPlant.reset`, owned by the plant: the units' FSMs,
+    the wires on their shards, the runs' positions since reset, wear, clock and sensor."""
+
+    units: MarkovPlant
+    shards: Shards[_Wires]
+    ids: np.ndarray
+    wear: dict[str, np.ndarray]
+    time_s: float = 0.0
+    period: int = 0
+    sensor: SensorReadings | None = None
+
+    @property
+    def readings(self) -> SensorReadings:
+        assert self.sensor is not None, "the sensor is read after reset() has set it"
+        return self.sensor
 
 
 @dataclass(frozen=True)
@@ -279,9 +301,10 @@ class PhysicsPlant:
     load_step_kg: float = 0.0       # mass added to the isotonic load (kg; < 0 removes) ...
     load_step_at: int = 0           # ... at the start of this control step
     fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: FASCICLES_AUTO)
-    _run: SimpleNamespace = field(default_factory=SimpleNamespace, init=False, repr=False, compare=False)
+    _runs: _Runs | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        capture_mujoco_warnings()
         check_unit_faults(self.dead_fraction, self.broadcast_loss)
         if isinstance(self.fascicles, bool) or int(self.fascicles) != self.fascicles or self.fascicles < 0 \
                 or self.fascicles > self.n_units:
@@ -381,21 +404,26 @@ class PhysicsPlant:
     def n_sub(self) -> int:
         return self.rig.n_sub
 
+    @property
+    def _run(self) -> _Runs:
+        if self._runs is None:
+            raise RuntimeError("PhysicsPlant: call reset(seeds) before stepping or reading the plant")
+        return self._runs
+
     # --- the Plant protocol -------------------------------------------------------
 
     def reset(self, seeds):
-        run = self._run
-        if getattr(run, "shards", None) is not None:
-            run.shards.close()
-        run.units = MarkovPlant(self.agent_model, self.n_units, broadcast_loss=self.broadcast_loss)
-        run.units.reset(seeds)
+        if self._runs is not None:
+            self._runs.shards.close()
+        units = MarkovPlant(self.agent_model, self.n_units, broadcast_loss=self.broadcast_loss)
+        units.reset(seeds)
         params = self._draw_wires(seeds)
         blocks = Shards.split(len(seeds), self.n_threads)
-        run.shards = Shards(self.model, [self._relaxed(_take(params, b)) for b in blocks], self.n_threads)
-        for shard in run.shards.shards:
+        shards = Shards(self.model, [self._relaxed(_take(params, b)) for b in blocks], self.n_threads)
+        for shard in shards.shards:
             self._settle(shard)
-        run.time_s, run.period = 0.0, 0
-        run.ids, run.wear = np.arange(len(seeds)), {k: np.zeros(len(seeds)) for k in WEAR}
+        run = _Runs(units, shards, np.arange(len(seeds)), {k: np.zeros(len(seeds)) for k in WEAR})
+        object.__setattr__(self, "_runs", run)
         self._tally_wear()
         run.sensor = SensorReadings(self.sensor, seeds, self.true_output())
 
@@ -416,10 +444,10 @@ class PhysicsPlant:
         run.time_s += self.control_period_s
         self._tally_wear()
         self._check_health()
-        run.sensor.push(self.true_output())
+        run.readings.push(self.true_output())
 
     def measure(self):
-        return self._run.sensor.read()
+        return self._run.readings.read()
 
     def counts(self):
         return self._run.units.counts()
@@ -442,7 +470,7 @@ class PhysicsPlant:
                              f"0..{n_active - 1} (a subset in order, e.g. np.flatnonzero(mask))")
         run.units.keep(runs)
         run.shards.keep(runs)
-        run.sensor.keep(runs)
+        run.readings.keep(runs)
         run.ids = run.ids[runs]
 
     # --- the PhysicalPlant protocol: what observers may read -----------------------
@@ -549,7 +577,7 @@ class PhysicsPlant:
 
     def _relaxed(self, params: WireParams) -> _Wires:
         """Wires relaxed at ambient at the reference, as installed."""
-        n_runs = len(params.length_m)
+        n_runs = np.shape(params.length_m)[0]
         strain = params.pre_strain + (self.index.rest_length_m[self.fascicle_of] - params.length_m) / params.length_m
         # a loaded wire is oriented by its bias; a wire held at fixed length was trained
         # there (one heating and cooling cycle, as actuators are before use)

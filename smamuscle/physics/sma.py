@@ -111,10 +111,11 @@ class SMAState:
         fields = [np.concatenate([getattr(s, f) for s in states])
                   for f in ("temperature_K", "martensite_fraction", "detwinned_fraction")]
         kept = [s.class_fractions for s in states if s.class_fractions is not None]
+        T, xi, eta = fields
         if not kept:
-            return SMAState(*fields)
+            return SMAState(T, xi, eta)
         n = kept[0].shape[-1]
-        return SMAState(*fields, np.concatenate([_classes(s, n) for s in states]))
+        return SMAState(T, xi, eta, np.concatenate([_classes(s, n) for s in states]))
 
 
 def _frozen(a) -> np.ndarray:
@@ -218,12 +219,14 @@ def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
         return c
     p = params
     a_s, a_f, m_s, m_f = p.zero_stress_temperatures_K()
-    constant = p.convection_W_m2K is not None            # a constant h: the exact e^{−dt/τ}; None: h(T)
-    decay = np.exp(-dt_s / p.thermal_time_constant_s) if constant else None
+    decay = relax_Tamb = joule = None                     # h(T): the exponential-Euler step
+    if p.convection_W_m2K is not None:                    # a constant h: the exact e^{−dt/τ}
+        decay = np.exp(-dt_s / p.thermal_time_constant_s)
+        relax_Tamb = (1.0 - decay) * p.ambient_temperature_K
+        joule = (1.0 - decay) / (p.area_m2 * p.convection_W_m2K * np.pi * p.diameter_m)
     heat = dt_s / (p.density_kg_m3 * p.specific_heat_J_kgK * p.area_m2)          # dt/(ρ c A), K per W/m
     c = SimpleNamespace(
-        area=p.area_m2, decay=decay, relax_Tamb=(1.0 - decay) * p.ambient_temperature_K if constant else None,
-        joule=(1.0 - decay) / (p.area_m2 * p.convection_W_m2K * np.pi * p.diameter_m) if constant else None,
+        area=p.area_m2, decay=decay, relax_Tamb=relax_Tamb, joule=joule,
         convection=_convection(p), heat=heat, rho_A_heat=p.resistivity_austenite_ohm_m * heat / p.area_m2,
         d_rho_heat=(p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m) * heat / p.area_m2,
         rho_A=p.resistivity_austenite_ohm_m, d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m,
@@ -390,8 +393,9 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
 def _reshaped(state: SMAState, shape) -> SMAState:
     """``state`` with its wire shape changed (one wire as 0-d or (1,) arrays)."""
     classes = state.class_fractions
-    return SMAState(*(_frozen(np.reshape(a, shape)) for a in (state.temperature_K, state.martensite_fraction,
-                                                             state.detwinned_fraction)),
+    T, xi, eta = (_frozen(np.reshape(a, shape)) for a in (state.temperature_K, state.martensite_fraction,
+                                                         state.detwinned_fraction))
+    return SMAState(T, xi, eta,
                     None if classes is None else _frozen(np.reshape(classes, tuple(shape) + classes.shape[-1:])))
 
 
@@ -759,8 +763,7 @@ def convection_W_m2K(params: WireParams, temperature_K):
     colder than the air sheds the same plume downwards (|ΔT|); at ΔT = 0 Nu = 0.36. For the
     default wire h is 92.8 W/(m²·K) at ΔT → 0, 134 at 20 K, 145 at 50 K, 158 at 100 K. The sixth
     root is computed to 1.4e-9, h to 4e-10 of the formula (tested against np.power)."""
-    cv = _convection(params)
-    if cv.constant is not None:
+    if params.convection_W_m2K is not None:
         return np.full(np.shape(temperature_K), float(params.convection_W_m2K))
     return _loss_conductance(params, temperature_K) / (np.pi * params.diameter_m)
 
@@ -808,14 +811,15 @@ def _driver_coefficients(params: WireParams, hold_K: float, response_s: float, d
         c = per_params[key] = SimpleNamespace(step=_coefficients(params, dt_s), hold_K=hold_K,
                                               response=dt_s / response_s)
     if c is None:
-        p = params
+        p, h = params, params.convection_W_m2K
+        assert h is not None, "h(T) is handled above"
         tau = p.thermal_time_constant_s
         decay, target = np.exp(-dt_s / tau), np.exp(-dt_s * (1.0 / tau + 1.0 / response_s))
         # T_end = T_hold + (T − T_hold)·target must equal T_ss + (T − T_ss)·decay
         c = per_params[key] = SimpleNamespace(
             step=None, c0=hold_K * (1.0 - target) / (1.0 - decay) - p.ambient_temperature_K,
             c1=(target - decay) / (1.0 - decay),
-            loss_area=p.convection_W_m2K * np.pi * p.diameter_m * p.area_m2,
+            loss_area=h * np.pi * p.diameter_m * p.area_m2,
             rho_A=p.resistivity_austenite_ohm_m,
             d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m)
     return c
@@ -917,7 +921,12 @@ def constant_current_temperature_K(params: WireParams, current_A, time_s, initia
 
 def joule_power_W(params: WireParams, state: SMAState, current_A):
     """Joule power per wire, I² ρ_e(ξ) L / A (what ``step`` applies over the next step)."""
-    return np.square(current_A) * _resistivity(params, state.martensite_fraction) * params.length_m / params.area_m2
+    return joule_power_at_W(params, state.martensite_fraction, current_A)
+
+
+def joule_power_at_W(params: WireParams, martensite_fraction, current_A):
+    """Joule power per wire at martensite fraction ξ, I² ρ_e(ξ) L / A."""
+    return np.square(current_A) * _resistivity(params, martensite_fraction) * params.length_m / params.area_m2
 
 
 def convective_power_W(params: WireParams, state: SMAState):

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from decimal import Decimal
 from pathlib import Path
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -480,7 +480,8 @@ class WireParams:
         for key in ("name", "description"):
             if key in raw and not isinstance(raw[key], str):
                 raise problem.at(key, f'{key} must be a string in quotes, e.g. {key} = "my wire"')
-        values, sources = {}, dict(DEFAULT_SOURCES)
+        values: dict[str, Any] = {}
+        sources = dict(DEFAULT_SOURCES)
         for key, entry in raw.items():
             if key in BY_KEY:
                 name = BY_KEY[key]

@@ -19,7 +19,7 @@ def _pyplot():
 
 def output_label(unit: str | None) -> str:
     """An axis label with the output's unit: ``load-cell force (N)``, ``lift (mm)``, ..."""
-    return OUTPUT_LABELS.get(unit, f"output ({unit})" if unit else "output")
+    return OUTPUT_LABELS.get(unit or "", f"output ({unit})" if unit else "output")
 
 
 def _time_axes(top, bottom, trace) -> None:
@@ -148,7 +148,7 @@ def _overview(campaign, summary: dict):
     first = axes[0]
     # one line per label (if the [[cells]] have them) and combination of the other grid axes
     others = [a for a in campaign.grid_axes if a != first] if "label" in campaign.axes else axes[1:]
-    groups = {}
+    groups: dict = {}
     for c in summary["cells"]:
         key = tuple((k, c["parameters"].get(k)) for k in others)
         key = ((("", c["label"]),) if c["label"] else ()) + key

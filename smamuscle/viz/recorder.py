@@ -100,7 +100,8 @@ class Recorder:
         self.last_step = -1
         self.started = False  # set at the first step, once the plant's names are known
         self.period_s = None
-        self._want_blueprint, self._rows, self._last_states = blueprint, [], None
+        self._want_blueprint, self._last_states = blueprint, None
+        self._rows: list[dict] = []
         if properties:
             send_properties(stream, scenario, seed, [self.run_index])
 

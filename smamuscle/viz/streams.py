@@ -41,9 +41,12 @@ class Stream:
         self.rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
         self.rec.set_log_time_enabled(False)
         self.rec.set_log_tick_enabled(False)
-        self.server, self.web_url, sinks = None, None, []
-        self.path, self.partial = (None, None) if not path else (Path(path), _partial_name(Path(path)))
-        if path:
+        self.server: subprocess.Popen | None = None
+        self.web_url: str | None = None
+        sinks: list[rr.FileSink | rr.GrpcSink] = []
+        self.path: Path | None = Path(path) if path else None
+        self.partial: Path | None = _partial_name(self.path) if self.path else None
+        if self.partial is not None:
             sinks.append(rr.FileSink(str(self.partial)))   # renamed onto path once flushed (close)
         if spawn:
             rr.spawn(port=9877, connect=False, executable_path=rerun_executable(), recording=self.rec)
@@ -65,7 +68,7 @@ class Stream:
     def _finish_file(self, closed: bool = True) -> None:
         """Check the flushed partial file and rename it onto the path (an existing file is
         replaced only now); ``closed``: the sink has written its footer too."""
-        if self.path is not None and self.partial.exists():
+        if self.path is not None and self.partial is not None and self.partial.exists():
             check_complete(self.partial, self.path, closed)
             os.chmod(self.partial, 0o666 & ~current_umask())
             os.replace(self.partial, self.path)
@@ -288,9 +291,10 @@ def record_montecarlo(results, scenario, seed: int, path, example_runs: int = 3,
             recorders[-1].fail(error)
         raise
     finally:
-        views = [rrb.Vertical(rrb.BarChartView(origin=f"montecarlo/{name}/settling_histogram", name=name),
-                              rrb.TextDocumentView(origin=f"montecarlo/{name}/statistics"), row_shares=[3, 1])
-                 for name in results]
+        views: list[rrb.Container] = [
+            rrb.Vertical(rrb.BarChartView(origin=f"montecarlo/{name}/settling_histogram", name=name),
+                         rrb.TextDocumentView(origin=f"montecarlo/{name}/statistics"), row_shares=[3, 1])
+            for name in results]
         started = [r.layout() for r in recorders if r.started]
         if started:
             views.append(rrb.Tabs(*started, name="example runs"))

@@ -245,6 +245,7 @@ def test_a_killed_worker_fails_in_one_line_and_the_campaign_resumes(tmp_path):
     assert campaigns.read_runs(out).num_rows == 16
 
 
+@pytest.mark.physics
 def test_an_old_parameter_name_works_as_an_axis(tmp_path):
     path = _write(tmp_path, "scenario = 'sma-kalman'\nruns = 2\n[grid]\nsensor_latency_periods = [0, 1]\n")
     assert main(["campaign", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 0

@@ -29,7 +29,7 @@ def test_the_plant_is_frozen_configuration_and_a_physical_plant():
     plant = _plant()
     with pytest.raises(AttributeError):
         plant.n_units = 9
-    assert plant.n_sub == 50 and plant.control_period_s == 0.1 and plant.output_unit == "N"
+    assert plant.n_sub == 20 and plant.control_period_s == 0.1 and plant.output_unit == "N"   # 5 ms default
     assert isinstance(plant, PhysicalPlant)
 
 
@@ -223,6 +223,7 @@ def test_mujoco_warnings_leave_no_log_file_and_print_nothing(capfd):
     import mujoco
 
     from smamuscle.physics import plant as physics_plant
+    PhysicsPlant(markov.two_state(), 2, Rig(control_period_s=0.1))   # a plant collects MuJoCo's warnings
     model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint name="j" type="slide"/>'
                                            '<geom size=".1"/></body></worldbody></mujoco>')
     data = mujoco.MjData(model)
@@ -273,3 +274,14 @@ def test_ten_thousand_wires_need_only_a_hundred_tendons():
     assert np.isclose(trace.y_true[-1, 0], 0.6 * 10_000 * 1.592, rtol=0.1)
     with pytest.raises(ValueError, match="fascicles must be"):
         PhysicsPlant(markov.two_state(), 4, Rig(), fascicles=5)
+
+
+def test_the_mujoco_warning_handler_is_installed_by_a_plant_not_by_the_import():
+    import subprocess
+    import sys
+    code = ("import mujoco; import smamuscle.physics.plant as p; from smamuscle import markov\n"
+            "assert mujoco.get_mju_user_warning() is None, 'installed at import'\n"
+            "p.PhysicsPlant(markov.two_state(), 2, p.Rig(control_period_s=0.1))\n"
+            "assert mujoco.get_mju_user_warning() is not None, 'not installed by the plant'\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr

@@ -15,7 +15,8 @@ def test_the_environment_passes_check_env():
     check_env(env.unwrapped, skip_render_check=True)
 
 
-@pytest.mark.parametrize("scenario, seed, run", [("paper-kalman", 3, 2), ("sma-kalman", 0, 1)])
+@pytest.mark.parametrize("scenario, seed, run", [("paper-kalman", 3, 2),
+                                                 pytest.param("sma-kalman", 0, 1, marks=pytest.mark.physics)])
 def test_the_k_step_policy_acting_on_the_observed_estimate_reproduces_smamuscle_run(scenario, seed, run):
     env = gymnasium.make("smamuscle/Recruitment-v0", scenario=scenario, observe="estimate")
     model = catalog.load(scenario).setup().estimator.model
@@ -106,3 +107,42 @@ def test_stepping_before_the_first_reset_or_with_no_step_to_take_is_refused():
         RecruitmentEnv("paper-kalman").step(np.zeros(2))
     with pytest.raises(ValueError, match="max_steps must be >= 2"):  # a one-sample horizon has no step
         RecruitmentEnv("paper-kalman", max_steps=1)
+
+
+def _first_outputs(env, n_steps=8, **reset):
+    obs, _ = env.reset(**reset)
+    outputs = [obs[0]]
+    for _ in range(n_steps):
+        obs, *_ = env.step(np.full(env.action_space.shape, 0.3))
+        outputs.append(obs[0])
+    return outputs
+
+
+def test_reset_without_a_seed_draws_a_fresh_episode_and_a_seed_replays_the_sequence():
+    """Gymnasium's contract: seedless resets continue the environment's generator."""
+    env = gymnasium.make("smamuscle/Recruitment-v0", scenario="paper-kalman", sensor_noise_sd=0.5)
+    first = _first_outputs(env, seed=7)
+    fresh = [_first_outputs(env) for _ in range(3)]
+    assert all(f != first for f in fresh) and fresh[0] != fresh[1] != fresh[2]
+    assert _first_outputs(env, seed=7) == first
+    assert [_first_outputs(env) for _ in range(3)] == fresh
+
+
+def test_a_gymnasium_episode_is_observed_and_recorded_like_a_run(tmp_path):
+    """The environment drives the loop's own Stepper, so observers and recordings work for it."""
+    from smamuscle.viz import recorder as record
+    from smamuscle.viz import streams
+    from tests.rrd import read, scalars
+    stream = streams.Stream("gym", path=tmp_path / "episode.rrd")
+    recorder = record.Recorder(stream.rec, catalog.load("paper-kalman"), 3)
+    env = gymnasium.make("smamuscle/Recruitment-v0", scenario="paper-kalman", observers=(recorder,))
+    obs, _ = env.reset(seed=3)
+    measured, actions = [obs[0]], np.random.default_rng(0).uniform(0.0, 0.6, (12, 2))
+    for action in actions:
+        obs, *_ = env.step(action)
+        measured.append(obs[0])
+    recorder.finish()
+    stream.close()
+    found = read(tmp_path / "episode.rrd")
+    np.testing.assert_array_equal(scalars(found, "/force/measured")[:, 0], measured[:-1])  # each broadcast step
+    assert len(scalars(found, "/force/reference")) == len(actions)

@@ -30,6 +30,7 @@ def _montecarlo(name: str, runs: int):
     return montecarlo(scenario, runs, seed=0)
 
 
+@pytest.mark.physics
 def test_every_fault_script_is_tested_and_sets_a_fault():
     scripts = {p.stem for p in FAULTS.glob("*.py")}
     assert scripts == set(PAPER_GOAL + PHYSICS_SETTLE + OTHERS)
@@ -49,6 +50,7 @@ def test_paper_faults_keep_the_goal(name):
 
 
 @pytest.mark.parametrize("name", PHYSICS_SETTLE)
+@pytest.mark.physics
 def test_physics_faults_still_settle(name):
     assert _montecarlo(name, 100).settling_statistics["unsettled"] <= 2
 
@@ -73,6 +75,7 @@ def test_a_healthy_ensemble_is_estimated_nearly_healthy():
     assert trace.dead_fraction[-1].mean() < 0.06 and trace.dead_fraction.min() >= 0.0
 
 
+@pytest.mark.physics
 def test_a_load_step_sags_the_lift_and_the_controller_wins_it_back():
     """+1 kg at step 60 (runs 0-7, seed 0): one period later the lift is lower than without
     the weight, and the staircase's RMS error stays within 25 % of the fault-free one."""

@@ -98,6 +98,7 @@ def test_a_known_broadcast_loss_is_folded_into_the_policy():
     np.testing.assert_allclose(lossy[0, 0], plain[0, 0] / 0.75)                # p_RC reaches 75 % as far
 
 
+@pytest.mark.physics
 def test_physics_dead_wires_carry_no_force():
     from smamuscle import markov
     from smamuscle.physics.plant import PhysicsPlant, Rig
@@ -139,6 +140,7 @@ def test_nis_is_about_one_for_a_right_model_and_grows_under_an_unknown_fault(tmp
     assert len(data["nis"]) == len(data["y"]) and 0.2 < data["nis_mean"] < 5
 
 
+@pytest.mark.physics
 def test_physics_stuck_heaters_heat_whatever_the_broadcast_and_the_controller_copes():
     from smamuscle import markov
     from smamuscle.physics.plant import PhysicsPlant, Rig
@@ -151,6 +153,7 @@ def test_physics_stuck_heaters_heat_whatever_the_broadcast_and_the_controller_co
     assert np.all(np.abs(T[:, 2:] - 90.0) < 0.5) and np.all(T[:, :2] < 25.0)
 
 
+@pytest.mark.physics
 def test_physics_ambient_step_changes_cooling_without_a_jump_in_force():
     """+20 K of air at step 5: the cold wires warm towards 40 °C over τ = 0.5 s. Their force
     falls by their thermal expansion, E_M α_M ΔT A each, gradually (no jump at the step:
@@ -174,6 +177,7 @@ def test_physics_ambient_step_changes_cooling_without_a_jump_in_force():
     assert np.all(np.abs(T - 40.0) < 0.5)                         # 5 s later: the new ambient
 
 
+@pytest.mark.physics
 def test_isotonic_load_step_adds_weight_and_the_lift_drops():
     """+1 kg on the 3 kg hanging load at step 3, all wires held: the load cell reads the new
     weight at rest, (3 + 1) kg · g, and the lift sags by the wires' extra stretch."""

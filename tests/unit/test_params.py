@@ -102,6 +102,7 @@ def test_an_old_name_still_sets_and_reads_its_parameter():
             Parameters(specs, values)
 
 
+@pytest.mark.physics
 def test_physics_scenarios_take_the_common_latency_name_and_the_old_one():
     sma = catalog.load("sma-kalman")
     assert sma.with_settings(["sensor_latency_periods=1"]).parameters == \
