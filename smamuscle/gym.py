@@ -25,11 +25,25 @@ and measures.
   its seed is drawn from the environment's ``np_random`` (Gymnasium's contract), so
   ``reset(seed=S)`` followed by seedless resets replays the same sequence of episodes.
 
+``observers`` (e.g. a :class:`~smamuscle.viz.recorder.Recorder`) see every broadcast step of
+an episode, as they see a run's: the environment drives the loop's own
+:class:`~smamuscle.simulate.Stepper`.
+
 ``gymnasium.make_vec("smamuscle/Recruitment-v0", num_envs=n,
-vectorization_mode="vector_entry_point", ...)`` gives :class:`RecruitmentVectorEnv`: one
-batched plant running runs k .. k+n−1. Its episodes run together: it does not
-autoreset (``autoreset_mode`` DISABLED), it steps on until every run has ended, and
-``reset`` restarts every sub-environment.
+vectorization_mode="vector_entry_point", autoreset_mode=..., ...)`` gives
+:class:`RecruitmentVectorEnv`: n sub-environments, sub-environment i run k + i of the seed
+(``options={"run_index": k}``). ``autoreset_mode`` (``metadata["autoreset_mode"]``):
+
+- ``AutoresetMode.DISABLED`` (the default): nothing restarts by itself; a sub-environment
+  that has settled steps on (still reporting ``terminated``), one at its horizon repeats its
+  last observation with reward 0, ``reset(options={"reset_mask": mask})`` restarts the
+  masked ones, and a step once every one has ended raises ``ResetNeeded``;
+- ``AutoresetMode.NEXT_STEP``: the step after a sub-environment's episode ends restarts it
+  (its action is ignored; reward 0, not terminated or truncated);
+- ``AutoresetMode.SAME_STEP``: the step that ends an episode restarts it and returns the new
+  first observation, the final one in ``info["final_obs"]`` (and ``info["final_info"]``).
+
+A restarted sub-environment without a seed draws a fresh episode from ``np_random``.
 """
 from __future__ import annotations
 
@@ -53,7 +67,7 @@ def episode_seed(np_random: np.random.Generator, seed: int | None) -> int:
 
 
 class _Loop:
-    """The closed loop of ``n`` runs without its policy: the scenario's plant and estimator on
+    """One run of the closed loop without its policy: the scenario's plant and estimator on
     :class:`~smamuscle.simulate.Stepper`, the agent's action as the broadcast."""
 
     def __init__(self, scenario: str, observe: str, max_steps: int | None, parameters: dict, observers=()):
@@ -67,13 +81,8 @@ class _Loop:
             raise ValueError(f"max_steps must be >= 2 (the first step is the reset), got {max_steps!r}")
         self.stepper = Stepper(self.plant, self.estimator, setup.reference_values(self.horizon), observers)
         self._sample: Sample | None = None                # None until the first reset
-        self._ended = True
         self.n_params = len(self.plant.agent_model.parameter_names)
         self.m = self.estimator.model.n_states
-
-    @property
-    def observation_size(self) -> int:
-        return 2 + (2 * self.m if self.observe == "estimate" else 0)
 
     @property
     def sample(self) -> Sample:
@@ -82,46 +91,53 @@ class _Loop:
         return self._sample
 
     @property
-    def settled(self) -> np.ndarray:
-        return self.sample.settled_at
+    def observation_size(self) -> int:
+        return 2 + (2 * self.m if self.observe == "estimate" else 0)
 
     @property
-    def y_true(self) -> np.ndarray:
-        return self.sample.y_true
+    def terminated(self) -> bool:
+        """The run has settled."""
+        return self._sample is not None and bool(self._sample.settled_at[0] != metrics.UNSETTLED)
 
     @property
-    def t(self) -> int:
-        return self.sample.t
+    def truncated(self) -> bool:
+        """The run is at its horizon, unsettled."""
+        return self._sample is not None and self._sample.t >= self.horizon - 1 and not self.terminated
 
-    def start(self, seed: int, first_run: int, n: int) -> np.ndarray:
-        self._sample, self._ended = self.stepper.reset(run_seeds(seed, range(first_run, first_run + n))), False
-        return self._observation()
+    @property
+    def at_horizon(self) -> bool:
+        return self._sample is None or self._sample.t >= self.horizon - 1
 
-    def _observation(self) -> np.ndarray:
+    def start(self, seed: int, run_index: int) -> np.ndarray:
+        self._sample = self.stepper.reset(run_seeds(seed, [run_index]))
+        return self.observation()
+
+    def observation(self) -> np.ndarray:
         sample = self.sample
-        parts = [sample.y[:, None], np.full((len(sample.y), 1), sample.y_ref)]
+        parts: list[np.ndarray] = [sample.y, np.array([sample.y_ref])]
         if self.observe == "estimate":
-            P = sample.estimate.covariance
-            counts = sample.estimate.counts
-            variance = np.zeros_like(counts) if P is None else np.diagonal(P, axis1=-2, axis2=-1)
-            parts += [counts, variance]
-        return np.concatenate(parts, axis=1).astype(np.float64)
+            P, counts = sample.estimate.covariance, sample.estimate.counts[0]
+            parts += [counts, np.zeros_like(counts) if P is None else np.diagonal(P[0])]
+        return np.concatenate(parts).astype(np.float64)
 
-    def advance(self, action: np.ndarray):
-        if self._ended:
+    def advance(self, action) -> tuple[np.ndarray, float]:
+        """Broadcast ``action`` for one control period: the next observation and reward."""
+        if self.at_horizon:
             raise gymnasium.error.ResetNeeded("the episode has ended (terminated or truncated) or not begun: "
                                               "call reset() before step()")
-        action = np.clip(np.asarray(action, dtype=float).reshape(-1, self.n_params), 0.0, 1.0)
+        action = np.clip(np.asarray(action, dtype=float).reshape(1, self.n_params), 0.0, 1.0)
         sample = self.stepper.step(action)
         assert sample is not None, "the horizon ends the episode before the stepper's last sample"
         self._sample = sample
-        observation = self._observation()
         reference = sample.y_ref
-        reward = -np.abs(sample.y_true - reference) / (abs(reference) if reference else 1.0)
-        terminated = sample.settled_at != metrics.UNSETTLED
-        truncated = np.full(len(reward), sample.t >= self.horizon - 1) & ~terminated
-        self._ended = bool(np.all(terminated | truncated))
-        return observation, reward, terminated, truncated
+        return self.observation(), float(-abs(sample.y_true[0] - reference) / (abs(reference) if reference else 1.0))
+
+    def info(self) -> dict:
+        sample = self.sample
+        info = {"t": sample.t, "y_true": float(sample.y_true[0])}
+        if self.terminated:
+            info["settling_step"] = int(sample.settled_at[0])
+        return info
 
     def spaces(self):
         observation = spaces.Box(-np.inf, np.inf, (self.observation_size,), dtype=np.float64)
@@ -141,50 +157,95 @@ class RecruitmentEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        run_index = int((options or {}).get("run_index", 0))
-        observation = self.loop.start(episode_seed(self.np_random, seed), run_index, 1)
-        return observation[0], self._info(0)
+        observation = self.loop.start(episode_seed(self.np_random, seed), int((options or {}).get("run_index", 0)))
+        return observation, self.loop.info()
 
     def step(self, action):
-        observation, reward, terminated, truncated = self.loop.advance(action)
-        return observation[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), self._info(0)
-
-    def _info(self, i: int) -> dict:
         loop = self.loop
-        info = {"t": loop.t, "y_true": float(loop.y_true[i])}
-        if loop.settled[i] != metrics.UNSETTLED:
-            info["settling_step"] = int(loop.settled[i])
-        return info
+        if loop.terminated:
+            raise gymnasium.error.ResetNeeded("the episode has ended (terminated): call reset() before step()")
+        observation, reward = loop.advance(action)
+        return observation, reward, loop.terminated, loop.truncated, loop.info()
+
+
+AUTORESET_MODES = (AutoresetMode.DISABLED, AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
 
 class RecruitmentVectorEnv(VectorEnv):
-    """``num_envs`` runs on one batched plant (runs k .. k+n−1 of the seed); no autoreset."""
+    """``num_envs`` runs of a scenario's closed loop (runs k .. k+n−1 of the seed), each on its
+    own plant, with Gymnasium's autoreset modes and partial resets; see the module."""
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.DISABLED}
 
     def __init__(self, num_envs: int = 1, scenario: str = "paper-kalman", observe: str = "output",
-                 max_steps: int | None = None, observers=(), **parameters):
+                 max_steps: int | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.DISABLED,
+                 **parameters):
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of {', '.join(m.value for m in AUTORESET_MODES)} "
+                             f"(gymnasium.vector.AutoresetMode), got {autoreset_mode!r}") from None
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.num_envs = int(num_envs)
-        self.loop = _Loop(scenario, observe, max_steps, parameters, observers)
-        self.single_observation_space, self.single_action_space = self.loop.spaces()
+        self.loops = [_Loop(scenario, observe, max_steps, parameters) for _ in range(self.num_envs)]
+        self.single_observation_space, self.single_action_space = self.loops[0].spaces()
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self._first_run, self._restart = 0, np.zeros(self.num_envs, dtype=bool)
+
+    @property
+    def _mode(self) -> AutoresetMode:
+        return self.metadata["autoreset_mode"]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Every sub-environment, or those of ``options["reset_mask"]``; sub-environment i is run
+        ``run_index`` + i of ``seed`` (each a fresh episode without a seed)."""
         options = options or {}
-        mask = options.get("reset_mask")
-        if mask is not None and not np.all(mask):
-            raise ValueError("RecruitmentVectorEnv resets every sub-environment together (its runs share one "
-                             "batched plant); call reset() without a partial reset_mask")
         super().reset(seed=seed)
-        observation = self.loop.start(episode_seed(self.np_random, seed), int(options.get("run_index", 0)),
-                                      self.num_envs)
-        return observation, {}
+        mask = options.get("reset_mask")
+        mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"reset_mask needs one bool per sub-environment ({self.num_envs}), got shape {mask.shape}")
+        self._first_run = int(options.get("run_index", self._first_run))
+        for i in map(int, np.flatnonzero(mask)):
+            self.loops[i].start(episode_seed(self.np_random, seed), self._first_run + i)
+            self._restart[i] = False
+        return self._observations(), self._infos()
 
     def step(self, actions):
-        observation, reward, terminated, truncated = self.loop.advance(actions)
-        settled = self.loop.settled
-        return observation, reward, terminated, truncated, {"settling_step": settled.copy()}
+        actions = np.asarray(actions, dtype=float).reshape(self.num_envs, -1)
+        if self._mode == AutoresetMode.DISABLED and all(loop.terminated or loop.truncated for loop in self.loops):
+            raise gymnasium.error.ResetNeeded("every sub-environment's episode has ended: call reset() (or reset "
+                                              "some with options={'reset_mask': mask}) before step()")
+        reward = np.zeros(self.num_envs)
+        final = {}
+        for i, loop in enumerate(self.loops):
+            if self._restart[i]:                        # NEXT_STEP: its episode ended at the last step
+                loop.start(episode_seed(self.np_random, None), self._first_run + i)
+                self._restart[i] = False
+            elif not loop.at_horizon:
+                reward[i] = loop.advance(actions[i])[1]
+            if loop.terminated or loop.truncated:
+                self._restart[i] = self._mode == AutoresetMode.NEXT_STEP
+                if self._mode == AutoresetMode.SAME_STEP:
+                    final[i] = (loop.observation(), loop.info())
+        terminated = np.array([loop.terminated for loop in self.loops])
+        truncated = np.array([loop.truncated for loop in self.loops])
+        for i in final:                                 # SAME_STEP: restart now, report the final step
+            self.loops[i].start(episode_seed(self.np_random, None), self._first_run + i)
+        infos = self._infos()
+        if final:
+            infos["final_obs"] = np.array([final[i][0] if i in final else None for i in range(self.num_envs)],
+                                          dtype=object)
+            infos["final_info"] = [final[i][1] if i in final else {} for i in range(self.num_envs)]
+        return self._observations(), reward, terminated, truncated, infos
+
+    def _observations(self) -> np.ndarray:
+        return np.stack([loop.observation() for loop in self.loops])
+
+    def _infos(self) -> dict:
+        return {"settling_step": np.array([loop.sample.settled_at[0] for loop in self.loops]),
+                "t": np.array([loop.sample.t for loop in self.loops])}
 
 
 if ENV_ID not in gymnasium.registry:

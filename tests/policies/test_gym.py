@@ -38,7 +38,7 @@ def test_the_k_step_policy_acting_on_the_observed_estimate_reproduces_smamuscle_
         pytest.fail("the run did not settle in 30 steps")
 
 
-def test_the_vector_environment_runs_the_batched_plant_like_single_ones():
+def test_the_vector_environment_runs_its_runs_like_single_ones():
     vec = gymnasium.make_vec("smamuscle/Recruitment-v0", num_envs=4, vectorization_mode="vector_entry_point",
                              scenario="paper-kalman")
     single = gymnasium.make("smamuscle/Recruitment-v0", scenario="paper-kalman")
@@ -50,8 +50,6 @@ def test_the_vector_environment_runs_the_batched_plant_like_single_ones():
         obs, reward, terminated, truncated, _ = vec.step(actions)
         one, *_ = single.step(actions[2])
     assert obs.shape == (4, 2) and reward.shape == (4,)
-    with pytest.raises(ValueError, match="together"):
-        vec.reset(options={"reset_mask": np.array([True, False, True, True])})
 
 
 def _single(**kwargs):
@@ -146,3 +144,42 @@ def test_a_gymnasium_episode_is_observed_and_recorded_like_a_run(tmp_path):
     found = read(tmp_path / "episode.rrd")
     np.testing.assert_array_equal(scalars(found, "/force/measured")[:, 0], measured[:-1])  # each broadcast step
     assert len(scalars(found, "/force/reference")) == len(actions)
+
+
+def _steps(vec, n):
+    return [vec.step(np.full((vec.num_envs, 2), 0.2)) for _ in range(n)]
+
+
+def test_next_step_autoreset_restarts_an_ended_episode_on_the_following_step():
+    from gymnasium.vector import AutoresetMode
+    vec = _vector(max_steps=4, autoreset_mode=AutoresetMode.NEXT_STEP)
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    first, _ = vec.reset(seed=2)
+    (*_, (_, _, _, truncated, info), (obs, reward, terminated, truncated_after, info_after)) = _steps(vec, 4)
+    assert truncated.all() and list(info["t"]) == [3, 3, 3]
+    assert not (terminated | truncated_after).any() and (reward == 0).all() and list(info_after["t"]) == [0, 0, 0]
+    np.testing.assert_array_equal(obs[:, 1], first[:, 1])             # a new episode starts at y_ref(0)
+    assert _steps(vec, 1)[0][4]["t"].tolist() == [1, 1, 1]               # and runs on, with no reset() called
+
+
+def test_same_step_autoreset_reports_the_final_observation_and_restarts_at_once():
+    from gymnasium.vector import AutoresetMode
+    vec = _vector(max_steps=4, autoreset_mode="SameStep")
+    vec.reset(seed=2)
+    *_, (obs, _, _, truncated, info) = _steps(vec, 3)
+    assert truncated.all() and list(info["t"]) == [0, 0, 0] and len(info["final_obs"]) == 3
+    assert all(f is not None and f.shape == obs[0].shape for f in info["final_obs"])
+    assert [i["t"] for i in info["final_info"]] == [3, 3, 3]
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+
+
+def test_a_partial_reset_restarts_only_the_masked_sub_environments():
+    vec = _vector(max_steps=10)
+    vec.reset(seed=4)
+    _steps(vec, 3)
+    obs, info = vec.reset(options={"reset_mask": np.array([True, False, True])})
+    assert list(info["t"]) == [0, 3, 0]
+    with pytest.raises(ValueError, match="one bool per sub-environment"):
+        vec.reset(options={"reset_mask": np.array([True, False])})
+    with pytest.raises(ValueError, match="autoreset_mode must be one of"):
+        _vector(autoreset_mode="sometimes")
