@@ -201,11 +201,12 @@ class Bench:
     def dask_overhead(self) -> Row:
         """The same campaign on a 2-worker Dask LocalCluster and on the local executor (2 processes),
         interleaved twice, the best of each (this machine's timings vary by ±20 % between runs)."""
-        from . import campaign, executors
+        from . import campaign
+        from . import campaign_executors as executors
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "bench.toml"
             path.write_text(DASK_CAMPAIGN)
-            spec = campaign.load(path)
+            spec = campaign.read_checked(path)
             times = {"local": np.inf, "dask": np.inf}
             for repeat in range(2):
                 for name, make in (("local", lambda: executors.Processes(2)),

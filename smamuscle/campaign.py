@@ -14,7 +14,7 @@ listed); :func:`check` builds each distinct cell's setup once, so a bad value is
 :class:`CampaignError` naming its line before anything runs; :func:`load` does both.
 
 The runs of a cell are split into chunks of ``chunk_runs``; each chunk is one task for an
-executor (:mod:`smamuscle.executors`) and, once done, one Parquet file in ``DIR/runs/``
+executor (:mod:`smamuscle.campaign_executors`) and, once done, one Parquet file in ``DIR/runs/``
 written atomically, whose schema metadata holds its identity (the campaign file's SHA-256,
 the seed, the cell and the runs). ``DIR/campaign.json`` is the campaign and a manifest of
 the saved chunks (cell, runs, rows, SHA-256 of the file), rewritten atomically after the
@@ -117,7 +117,7 @@ class Campaign:
     fixed: tuple[tuple[str, object], ...]
     axis_types: tuple[tuple[str, str], ...]        # axis -> "int", "float", "bool" or "str"
     tables: int = 0                                # [[cells]] tables
-    where: _Locator = field(default=None, compare=False, repr=False)  # type: ignore[assignment]  # set by load
+    where: _Locator | None = field(default=None, compare=False, repr=False)   # set by read()
 
     def chunks(self) -> list[Chunk]:
         return [Chunk(cell, first, min(self.chunk_runs, self.runs - first))
@@ -135,9 +135,9 @@ class Campaign:
 
     @property
     def locator(self) -> _Locator:
-        """Where the keys are in the file (a campaign is made by :func:`load`, which sets it)."""
+        """Where the keys are in the file (a campaign is made by :func:`read`, which sets it)."""
         if self.where is None:
-            raise ValueError("this Campaign was not loaded from a file; use smamuscle.campaign.load(path)")
+            raise ValueError("this Campaign was not read from a file; use smamuscle.campaign.read(path)")
         return self.where
 
     def line(self, key: str) -> int:
@@ -165,8 +165,8 @@ class Size(NamedTuple):
 
 # --- reading and checking the file ---------------------------------------------------------
 
-def load(path, check_size=None, progress: bool = False) -> Campaign:
-    """Read and check a campaign file (:func:`read`, then :func:`check`)."""
+def read_checked(path, check_size=None, progress: bool = False) -> Campaign:
+    """Read a campaign file and check every cell (:func:`read`, then :func:`check`)."""
     campaign = read(path, check_size)
     check(campaign, progress=progress)
     return campaign

@@ -713,7 +713,7 @@ def cmd_bench(args) -> int:
 
 def cmd_campaign(args) -> int:
     from . import campaign as campaigns
-    from . import executors
+    from . import campaign_executors as executors
     if args.verify and args.resume:
         raise UsageError("--verify checks a finished --out and --resume runs in it; give one of them")
     if args.out.exists() and not args.out.is_dir():
@@ -864,7 +864,7 @@ def _check_scheduler(address: str) -> None:
         from distributed.comm.addressing import parse_address, parse_host_port
         from distributed.comm.registry import get_backend
     except ImportError:
-        from .executors import DASK_EXTRA
+        from .campaign_executors import DASK_EXTRA
         raise UsageError(DASK_EXTRA) from None
     try:
         scheme, location = parse_address(address)
@@ -880,14 +880,14 @@ def _check_scheduler(address: str) -> None:
 
 def _local_workers(args, n_chunks: int) -> int:
     """Worker processes on this machine: local ones, a LocalCluster's, none for a --scheduler."""
-    from .executors import cores
+    from .campaign_executors import cores
     if args.scheduler:
         return 0
     return args.dask_workers or min(args.workers or cores(), n_chunks)
 
 
 def _executor(args, n_chunks: int):
-    from . import executors
+    from . import campaign_executors as executors
     if args.dask_workers or args.scheduler:
         what = f"reach the Dask scheduler {args.scheduler}" if args.scheduler else "start a Dask LocalCluster"
         try:

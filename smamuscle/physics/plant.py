@@ -13,7 +13,7 @@ Per control period (:meth:`PhysicsPlant.advance`):
 2. ``n_sub = control_period_s / physics_step_s`` physics steps run, each
    SMA step (thermal + phase + constitutive, :mod:`smamuscle.physics.sma`, strain from
    the MuJoCo tendon length) → actuator ctrl = wire tension → one MuJoCo step, for all
-   runs at once on per-thread shards (:mod:`smamuscle.physics.executor`). A scene with
+   runs at once on per-thread shards (:mod:`smamuscle.physics.shards`). A scene with
    no degree of freedom (isometric) has nothing for MuJoCo to integrate: its wires keep
    their length, so only the SMA steps run and MuJoCo computes the outputs once;
 3. the output is read and passes the sensor (latency, additive Gaussian noise).
@@ -59,7 +59,7 @@ from ..plant import (
     subsystem_seeds,
 )
 from . import mjcf, sma
-from .executor import Shard, Shards
+from .shards import Shard, Shards
 from .wire import PER_UNIT_FIELDS, ZERO_CELSIUS_K, Variability, WireParams
 
 #: Selectable measured outputs and their units (see the module docstring).
@@ -282,7 +282,7 @@ class PhysicsPlant:
     """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see the module docstring.
 
     ``n_threads``: the runs are split into at most this many shards (of at least
-    :data:`~smamuscle.physics.executor.MIN_RUNS_PER_THREAD` runs each), each stepped by its
+    :data:`~smamuscle.physics.shards.MIN_RUNS_PER_THREAD` runs each), each stepped by its
     own thread on its own single-threaded Batch; fewer runs share one Batch on MuJoCo's own
     ``n_threads`` threads. Results do not depend on it. The shards' NumPy parts share one
     GIL, so more than two to four threads do not help.
@@ -496,7 +496,7 @@ class PhysicsPlant:
 
     def period_data(self, name: str) -> np.ndarray:
         """MjData field ``name`` of every active run at the end of the last control period,
-        ``(n_runs, ...)``; one of :data:`~smamuscle.physics.executor.PERIOD_FIELDS`."""
+        ``(n_runs, ...)``; one of :data:`~smamuscle.physics.shards.PERIOD_FIELDS`."""
         return self.shards.gather(lambda s: s.period_data[name])
 
     def unit_signals(self) -> dict:

@@ -19,7 +19,7 @@ import pyarrow.dataset as ds
 import pytest
 
 from smamuscle import campaign as campaigns
-from smamuscle import executors
+from smamuscle import campaign_executors as executors
 from smamuscle.cli import main
 
 SMALL = """\
@@ -120,7 +120,7 @@ def test_run_k_of_a_cell_is_smamuscle_run_with_the_same_settings(small_run, tmp_
 
 def test_every_executor_gives_the_same_results(small_run, tmp_path):
     path, out = small_run
-    spec = campaigns.load(path)
+    spec = campaigns.read_checked(path)
     processes = executors.Processes(2)
     try:
         campaigns.run(spec, tmp_path / "processes", processes, progress=False)
@@ -134,7 +134,7 @@ def test_dask_local_cluster_gives_the_same_results(small_run, tmp_path):
     path, out = small_run
     dask = executors.Dask(workers=2)
     try:
-        campaigns.run(campaigns.load(path), tmp_path / "dask", dask, progress=False)
+        campaigns.run(campaigns.read_checked(path), tmp_path / "dask", dask, progress=False)
     finally:
         dask.close()
     _same_results(out, tmp_path / "dask")
@@ -212,7 +212,7 @@ def _wait_for_chunks(out: Path, n: int, process: subprocess.Popen, timeout_s: fl
 def test_an_interrupted_campaign_resumes_to_the_uninterrupted_results(stop, tmp_path):
     path = _write(tmp_path, SLOW)
     reference = tmp_path / "reference"
-    campaigns.run(campaigns.load(path), reference, executors.InProcess(), progress=False)
+    campaigns.run(campaigns.read_checked(path), reference, executors.InProcess(), progress=False)
     out = tmp_path / "out"
     process = _start(path, out, "--workers", "2")
     _wait_for_chunks(out, 2, process)
@@ -221,7 +221,7 @@ def test_an_interrupted_campaign_resumes_to_the_uninterrupted_results(stop, tmp_
     assert process.returncode == 130, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and f"resume with: smamuscle campaign {path} --out {out} --resume" in lines[0]
-    saved = campaigns.chunks_saved(campaigns.load(path), out)
+    saved = campaigns.chunks_saved(campaigns.read_checked(path), out)
     assert 2 <= saved < 16 and f"interrupted; {saved} of 16 chunks are saved" in lines[0]
     assert main(["campaign", str(path), "--out", str(out), "--resume"]) == 0
     _same_results(reference, out)
@@ -453,7 +453,7 @@ def test_each_distinct_setup_is_built_once_and_a_script_runs_once(tmp_path):
     noise = ", ".join(str(k / 10) for k in range(10))
     path = _write(tmp_path, f"scenario = 'counted.py'\nruns = 2\n[grid]\nlabel = ['a', 'b', 'c']\n"
                   f"sensor_noise_sd = [{noise}]\n")
-    campaign = campaigns.load(path)
+    campaign = campaigns.read_checked(path)
     assert len(campaign.cells) == 30
     assert sorted(log.read_text().split()) == ["build"] * 10 + ["load"]
 

@@ -1,10 +1,10 @@
-"""The hostile-input battery (README, Reliability): every class of bad input the tool was
+"""The hostile-input battery (docs/reliability.md): every class of bad input the tool was
 tried with, driven through the real CLI. Each case must give its exit code and at most one
 line on stderr, never a traceback, and leave nothing half-written behind.
 
 ``CASES`` is the one-shot battery (argv -> exit code and a message fragment); the tests
-after it are the cases that need a process, a pipe or a file prepared first. The README's
-reliability table counts them per class: ``test_the_readme_table_counts_this_battery``
+after it are the cases that need a process, a pipe or a file prepared first. The
+reliability table of docs/reliability.md counts them per class: ``test_the_readme_table_counts_this_battery``
 keeps the two equal, counting the tests
 marked ``@pytest.mark.hostile(kind)`` across the suite too.
 """
@@ -22,7 +22,7 @@ import pytest
 
 from smamuscle.cli import main
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+README = Path(__file__).resolve().parents[2] / "docs" / "reliability.md"
 
 
 @dataclass(frozen=True)

@@ -101,8 +101,9 @@ def test_scripts_use_public_functions_only(script):
 
 
 def _readme_commands():
-    readme = (ROOT / "README.md").read_text()
-    for block in re.findall(r"```bash\n(.*?)```", readme, re.S):
+    """The smamuscle commands of the README's and the docs' bash blocks."""
+    text = "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted(ROOT.glob("docs/*.md"))])
+    for block in re.findall(r"```bash\n(.*?)```", text, re.S):
         for line in block.splitlines():
             line = line.split(" #")[0].strip()
             for part in line.split("&&"):
