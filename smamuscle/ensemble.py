@@ -18,8 +18,9 @@ Two exact samplers of the same process:
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import overload
 
 import numpy as np
 
@@ -29,9 +30,108 @@ _S30, _S27, _S31, _S11 = (np.uint64(s) for s in (30, 27, 31, 11))
 _TO_UNIT = 2.0 ** -53
 
 
-def stream_keys(run_seeds: Sequence[np.random.SeedSequence], n_streams: int) -> np.ndarray:
-    """64-bit stream keys ``(n_runs, n_streams)``, one per agent, from each run's seed."""
-    return np.stack([seq.generate_state(n_streams, dtype=np.uint64) for seq in run_seeds])
+class RunSeeds(Sequence[np.random.SeedSequence]):
+    """The seed of each run index k of campaign seed ``seed``: ``SeedSequence(seed, spawn_key=(k,))``,
+    made when read (a Monte Carlo of 10,000 runs needs only their stream keys, which
+    :func:`stream_keys` computes from ``entropy`` and ``spawn_keys``)."""
+
+    def __init__(self, seed: int, runs: Iterable[int] | np.ndarray):
+        self.entropy = int(seed)
+        self.runs = tuple(int(k) for k in runs)
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    @overload
+    def __getitem__(self, i: int) -> np.random.SeedSequence: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> RunSeeds: ...
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return RunSeeds(self.entropy, self.runs[i])
+        return np.random.SeedSequence(self.entropy, spawn_key=(self.runs[i],))
+
+    @property
+    def spawn_keys(self) -> list[tuple[int, ...]]:
+        return [(k,) for k in self.runs]
+
+
+def stream_keys(run_seeds: Sequence[np.random.SeedSequence], n_streams: int,
+                subsystem: int | None = None) -> np.ndarray:
+    """64-bit stream keys ``(n_runs, n_streams)``, one per agent: ``generate_state`` of each
+    run's seed, or of its child ``subsystem`` (``SeedSequence(entropy, spawn_key + (subsystem,))``).
+
+    Runs of one integer entropy whose spawn keys are small integers of one length (every
+    run of a campaign) take NumPy's SeedSequence algorithm vectorised over the runs:
+    the same words, without a Python object per run."""
+    extra = () if subsystem is None else (subsystem,)
+    entropies: set[object]
+    if isinstance(run_seeds, RunSeeds):                 # no object per run
+        entropies, keys = {run_seeds.entropy}, [k + extra for k in run_seeds.spawn_keys]
+    else:
+        entropies, keys = {seq.entropy for seq in run_seeds}, [tuple(seq.spawn_key) + extra for seq in run_seeds]
+    entropy = entropies.pop() if len(entropies) == 1 else None
+    if isinstance(entropy, int) and entropy >= 0 and len({len(k) for k in keys}) == 1:
+        spawn = np.array(keys, dtype=object).reshape(len(keys), -1)
+        if spawn.size and (spawn < 2**32).all() and (spawn >= 0).all():
+            return _seed_sequence_keys(entropy, spawn.astype(np.uint32), n_streams)
+    return np.stack([np.random.SeedSequence(seq.entropy, spawn_key=seq.spawn_key + extra).generate_state(
+        n_streams, dtype=np.uint64) for seq in run_seeds])
+
+
+# NumPy's SeedSequence (numpy/random/bit_generator.pyx, after O'Neill's seed_seq): its pool of
+# four 32-bit words from the entropy and the spawn key, then the words it generates from it
+_POOL, _INIT_A, _MULT_A, _INIT_B, _MULT_B = 4, 0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R, _XSHIFT = np.uint32(0xCA01F9DD), np.uint32(0x4973F715), np.uint32(16)
+
+
+def _words(n: int) -> list[int]:
+    """An integer as little-endian 32-bit words (0 is one word), as SeedSequence coerces it."""
+    words = [n & 0xFFFFFFFF]
+    while n >> 32:
+        n >>= 32
+        words.append(n & 0xFFFFFFFF)
+    return words
+
+
+def _seed_sequence_keys(entropy: int, spawn: np.ndarray, n_streams: int) -> np.ndarray:
+    """``SeedSequence(entropy, spawn_key=row).generate_state(n_streams, uint64)`` for every row
+    of ``spawn`` ``(n_runs, L)`` (uint32 words), vectorised over the rows."""
+    n_runs = spawn.shape[0]
+    run_words = _words(entropy)
+    run_words += [0] * max(0, _POOL - len(run_words))          # padded when there is a spawn key
+    data = [np.full(n_runs, w, dtype=np.uint32) for w in run_words] + list(spawn.T)
+    hash_const = _INIT_A
+
+    def hashmix(value):
+        nonlocal hash_const
+        value = value ^ np.uint32(hash_const)
+        hash_const = (hash_const * _MULT_A) & 0xFFFFFFFF
+        value = value * np.uint32(hash_const)
+        return value ^ (value >> _XSHIFT)
+
+    def mix(x, y):
+        result = _MIX_L * x - _MIX_R * y
+        return result ^ (result >> _XSHIFT)
+
+    pool = [hashmix(data[i]) for i in range(_POOL)]
+    for i_src in range(_POOL):
+        for i_dst in range(_POOL):
+            if i_src != i_dst:
+                pool[i_dst] = mix(pool[i_dst], hashmix(pool[i_src]))
+    for value in data[_POOL:]:
+        for i_dst in range(_POOL):
+            pool[i_dst] = mix(pool[i_dst], hashmix(value))
+    state = np.empty((n_runs, 2 * n_streams), dtype=np.uint32)
+    hash_const = _INIT_B
+    for i in range(2 * n_streams):
+        value = pool[i % _POOL] ^ np.uint32(hash_const)
+        hash_const = (hash_const * _MULT_B) & 0xFFFFFFFF
+        value = value * np.uint32(hash_const)
+        state[:, i] = value ^ (value >> _XSHIFT)
+    return state.astype("<u4").view("<u8").astype(np.uint64)
 
 
 def uniforms(keys: np.ndarray, step: int) -> np.ndarray:

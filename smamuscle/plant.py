@@ -35,9 +35,9 @@ UNIT_FORCES = "unit forces"
 PLANT_MODES = ("per-agent", "aggregate")
 
 
-def run_seeds(seed: int, runs: Iterable[int] | np.ndarray) -> list[np.random.SeedSequence]:
+def run_seeds(seed: int, runs: Iterable[int] | np.ndarray) -> ensemble.RunSeeds:
     """The seed of each run index k: ``SeedSequence(seed, spawn_key=(k,))``."""
-    return [np.random.SeedSequence(seed, spawn_key=(int(k),)) for k in runs]
+    return ensemble.RunSeeds(seed, runs)
 
 
 def subsystem_seeds(seeds: Sequence[np.random.SeedSequence], subsystem: int):
@@ -155,8 +155,8 @@ class SensorReadings:
     def __init__(self, sensor: Sensor, seeds, output: np.ndarray):
         self.sensor = sensor
         noisy, drops = sensor.noise_sd > 0, sensor.dropout > 0   # keys for 10,000 runs cost ~0.1 s
-        self.keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_NOISE), 2) if noisy else None
-        self.drop_keys = ensemble.stream_keys(subsystem_seeds(seeds, SENSOR_DROPOUT), 1) if drops else None
+        self.keys = ensemble.stream_keys(seeds, 2, SENSOR_NOISE) if noisy else None
+        self.drop_keys = ensemble.stream_keys(seeds, 1, SENSOR_DROPOUT) if drops else None
         self.history = [output] * (sensor.latency_periods + 1)
         self.period = 0
 
@@ -244,15 +244,14 @@ class MarkovPlant:
 
     def reset(self, seeds):
         run, m = self._run, self.agent_model.n_states
-        streams = subsystem_seeds(seeds, AGENT_STREAMS)
         run.step = 0
         if self.mode == "per-agent":
-            run.keys = ensemble.stream_keys(streams, self.n_units)
+            run.keys = ensemble.stream_keys(seeds, self.n_units, AGENT_STREAMS)
             run.states = np.zeros((len(seeds), self.n_units), dtype=np.int8)
             run.counts = ensemble.counts_of(run.states, m)
         else:
             splits = self._support.shape[1] - 1              # one stream per run, block, column and split
-            run.keys = ensemble.stream_keys(streams, 2 * m * splits).reshape(len(seeds), 2, m, splits)
+            run.keys = ensemble.stream_keys(seeds, 2 * m * splits, AGENT_STREAMS).reshape(len(seeds), 2, m, splits)
             run.counts = np.zeros((len(seeds), m), dtype=np.int64)
             run.counts[:, 0] = self.n_units - self.n_dead
             run.dead = np.zeros((len(seeds), m), dtype=np.int64)        # the broken units' counts

@@ -5,6 +5,7 @@ pin the mixer and the stream layout: the t-th draw of the stream with key k is
 ``mix(k + (t + 1) * 0x9E3779B97F4A7C15)``, its top 53 bits a uniform in [0, 1).
 """
 import numpy as np
+import pytest
 
 from smamuscle import ensemble
 
@@ -38,3 +39,19 @@ def test_every_key_follows_the_reference_stream():
         words = reference_splitmix64(int(key), 40)
         got = [ensemble.uniforms(keys, t)[0, k] for t in range(40)]
         assert got == [(w >> 11) * 2.0 ** -53 for w in words]
+
+
+@pytest.mark.parametrize("seed", [0, 7, 2**32 - 1, 2**32 + 5, 2**70 + 3])
+@pytest.mark.parametrize("subsystem", [None, 0, 3])
+def test_stream_keys_are_numpys_seed_sequence_words_vectorised(seed, subsystem):
+    """The vectorised SeedSequence gives generate_state's words exactly (and falls back to it
+    for keys it does not cover: a run index of 2^32 or more)."""
+    from smamuscle.plant import run_seeds, subsystem_seeds
+    seeds = run_seeds(seed, [0, 1, 2, 99_999, 2**32 - 1])
+    for n_streams in (1, 2, 3, 50, 129):
+        reference = np.stack([(s if subsystem is None else subsystem_seeds([s], subsystem)[0])
+                              .generate_state(n_streams, dtype=np.uint64) for s in seeds])
+        np.testing.assert_array_equal(ensemble.stream_keys(seeds, n_streams, subsystem), reference)
+    large = run_seeds(seed, [2**32, 3])                  # two-word spawn keys: the per-seed path
+    np.testing.assert_array_equal(ensemble.stream_keys(large, 4), np.stack([s.generate_state(4, np.uint64)
+                                                                           for s in large]))
