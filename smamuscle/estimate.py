@@ -211,14 +211,15 @@ class Kalman:
             P_pred = A_prev @ P @ A_prev.transpose(0, 2, 1) + Q
         else:
             x_pred, P_pred = x, P
-        nis = np.where(missing, np.nan, self.innovation_squared(x_pred, P_pred, z))
         if self.engine == "filterpy":
+            nis = self.innovation_squared(x_pred, P_pred, z)
             x, P = _filterpy_steps(x, P, z, A_prev, None if A_prev is None else Q, self, missing)
         else:
-            x_new, P_new = _update(x_pred, P_pred, z, self.model.H, self.measurement_covariance(x_pred), self.pinv)
+            x_new, P_new, nis = _update(x_pred, P_pred, z, self.model.H, self.measurement_covariance(x_pred),
+                                        self.pinv)
             x, P = (x_new, P_new) if not missing.any() else (
                 np.where(missing[:, None], x_pred, x_new), np.where(missing[:, None, None], P_pred, P_new))
-        return EstimatorState(project_to_simplex(x, self.n_total), P, nis)
+        return EstimatorState(project_to_simplex(x, self.n_total), P, np.where(missing, np.nan, nis))
 
     def innovation_squared(self, x, P, z) -> np.ndarray:
         """NIS ν S⁺ ν of the update from the prediction (x, P): about 1 per informative
@@ -294,14 +295,16 @@ def predict(estimator, state: EstimatorState, broadcast) -> EstimatorState:
 
 
 def _update(x, P, z, H, R, pinv):
-    """Eq 19 with the Joseph form, exactly as filterpy's KalmanFilter.update."""
+    """Eq 19 with the Joseph form, exactly as filterpy's KalmanFilter.update; also the
+    update's NIS ν S⁺ ν from the same S⁺ (:meth:`Kalman.innovation_squared`)."""
     PHT = P @ H.T
-    S = H @ PHT + R
-    gain = PHT @ pinv(S)
-    x = x + np.einsum("rij,rj->ri", gain, z - (x[:, None, :] * H).sum(axis=-1))
+    S_pinv = pinv(H @ PHT + R)
+    gain = PHT @ S_pinv
+    nu = z - (x[:, None, :] * H).sum(axis=-1)
+    x = x + np.einsum("rij,rj->ri", gain, nu)
     I_KH = np.eye(x.shape[-1]) - gain @ H
     P = I_KH @ P @ I_KH.transpose(0, 2, 1) + gain @ R @ gain.transpose(0, 2, 1)
-    return x, P
+    return x, P, np.einsum("ri,rij,rj->r", nu, S_pinv, nu)
 
 
 def _filterpy_steps(x, P, z, A_prev, Q, kalman: Kalman, missing):
