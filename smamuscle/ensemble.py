@@ -124,14 +124,14 @@ def _seed_sequence_keys(entropy: int, spawn: np.ndarray, n_streams: int) -> np.n
     for value in data[_POOL:]:
         for i_dst in range(_POOL):
             pool[i_dst] = mix(pool[i_dst], hashmix(value))
-    state = np.empty((n_runs, 2 * n_streams), dtype=np.uint32)
-    hash_const = _INIT_B
-    for i in range(2 * n_streams):
-        value = pool[i % _POOL] ^ np.uint32(hash_const)
-        hash_const = (hash_const * _MULT_B) & 0xFFFFFFFF
-        value = value * np.uint32(hash_const)
-        state[:, i] = value ^ (value >> _XSHIFT)
-    return state.astype("<u4").view("<u8").astype(np.uint64)
+    n_words = 2 * n_streams                  # word i: pool[i mod 4], hashed with INIT_B·MULT_B^i, ^(i+1)
+    hash_const = np.full(n_words + 1, _MULT_B, dtype=np.uint32)
+    hash_const[0] = _INIT_B
+    hash_const = np.cumprod(hash_const, dtype=np.uint32)                    # mod 2^32
+    pool_words = np.stack(pool, axis=1)[:, np.arange(n_words) % _POOL]      # (n_runs, n_words)
+    value = (pool_words ^ hash_const[:-1]) * hash_const[1:]
+    state = value ^ (value >> _XSHIFT)
+    return np.ascontiguousarray(state, dtype="<u4").view("<u8").astype(np.uint64)
 
 
 def uniforms(keys: np.ndarray, step: int) -> np.ndarray:
