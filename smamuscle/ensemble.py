@@ -125,11 +125,11 @@ def _seed_sequence_keys(entropy: int, spawn: np.ndarray, n_streams: int) -> np.n
         for i_dst in range(_POOL):
             pool[i_dst] = mix(pool[i_dst], hashmix(value))
     n_words = 2 * n_streams                  # word i: pool[i mod 4], hashed with INIT_B·MULT_B^i, ^(i+1)
-    hash_const = np.full(n_words + 1, _MULT_B, dtype=np.uint32)
-    hash_const[0] = _INIT_B
-    hash_const = np.cumprod(hash_const, dtype=np.uint32)                    # mod 2^32
+    multipliers = np.full(n_words + 1, _MULT_B, dtype=np.uint32)
+    multipliers[0] = _INIT_B
+    word_hash = np.cumprod(multipliers, dtype=np.uint32)                   # INIT_B·MULT_B^i mod 2^32
     pool_words = np.stack(pool, axis=1)[:, np.arange(n_words) % _POOL]      # (n_runs, n_words)
-    value = (pool_words ^ hash_const[:-1]) * hash_const[1:]
+    value = (pool_words ^ word_hash[:-1]) * word_hash[1:]
     state = value ^ (value >> _XSHIFT)
     return np.ascontiguousarray(state, dtype="<u4").view("<u8").astype(np.uint64)
 
