@@ -11,7 +11,7 @@ every cell (common random numbers, which pair the comparisons between cells).
 
 :func:`read` parses the file (its sizes are known, and can be refused, before any cell is
 listed); :func:`check` builds each distinct cell's setup once, so a bad value is a
-:class:`CampaignError` naming its line before anything runs; :func:`load` does both.
+:class:`CampaignError` naming its line before anything runs; :func:`read_checked` does both.
 
 The runs of a cell are split into chunks of ``chunk_runs``; each chunk is one task for an
 executor (:mod:`smamuscle.campaign_executors`) and, once done, one Parquet file in ``DIR/runs/``

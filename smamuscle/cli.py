@@ -273,9 +273,13 @@ def _run(argv: list[str]) -> int:
         print(f"smamuscle: {_one_line(problem)}", file=sys.stderr)
         return 1
     except CalibrationError as problem:
+        if "--debug" in argv:
+            raise
         print(f"smamuscle: calibration failed: {_one_line(problem)}", file=sys.stderr)
         return 1
     except PhysicsError as problem:
+        if "--debug" in argv:
+            raise
         print(f"smamuscle: the physics failed: {_one_line(problem)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

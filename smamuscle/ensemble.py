@@ -67,18 +67,22 @@ def stream_keys(run_seeds: Sequence[np.random.SeedSequence], n_streams: int,
     run of a campaign) take NumPy's SeedSequence algorithm vectorised over the runs:
     the same words, without a Python object per run."""
     extra = () if subsystem is None else (subsystem,)
-    entropies: set[object]
+    entropies: list[object]
     if isinstance(run_seeds, RunSeeds):                 # no object per run
-        entropies, keys = {run_seeds.entropy}, [k + extra for k in run_seeds.spawn_keys]
+        entropies, keys = [run_seeds.entropy], [k + extra for k in run_seeds.spawn_keys]
     else:
-        entropies, keys = {seq.entropy for seq in run_seeds}, [tuple(seq.spawn_key) + extra for seq in run_seeds]
-    entropy = entropies.pop() if len(entropies) == 1 else None
+        usual = all(isinstance(seq.entropy, int) and seq.pool_size == _POOL for seq in run_seeds)
+        entropies = [seq.entropy for seq in run_seeds] if usual else [None, None]
+        keys = [tuple(seq.spawn_key) + extra for seq in run_seeds]
+    entropy = entropies[0] if len(set(entropies)) == 1 else None
     if isinstance(entropy, int) and entropy >= 0 and len({len(k) for k in keys}) == 1:
         spawn = np.array(keys, dtype=object).reshape(len(keys), -1)
         if spawn.size and (spawn < 2**32).all() and (spawn >= 0).all():
             return _seed_sequence_keys(entropy, spawn.astype(np.uint32), n_streams)
-    return np.stack([np.random.SeedSequence(seq.entropy, spawn_key=seq.spawn_key + extra).generate_state(
-        n_streams, dtype=np.uint64) for seq in run_seeds])
+    children = run_seeds if subsystem is None else [
+        np.random.SeedSequence(seq.entropy, spawn_key=tuple(seq.spawn_key) + extra, pool_size=seq.pool_size)
+        for seq in run_seeds]
+    return np.stack([seq.generate_state(n_streams, dtype=np.uint64) for seq in children])
 
 
 # NumPy's SeedSequence (numpy/random/bit_generator.pyx, after O'Neill's seed_seq): its pool of

@@ -34,14 +34,17 @@ vectorization_mode="vector_entry_point", autoreset_mode=..., ...)`` gives
 :class:`RecruitmentVectorEnv`: n sub-environments, sub-environment i run k + i of the seed
 (``options={"run_index": k}``). ``autoreset_mode`` (``metadata["autoreset_mode"]``):
 
-- ``AutoresetMode.DISABLED`` (the default): nothing restarts by itself; a sub-environment
-  that has settled steps on (still reporting ``terminated``), one at its horizon repeats its
-  last observation with reward 0, ``reset(options={"reset_mask": mask})`` restarts the
-  masked ones, and a step once every one has ended raises ``ResetNeeded``;
+- ``AutoresetMode.DISABLED`` (the default): nothing restarts by itself;
+  ``reset(options={"reset_mask": mask})`` restarts the masked sub-environments, and a step
+  while any has ended raises ``ResetNeeded`` naming them;
 - ``AutoresetMode.NEXT_STEP``: the step after a sub-environment's episode ends restarts it
   (its action is ignored; reward 0, not terminated or truncated);
 - ``AutoresetMode.SAME_STEP``: the step that ends an episode restarts it and returns the new
   first observation, the final one in ``info["final_obs"]`` (and ``info["final_info"]``).
+
+The infos are Gymnasium's vector layout (``VectorEnv._add_info``: an array per key with a
+``_key`` mask), the single environment's ``t``, ``y_true`` and ``settling_step``, the same
+as ``SyncVectorEnv`` over :class:`RecruitmentEnv` gives.
 
 A restarted sub-environment without a seed draws a fresh episode from ``np_random``.
 """
@@ -204,48 +207,49 @@ class RecruitmentVectorEnv(VectorEnv):
         super().reset(seed=seed)
         mask = options.get("reset_mask")
         mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        if mask.shape != (self.num_envs,):
-            raise ValueError(f"reset_mask needs one bool per sub-environment ({self.num_envs}), got shape {mask.shape}")
+        if mask.shape != (self.num_envs,) or not mask.any():
+            raise ValueError(f"reset_mask needs one bool per sub-environment ({self.num_envs}), at least one "
+                             f"true; got {mask.tolist()}")
+        if not mask.all() and any(loop._sample is None for loop in self.loops):
+            raise gymnasium.error.ResetNeeded("reset every sub-environment once (reset() without a reset_mask) "
+                                              "before a partial reset")
         self._first_run = int(options.get("run_index", self._first_run))
+        infos: dict = {}
         for i in map(int, np.flatnonzero(mask)):
             self.loops[i].start(episode_seed(self.np_random, seed), self._first_run + i)
             self._restart[i] = False
-        return self._observations(), self._infos()
+            infos = self._add_info(infos, self.loops[i].info(), i)
+        return self._observations(), infos
 
     def step(self, actions):
+        """One step of every sub-environment, autoreset as Gymnasium's SyncVectorEnv does."""
         actions = np.asarray(actions, dtype=float).reshape(self.num_envs, -1)
-        if self._mode == AutoresetMode.DISABLED and all(loop.terminated or loop.truncated for loop in self.loops):
-            raise gymnasium.error.ResetNeeded("every sub-environment's episode has ended: call reset() (or reset "
-                                              "some with options={'reset_mask': mask}) before step()")
+        ended = [i for i, loop in enumerate(self.loops) if loop.terminated or loop.truncated]
+        if self._mode == AutoresetMode.DISABLED and ended:
+            raise gymnasium.error.ResetNeeded(f"sub-environments {ended} have ended (autoreset_mode DISABLED): "
+                                              "reset them with reset(options={'reset_mask': mask}) before step()")
         reward = np.zeros(self.num_envs)
-        final = {}
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        infos: dict = {}
         for i, loop in enumerate(self.loops):
             if self._restart[i]:                        # NEXT_STEP: its episode ended at the last step
                 loop.start(episode_seed(self.np_random, None), self._first_run + i)
                 self._restart[i] = False
-            elif not loop.at_horizon:
+            else:
                 reward[i] = loop.advance(actions[i])[1]
-            if loop.terminated or loop.truncated:
-                self._restart[i] = self._mode == AutoresetMode.NEXT_STEP
-                if self._mode == AutoresetMode.SAME_STEP:
-                    final[i] = (loop.observation(), loop.info())
-        terminated = np.array([loop.terminated for loop in self.loops])
-        truncated = np.array([loop.truncated for loop in self.loops])
-        for i in final:                                 # SAME_STEP: restart now, report the final step
-            self.loops[i].start(episode_seed(self.np_random, None), self._first_run + i)
-        infos = self._infos()
-        if final:
-            infos["final_obs"] = np.array([final[i][0] if i in final else None for i in range(self.num_envs)],
-                                          dtype=object)
-            infos["final_info"] = [final[i][1] if i in final else {} for i in range(self.num_envs)]
+                terminated[i], truncated[i] = loop.terminated, loop.truncated
+                if terminated[i] or truncated[i]:
+                    self._restart[i] = self._mode == AutoresetMode.NEXT_STEP
+                    if self._mode == AutoresetMode.SAME_STEP:   # restart now, report the final step
+                        infos = self._add_info(infos, {"final_obs": loop.observation(), "final_info": loop.info()},
+                                               i)
+                        loop.start(episode_seed(self.np_random, None), self._first_run + i)
+            infos = self._add_info(infos, loop.info(), i)
         return self._observations(), reward, terminated, truncated, infos
 
     def _observations(self) -> np.ndarray:
         return np.stack([loop.observation() for loop in self.loops])
-
-    def _infos(self) -> dict:
-        return {"settling_step": np.array([loop.sample.settled_at[0] for loop in self.loops]),
-                "t": np.array([loop.sample.t for loop in self.loops])}
 
 
 if ENV_ID not in gymnasium.registry:

@@ -196,6 +196,11 @@ def compose(name: str, description: str, plant: PlantRecipe, controller: Control
     """The scenario ``plant`` × ``controller`` × ``reference``, with other ``defaults``."""
     n_units, *rest = plant.parameters
     specs = (n_units, *reference.parameters(plant.y_ref), *rest, *controller.parameters)
+    names = [p.name for p in specs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"scenario {name!r}: parameters {', '.join(twice)} are declared by more than one of its "
+                         f"recipes ({plant.name}, {controller.name}, {reference.name}); each has one owner")
 
     def build(p: Parameters) -> Setup:
         built = plant.build(p)

@@ -158,6 +158,9 @@ def closed_loop(plant: Plant, estimator: Estimator, policy: Policy, y_ref: np.nd
     plant's true output (the controller sees only the measurement).
     """
     _check_compatible(plant, estimator, policy)
+    if not len(y_ref):                            # no step to take: every run unsettled
+        plant.reset(seeds)
+        return np.full(len(seeds), metrics.UNSETTLED)
     stepper = Stepper(plant, estimator, y_ref, observers, policy, retire_settled)
     sample: Sample | None = stepper.reset(seeds)
     while sample is not None:

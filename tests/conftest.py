@@ -7,6 +7,7 @@ itself. ``pytest -m "not physics"`` then passes where MuJoCo
 cannot be imported (``.ci/run`` checks it with MuJoCo blocked).
 """
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -19,7 +20,7 @@ PHYSICS_FOLDER = Path(__file__).parent / "physics"
 
 def pytest_ignore_collect(collection_path, config):
     """Under ``-m "not physics"`` the physics folder is not even imported (it imports MuJoCo)."""
-    if "not physics" in (config.getoption("markexpr") or "") and (
+    if re.fullmatch(r"\s*not\s+physics\s*(and\s.*)?", config.getoption("markexpr") or "") and (
             collection_path == PHYSICS_FOLDER or PHYSICS_FOLDER in collection_path.parents):
         return True
     return None

@@ -6,7 +6,7 @@ import pytest
 
 from smamuscle import catalog, markov
 from smamuscle.montecarlo import montecarlo
-from smamuscle.physics import calibrate, executor
+from smamuscle.physics import calibrate, shards
 from smamuscle.physics.plant import PhysicsPlant, Rig
 from smamuscle.physics.rigs import rig, rig_parameters
 from smamuscle.physics.wire import Variability
@@ -57,8 +57,8 @@ def test_results_do_not_depend_on_the_number_of_threads_or_on_retirement(monkeyp
     and after other runs retire (with 1 run per thread allowed, 5 runs make 2-3 shards;
     by default they make one)."""
     if min_runs_per_thread:
-        monkeypatch.setattr(executor, "MIN_RUNS_PER_THREAD", min_runs_per_thread)
-        monkeypatch.setattr(executor, "MIN_RUNS_THREADED", min_runs_per_thread)
+        monkeypatch.setattr(shards, "MIN_RUNS_PER_THREAD", min_runs_per_thread)
+        monkeypatch.setattr(shards, "MIN_RUNS_THREADED", min_runs_per_thread)
     seeds = run_seeds(4, range(5))
     ys = [_drive(_plant(n_threads=n), seeds) for n in (1, 2, 3)]
     assert all(np.array_equal(ys[0], y) for y in ys[1:])

@@ -10,7 +10,7 @@ import pytest
 from smamuscle import catalog, markov
 from smamuscle.cli import main
 from smamuscle.montecarlo import run_batch
-from smamuscle.physics import executor, sma
+from smamuscle.physics import shards, sma
 from smamuscle.physics.plant import ULTIMATE_STRESS_PA, PhysicsPlant, Rig, _Meter, _Wear, _Wires
 from smamuscle.physics.wire import ZERO_CELSIUS_K, Variability, WireParams
 from smamuscle.plant import WEAR, MarkovPlant, MeteredPlant, run_seeds
@@ -128,10 +128,10 @@ def kalman():
 def test_run_k_of_a_batch_is_run_k_alone_on_any_threads_with_retirement(kalman, threads, monkeypatch):
     """Runs retire at their own settling; the energy and wear of run k are the same bits
     alone, in a batch of two shards (stepped in two threads), or on one thread."""
-    monkeypatch.setattr(executor, "MIN_RUNS_PER_THREAD", executor.MIN_RUNS_THREADED)
+    monkeypatch.setattr(shards, "MIN_RUNS_PER_THREAD", shards.MIN_RUNS_THREADED)
     setup = kalman.with_parameters(n_threads=threads).setup()
     y_ref = setup.reference_values(80)
-    batch = run_batch(setup, y_ref, 3, np.arange(2 * executor.MIN_RUNS_THREADED + 2))
+    batch = run_batch(setup, y_ref, 3, np.arange(2 * shards.MIN_RUNS_THREADED + 2))
     assert len(set(batch["steps"])) > 1                                    # they did retire apart
     for k in (4, 25):
         alone = run_batch(kalman.with_parameters(n_threads=1).setup(), y_ref, 3, np.array([k]))

@@ -35,3 +35,19 @@ def test_the_physics_imports_no_controller():
             if isinstance(node, ast.ImportFrom):
                 modules = {(node.module or "").rsplit(".", 1)[-1], *(a.name for a in node.names)}
                 assert not modules & {"control", "estimate", "controllers"}, (path.name, ast.dump(node))
+
+
+def test_compose_refuses_a_parameter_two_recipes_declare():
+    from smamuscle import paper
+    from smamuscle.scenario import ControllerRecipe, compose
+    clash = ControllerRecipe("clash", (paper.N_THREADS,), controllers.kalman)
+    with pytest.raises(ValueError, match="n_threads are declared by more than one"):
+        compose("clash", "", paper.REFRACTORY, clash)
+
+
+def test_an_empty_horizon_leaves_every_run_unsettled():
+    from smamuscle.plant import run_seeds
+    from smamuscle.simulate import closed_loop
+    setup = catalog.load("paper-kalman").setup()
+    settled = closed_loop(setup.plant, setup.estimator, setup.policy, np.zeros(0), run_seeds(0, range(3)))
+    assert settled.tolist() == [-1, -1, -1]

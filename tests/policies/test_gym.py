@@ -92,7 +92,7 @@ def test_the_vector_environment_asks_for_reset_once_every_run_has_ended():
     for _ in range(3):
         _, _, terminated, truncated, _ = vec.step(np.zeros((3, 2)))
     assert truncated.all() and not terminated.any()
-    with pytest.raises(gymnasium.error.ResetNeeded, match=r"call reset\(\)"):        # was an IndexError
+    with pytest.raises(gymnasium.error.ResetNeeded, match=r"sub-environments \[0, 1, 2\] have ended"):
         vec.step(np.zeros((3, 2)))
     vec.reset(seed=0)
     assert vec.step(np.zeros((3, 2)))[1].shape == (3,)
@@ -167,9 +167,9 @@ def test_same_step_autoreset_reports_the_final_observation_and_restarts_at_once(
     vec = _vector(max_steps=4, autoreset_mode="SameStep")
     vec.reset(seed=2)
     *_, (obs, _, _, truncated, info) = _steps(vec, 3)
-    assert truncated.all() and list(info["t"]) == [0, 0, 0] and len(info["final_obs"]) == 3
+    assert truncated.all() and list(info["t"]) == [0, 0, 0] and info["_final_obs"].all()
     assert all(f is not None and f.shape == obs[0].shape for f in info["final_obs"])
-    assert [i["t"] for i in info["final_info"]] == [3, 3, 3]
+    assert list(info["final_info"]["t"]) == [3, 3, 3]
     assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
 
 
@@ -178,8 +178,31 @@ def test_a_partial_reset_restarts_only_the_masked_sub_environments():
     vec.reset(seed=4)
     _steps(vec, 3)
     obs, info = vec.reset(options={"reset_mask": np.array([True, False, True])})
-    assert list(info["t"]) == [0, 3, 0]
-    with pytest.raises(ValueError, match="one bool per sub-environment"):
-        vec.reset(options={"reset_mask": np.array([True, False])})
+    assert list(info["_t"]) == [True, False, True] and list(info["t"][[0, 2]]) == [0, 0]
+    assert list(_steps(vec, 1)[0][4]["t"]) == [1, 4, 1]
+    for bad in ([True, False], [False, False, False]):
+        with pytest.raises(ValueError, match="one bool per sub-environment"):
+            vec.reset(options={"reset_mask": np.array(bad)})
     with pytest.raises(ValueError, match="autoreset_mode must be one of"):
         _vector(autoreset_mode="sometimes")
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_the_vector_environment_autoresets_as_gymnasiums_sync_vector_env(mode):
+    """The oracle: SyncVectorEnv over single environments, same mode. With no broadcast every unit
+    stays relaxed, so every run gives the same output and only the autoreset logic differs."""
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from smamuscle.gym import RecruitmentEnv
+    ours = _vector(max_steps=4, autoreset_mode=mode)
+    sync = SyncVectorEnv([lambda: RecruitmentEnv("paper-kalman", max_steps=4)] * 3,
+                         autoreset_mode=AutoresetMode(mode))
+    def idle(vec):
+        return [vec.step(np.zeros((3, 2))) for _ in range(9)]
+    for result, expected in zip((ours.reset(seed=1), *idle(ours)), (sync.reset(seed=1), *idle(sync))):
+        for got, want in zip(result[:-1], expected[:-1]):
+            np.testing.assert_array_equal(got, want)
+        got_info, want_info = result[-1], expected[-1]
+        assert sorted(got_info) == sorted(want_info)
+        for key in ("t", "_t", "y_true"):
+            np.testing.assert_array_equal(got_info[key], want_info[key])

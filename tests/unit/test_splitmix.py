@@ -55,3 +55,13 @@ def test_stream_keys_are_numpys_seed_sequence_words_vectorised(seed, subsystem):
     large = run_seeds(seed, [2**32, 3])                  # two-word spawn keys: the per-seed path
     np.testing.assert_array_equal(ensemble.stream_keys(large, 4), np.stack([s.generate_state(4, np.uint64)
                                                                            for s in large]))
+
+
+def test_stream_keys_of_other_seed_sequences_are_theirs():
+    """List entropy and another pool size take NumPy's own path (no vectorised shortcut)."""
+    seeds = [np.random.SeedSequence([1, 2, 3]), np.random.SeedSequence(5, pool_size=8)]
+    for subsystem in (None, 2):
+        expected = [s if subsystem is None else np.random.SeedSequence(
+            s.entropy, spawn_key=s.spawn_key + (subsystem,), pool_size=s.pool_size) for s in seeds]
+        np.testing.assert_array_equal(ensemble.stream_keys(seeds, 3, subsystem),
+                                      np.stack([s.generate_state(3, np.uint64) for s in expected]))
