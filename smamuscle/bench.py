@@ -189,7 +189,7 @@ class Bench:
         simulated = periods * _period_s(setup.plant)
         from .physics.plant import PhysicsPlant
         assert isinstance(setup.plant, PhysicsPlant)
-        tendons = setup.plant.n_tendons
+        tendons = setup.plant.bundle.n_tendons
         return Row("physics_fascicles_1e4", f"physics plant, one N = 10^4 spring-rig run on "
                    f"{tendons} fascicle tendons ({simulated:.0f} s simulated)", wall, "s",
                    ratio=simulated / wall, ratio_text=f"real-time factor {simulated / wall:.1f}x")
@@ -284,7 +284,7 @@ def _closed_loop_against_bare(sc, n_batch: int, periods: int, repeats: int):
 
     setup = sc.setup()
     plant = setup.plant
-    bare = mujoco.batch.Batch(plant.model, n_batch, plant.n_threads, persistent=True)
+    bare = mujoco.batch.Batch(plant.bundle.model, n_batch, plant.n_threads, persistent=True)
     bare.bind("ctrl")[:] = 1.0
     loop_s, bare_s = np.full((repeats, periods), np.inf), np.full((repeats, periods), np.inf)
 

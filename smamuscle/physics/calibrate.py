@@ -215,7 +215,7 @@ def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12
     n_runs = DEFAULT_RUNS[source] if n_runs is None else n_runs
     if source == "output" and n_runs < 2:
         raise ValueError("calibrating from the measured output needs n_runs >= 2 (its variance is across runs)")
-    plant = PhysicsPlant(markov.two_state(), n_units, rig, n_threads=1)
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=n_units, rig=rig, n_threads=1)
     plant.reset(run_seeds(seed, range(n_runs)))
     sampled, means = [], [_wire_means(plant)]
     with ProgressBar(2 * hold_periods, "periods", description=f"calibrating the {rig.scene} rig") as bar:

@@ -64,7 +64,7 @@ def trace(scene: str, physics_step_s: float, patterns=PATTERNS) -> dict[str, np.
     ``{pattern: (N_PERIODS,)}``. The patterns are runs of one plant with the same seed, so
     the same wires (a run's trace does not depend on the others in its batch)."""
     the_rig = rig(scene, rig_parameters(scene).with_values(physics_step_s=physics_step_s))
-    plant = PhysicsPlant(AGENT_MODEL, N_UNITS, the_rig, n_threads=1)
+    plant = PhysicsPlant(agent_model=AGENT_MODEL, n_units=N_UNITS, rig=the_rig, n_threads=1)
     plant.reset(run_seeds(SEED, [0] * len(patterns)))
     commands = np.stack([schedule(p) for p in patterns], axis=1)        # (N_PERIODS, patterns, 2)
     rows = []
@@ -104,7 +104,7 @@ def _unit(scene: str) -> str:
 
 def stable_limit_s(scene: str) -> float:
     the_rig = rig(scene, rig_parameters(scene).with_values(physics_step_s=REFERENCE_STEP_S))
-    return PhysicsPlant(AGENT_MODEL, N_UNITS, the_rig).stable_step_s
+    return PhysicsPlant(agent_model=AGENT_MODEL, n_units=N_UNITS, rig=the_rig).bundle.stable_step_s
 
 
 def study(scene: str, echo=None) -> list[dict]:

@@ -31,9 +31,13 @@ they pull); or ``"position"``, the load slide coordinate (sensor ``load_position
 in **mm**, + toward the plate (= lift, wire contraction), 0 at the reference where
 every wire has its rest length. Only the isotonic and spring scenes have a slide.
 
-The plant is frozen configuration (``agent_model``, ``n_units``, :class:`Rig`,
-:class:`~smamuscle.plant.Sensor`, ``n_threads``) plus the state of its runs; the
-compiled model is derived from the configuration once and cannot go stale.
+The plant is frozen configuration, given by keyword (``agent_model``, ``n_units``,
+:class:`Rig`, :class:`~smamuscle.plant.Sensor`, ``n_threads``, the
+:class:`~smamuscle.physics.faults.FaultSchedule`, ``fascicles``), plus the runs since
+:meth:`~PhysicsPlant.reset` (:class:`_Runs`, which the plant owns). The bundle's
+geometry (:class:`~smamuscle.physics.bundle.BundleGeometry`: the compiled model, its
+indices, the fascicles, the wire as installed) is derived from the configuration once
+and cannot go stale. Each physics step of the wires is the pure kernel :func:`wire_step`.
 """
 from __future__ import annotations
 
@@ -54,11 +58,11 @@ from ..plant import (
     MarkovPlant,
     Sensor,
     SensorReadings,
-    check_unit_faults,
-    dead_units,
     subsystem_seeds,
 )
 from . import mjcf, sma
+from .bundle import BundleGeometry
+from .faults import FaultSchedule
 from .shards import Shard, Shards
 from .wire import PER_UNIT_FIELDS, ZERO_CELSIUS_K, Variability, WireParams
 
@@ -77,9 +81,6 @@ def capture_mujoco_warnings() -> None:
     """Collect MuJoCo's warnings in :data:`MUJOCO_WARNINGS`, unless a handler is installed."""
     if mujoco.get_mju_user_warning() is None:
         mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
-#: above this many wires, the MuJoCo model has this many tendons, each a fascicle of parallel
-#: wires (every wire keeps its own thermal and phase state; a fascicle's share its length)
-FASCICLES_AUTO = 100
 #: NiTi's ultimate tensile strength (~1,400 MPa, F1140): a wire past it has diverged
 ULTIMATE_STRESS_PA = 1.4e9
 #: how the heater is driven (``Rig.drive``): an ideal current source limited to
@@ -143,6 +144,11 @@ class Rig:
         return int(round(self.control_period_s / self.physics_step_s))
 
     @property
+    def heats(self) -> bool:
+        """Whether the driver can pass current at all (a current drive limited to 0 A cannot)."""
+        return self.drive == "voltage" or self.heater_current_A > 0
+
+    @property
     def output_unit(self) -> str:
         return OUTPUTS[self.output]
 
@@ -195,14 +201,14 @@ class _Meter:
     """A block's wear over one control period, accumulated in place at every physics step
     with as few passes over the wires as can be: the plant's speed matters."""
 
-    def __init__(self, wires: _Wires, max_current_A: np.ndarray):
-        wear, shape = wires.wear, max_current_A.shape
+    def __init__(self, wires: _Wires, heated: np.ndarray):
+        wear, shape = wires.wear, heated.shape
         self.params, self.wear = wires.params, wear
         # I² R(ξ) with R linear in ξ: the sums of I² and I² ξ, weighed by R at the end
         self.current_squared, self.squared_xi, self.scratch = np.zeros(shape), np.zeros(shape), np.empty(shape)
         # current flows at most in the wires heated this period, and almost always in all of
         # them: such a step is one count (``steady``); any other is metered wire by wire
-        self.heated = max_current_A > 0
+        self.heated = heated
         self.n_heated, self.steady = int(np.count_nonzero(self.heated)), 0
         self.was_on, self.buffers = wear.heater_on, (np.empty(shape, bool), np.empty(shape, bool))
         self.on_steps, self.switches = np.zeros(shape, np.int64), np.zeros(shape, np.int64)
@@ -277,9 +283,32 @@ class _Runs:
         return self.sensor
 
 
-@dataclass(frozen=True)
+def wire_step(params: WireParams, state: sma.SMAState, heater_on: np.ndarray, strain: np.ndarray,
+              rig: Rig) -> tuple[np.ndarray, sma.SMAState, np.ndarray]:
+    """One physics step of a block of wires, a pure function of the wires (``params``,
+    ``state``), the heater command and the strain the geometry gives: the driver's current
+    (:func:`~smamuscle.physics.sma.driver_current_A`, limited to ``heater_current_A`` where
+    heated, or to V/R(ξ, ε) at the step's start for a voltage drive), then the SMA step
+    (:func:`~smamuscle.physics.sma.step`). Returns (current A, new state, tension N)."""
+    if rig.drive == "voltage":
+        limit = np.divide(rig.supply_voltage_V, sma.wire_resistance_ohm(params, state.martensite_fraction, strain))
+        limit *= heater_on
+    else:
+        limit = rig.heater_current_A * heater_on
+    current = sma.driver_current_A(params, state.temperature_K, state.martensite_fraction,
+                                   rig.hold_temperature_C + ZERO_CELSIUS_K, limit, DRIVER_RESPONSE_S,
+                                   rig.physics_step_s)
+    state, tension = sma.step(params, state, current, strain, rig.physics_step_s)
+    return current, state, tension
+
+
+@dataclass(frozen=True, kw_only=True)
 class PhysicsPlant:
     """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see the module docstring.
+
+    It composes the frozen :class:`~smamuscle.physics.bundle.BundleGeometry` (derived from
+    the configuration once), the :class:`~smamuscle.physics.faults.FaultSchedule`, the pure
+    wire kernel :func:`wire_step`, and the runs since :meth:`reset` (:class:`_Runs`).
 
     ``n_threads``: the runs are split into at most this many shards (of at least
     :data:`~smamuscle.physics.shards.MIN_RUNS_PER_THREAD` runs each), each stepped by its
@@ -293,103 +322,36 @@ class PhysicsPlant:
     rig: Rig = Rig()
     sensor: Sensor = Sensor()
     n_threads: int = 2
-    dead_fraction: float = 0.0      # broken wires (the first round(f·N)): no force, FSM and heating go on
-    broadcast_loss: float = 0.0     # per-unit probability of missing a broadcast (then it keeps its state)
-    stuck_on_fraction: float = 0.0  # heaters stuck on (the last round(f·N)): heated whatever the FSM says
-    ambient_step_C: float = 0.0     # a change of the air temperature (K) ...
-    ambient_step_at: int = 0        # ... at the start of this control step: cooling changes
-    load_step_kg: float = 0.0       # mass added to the isotonic load (kg; < 0 removes) ...
-    load_step_at: int = 0           # ... at the start of this control step
-    fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: FASCICLES_AUTO)
+    faults: FaultSchedule = FaultSchedule()
+    fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: bundle.FASCICLES_AUTO)
     _runs: _Runs | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         capture_mujoco_warnings()
-        check_unit_faults(self.dead_fraction, self.broadcast_loss)
-        if isinstance(self.fascicles, bool) or int(self.fascicles) != self.fascicles or self.fascicles < 0 \
-                or self.fascicles > self.n_units:
-            raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={self.n_units}, "
-                             f"got {self.fascicles!r}")
-        if self.load_step_kg and self.rig.scene != "isotonic":
-            raise ValueError(f"load_step_kg needs the isotonic rig's hanging load; scene {self.rig.scene!r} has none")
-        if self.load_step_kg and self.model.body_mass[self.index.load_body_id] + self.load_step_kg <= 0:
-            raise ValueError(f"load_step_kg={self.load_step_kg:g} would leave no load "
-                             f"({self.model.body_mass[self.index.load_body_id]:.3g} kg)")
-        if not np.isfinite(self.load_step_kg) or self.load_step_at < 0:
-            raise ValueError("load_step_kg must be finite and load_step_at a control step >= 0")
-        if not np.isfinite(self.ambient_step_C) or self.ambient_step_at < 0:
-            raise ValueError("ambient_step_C must be finite and ambient_step_at a control step >= 0")
-        if not 0.0 <= self.stuck_on_fraction <= 1.0:
-            raise ValueError(f"stuck_on_fraction must be a fraction in [0, 1], got {self.stuck_on_fraction}")
         if isinstance(self.n_threads, bool) or int(self.n_threads) != self.n_threads or self.n_threads < 1:
             raise ValueError(f"n_threads must be an integer >= 1 (the number of cores to use), "
                              f"got {self.n_threads!r}")
-        if self.rig.output == "position" and self.index.position_sensor_adr < 0:
+        bundle, step_kg = self.bundle, self.faults.load_step_kg
+        if step_kg and self.rig.scene != "isotonic":
+            raise ValueError(f"load_step_kg needs the isotonic rig's hanging load; scene {self.rig.scene!r} has none")
+        if step_kg and bundle.model.body_mass[bundle.index.load_body_id] + step_kg <= 0:
+            raise ValueError(f"load_step_kg={step_kg:g} would leave no load "
+                             f"({bundle.model.body_mass[bundle.index.load_body_id]:.3g} kg)")
+        if self.rig.output == "position" and bundle.index.position_sensor_adr < 0:
             raise ValueError(f"output 'position' needs a load slide; scene {self.rig.scene!r} has none "
                              "(use output='force', or the isotonic or spring scene)")
-        limit = self.stable_step_s
+        limit = bundle.stable_step_s
         if self.rig.physics_step_s >= limit:
             raise ValueError(f"physics_step_s={self.rig.physics_step_s:g} s is past the stable limit "
                              f"{limit * 1e3:.2f} ms of scene {self.rig.scene!r} (2/ω of its fastest mode, "
-                             f"{self.fastest_mode_rad_s:.0f} rad/s, the load on austenite wires); "
+                             f"{bundle.fastest_mode_rad_s:.0f} rad/s, the load on austenite wires); "
                              f"use physics_step_s below {limit:.4g} s")
 
-    # --- derived from the configuration, once -----------------------------------------
-
     @functools.cached_property
-    def n_tendons(self) -> int:
-        """The MuJoCo tendons: one per wire up to :data:`FASCICLES_AUTO` wires, else that many
-        fascicles (or ``fascicles`` if set)."""
-        return self.fascicles or min(self.n_units, FASCICLES_AUTO)
-
-    @functools.cached_property
-    def fascicle_of(self) -> np.ndarray:
-        """``(n_units,)`` the tendon of each wire: contiguous groups whose sizes differ by ≤ 1.
-        The wires of a fascicle share its length; its tendon pulls with their summed tension."""
-        return (np.arange(self.n_units) * self.n_tendons) // self.n_units
-
-    @functools.cached_property
-    def _fascicle_starts(self) -> np.ndarray:
-        return np.searchsorted(self.fascicle_of, np.arange(self.n_tendons))
-
-    @functools.cached_property
-    def model(self) -> mujoco.MjModel:
-        return mjcf.build_model(self.rig.scene, self.n_tendons, float(np.mean(self.rig.wire.length_m)),
-                                timestep_s=self.rig.physics_step_s, n_wires=self.n_units)
-
-    @functools.cached_property
-    def index(self) -> mjcf.BundleIndex:
-        return mjcf.BundleIndex.from_model(self.model)
-
-    @functools.cached_property
-    def wire(self) -> WireParams:
-        """The rig's wire as installed: in a loaded scene the bias (weight, spring preload)
-        has stretched and oriented the cold wire, so its pre-strain is the cold strain
-        under that bias (the load then rests at the reference, lift 0); the isometric
-        wire keeps the pre-strain it was installed with."""
-        wire = self.rig.wire
-        if self.bias_tension_N == 0.0:
-            return wire
-        stress = self.bias_tension_N / float(np.mean(wire.area_m2))
-        return wire.replace(pre_strain=float(sma.cold_strain_for_stress(wire, stress)))
-
-    @functools.cached_property
-    def bias_tension_N(self) -> float:
-        """Per-wire tension of the load at rest at the reference (0: isometric)."""
-        return mjcf.bias_tension_N(self.model, np.bincount(self.fascicle_of))
-
-    @functools.cached_property
-    def fastest_mode_rad_s(self) -> float:
-        """The scene's fastest mechanical mode with austenite (stiffest) wires; 0 if none."""
-        wire = self.rig.wire
-        stiffness = wire.modulus_austenite_Pa * np.mean(wire.area_m2) / np.mean(wire.length_m)
-        return mjcf.fastest_mode_rad_s(self.model, stiffness * np.bincount(self.fascicle_of))
-
-    @property
-    def stable_step_s(self) -> float:
-        """The largest stable physics step, 2/ω (inf for a scene without a degree of freedom)."""
-        omega = self.fastest_mode_rad_s
-        return 2.0 / omega if omega > 0 else np.inf
+    def bundle(self) -> BundleGeometry:
+        """The bundle in its scene, derived from the configuration once."""
+        return BundleGeometry.build(self.rig.scene, self.rig.wire, self.n_units,
+                                    physics_step_s=self.rig.physics_step_s, fascicles=self.fascicles)
 
     @property
     def output_unit(self) -> str:
@@ -415,11 +377,11 @@ class PhysicsPlant:
     def reset(self, seeds):
         if self._runs is not None:
             self._runs.shards.close()
-        units = MarkovPlant(self.agent_model, self.n_units, broadcast_loss=self.broadcast_loss)
+        units = MarkovPlant(self.agent_model, self.n_units, broadcast_loss=self.faults.broadcast_loss)
         units.reset(seeds)
         params = self._draw_wires(seeds)
         blocks = Shards.split(len(seeds), self.n_threads)
-        shards = Shards(self.model, [self._relaxed(_take(params, b)) for b in blocks], self.n_threads)
+        shards = Shards(self.bundle.model, [self._installed(_take(params, b)) for b in blocks], self.n_threads)
         for shard in shards.shards:
             self._settle(shard)
         run = _Runs(units, shards, np.arange(len(seeds)), {k: np.zeros(len(seeds)) for k in WEAR})
@@ -428,15 +390,15 @@ class PhysicsPlant:
         run.sensor = SensorReadings(self.sensor, seeds, self.true_output())
 
     def advance(self, broadcast_params):
-        run = self._run
-        if self.ambient_step_C and run.period == self.ambient_step_at:
-            self._change_ambient(self.ambient_step_C)
-        if self.load_step_kg and run.period == self.load_step_at:
-            self._change_load(self.load_step_kg)
+        run, faults = self._run, self.faults
+        if faults.ambient_change_K(run.period):
+            self._change_ambient(faults.ambient_change_K(run.period))
+        if faults.load_change_kg(run.period):
+            self._change_load(faults.load_change_kg(run.period))
         run.period += 1
         run.units.advance(broadcast_params)
         heater_on = self.agent_model.heater_mask[run.units.unit_states()]
-        stuck = dead_units(self.stuck_on_fraction, self.n_units)
+        stuck = faults.n_stuck(self.n_units)
         if stuck:
             heater_on[:, self.n_units - stuck:] = True
         run.shards.run(lambda shard, first: self._step_shard(shard, heater_on[first:first + shard.active.size],
@@ -515,16 +477,16 @@ class PhysicsPlant:
 
     def bundle_geometry(self) -> dict:
         """Wire end points ``(n_runs, n_units, 3)`` (m) and the hook pose (``(n_runs, 3)``, wxyz)."""
-        xpos, index = self.period_data("site_xpos"), self.index
+        xpos, index = self.period_data("site_xpos"), self.bundle.index
         hook = index.hook_body_id
-        wires = self.fascicle_of                        # a fascicle's wires are drawn along its tendon
+        wires = self.bundle.fascicle_of                        # a fascicle's wires are drawn along its tendon
         return {"wire_start": xpos[:, index.anchor_site_ids[wires]], "wire_end": xpos[:, index.hook_site_ids[wires]],
                 "hook_position": self.period_data("xpos")[:, hook],
                 "hook_quat": self.period_data("xquat")[:, hook]}
 
     def bundle_static(self) -> dict:
         """Geometry that never moves: the anchor plate, the hook's box, wire radius, colour range."""
-        m, index, wire = self.model, self.index, self.rig.wire
+        m, index, wire = self.bundle.model, self.bundle.index, self.rig.wire
         data = mujoco.MjData(m)
         mujoco.mj_forward(m, data)
         plate, hook = index.plate_geom_id, index.hook_geom_id
@@ -537,13 +499,13 @@ class PhysicsPlant:
 
     def true_output(self) -> np.ndarray:
         """The selected output now (load cell in N, or load slide in mm), active runs only."""
-        index = self.index
+        index = self.bundle.index
         if self.rig.output == "force":
             return self.period_data("sensordata")[:, index.load_cell_adr]
         return self.period_data("sensordata")[:, index.position_sensor_adr] * 1e3      # m -> mm
 
     def _draw_wires(self, seeds) -> WireParams:
-        wire = self.wire
+        wire = self.bundle.wire
         per_run = [wire.with_variability(np.random.default_rng(s), (self.n_units,), self.rig.variability)
                    for s in subsystem_seeds(seeds, VARIABILITY)]
         return wire.replace(**{f: np.stack([getattr(p, f) for p in per_run]) for f in PER_UNIT_FIELDS})
@@ -558,7 +520,7 @@ class PhysicsPlant:
 
     def _change_load(self, step_kg: float) -> None:
         """Add ``step_kg`` to the hanging load of every run (MuJoCo's per-simulation mass)."""
-        load = self.index.load_body_id
+        load = self.bundle.index.load_body_id
         for shard in self.shards.shards:
             mass = shard.batch.expand("body_mass")
             if np.any(mass[:, load] + step_kg <= 0):
@@ -575,80 +537,51 @@ class PhysicsPlant:
                                           installation_temperature_K=wires.params.reference_temperature_K)
             shard.state = dataclasses.replace(wires, params=params)
 
-    def _relaxed(self, params: WireParams) -> _Wires:
-        """Wires relaxed at ambient at the reference, as installed."""
-        n_runs = np.shape(params.length_m)[0]
-        strain = params.pre_strain + (self.index.rest_length_m[self.fascicle_of] - params.length_m) / params.length_m
-        # a loaded wire is oriented by its bias; a wire held at fixed length was trained
-        # there (one heating and cooling cycle, as actuators are before use)
-        installed = sma.installed_detwinned_fraction if self.bias_tension_N else sma.trained_detwinned_fraction
-        state = sma.initial_state(params, (n_runs, self.n_units), installed(params, strain))
-        tension = sma.tension_N(params, strain, state.temperature_K, state.martensite_fraction,
-                                state.detwinned_fraction)
-        tension[:, :dead_units(self.dead_fraction, self.n_units)] = 0.0
+    def _installed(self, params: WireParams) -> _Wires:
+        """Wires relaxed at ambient at the reference, as installed; broken ones carry nothing."""
+        state, tension = self.bundle.installed(params)
+        tension[:, :self.faults.n_dead(self.n_units)] = 0.0
         return _Wires(params, state, tension, _Wear.start(tension))
 
     def _settle(self, shard: Shard) -> None:
         """Write the relaxed tensions and make the outputs consistent with them."""
-        shard.fields["ctrl"][:, _as_slice(self.index.actuator_ids)] = self._tendon_tension(shard.state.tension_N)
+        bundle = self.bundle
+        shard.fields["ctrl"][:, _as_slice(bundle.index.actuator_ids)] = bundle.tendon_tension(shard.state.tension_N)
         shard.batch.forward()
         shard.read_period_data()
 
-    def _step_shard(self, shard: Shard, heater_on: np.ndarray, first_row: int) -> None:
-        """The ``n_sub`` physics steps of one shard (called in a worker thread)."""
-        rig, wires = self.rig, shard.state
+    def _step_shard(self, shard: Shard[_Wires], heater_on: np.ndarray, first_row: int) -> None:
+        """The ``n_sub`` physics steps of one shard (called in a worker thread): the wire
+        kernel (:func:`wire_step`) at the strain of the current tendon lengths, the meter,
+        then the tensions to MuJoCo and one MuJoCo step. A bundle that cannot move keeps its
+        strain, and MuJoCo computes its outputs once, from the final tensions."""
+        rig, bundle, wires = self.rig, self.bundle, shard.state
         rows, ids = (slice(None), None) if shard.everyone else (shard.active, shard.active)
         length, ctrl = shard.fields["ten_length"], shard.fields["ctrl"]
-        tendons, actuators = _as_slice(self.index.tendon_ids), _as_slice(self.index.actuator_ids)
-        # strain = pre_strain + (L − ℓ_i) / ℓ_i = L / ℓ_i + offset, ℓ_i each unit's wire length
-        inv_length = 1.0 / np.broadcast_to(wires.params.length_m, heater_on.shape)
-        offset = wires.params.pre_strain - 1.0
-        hold_K = rig.hold_temperature_C + ZERO_CELSIUS_K
-        # the driver's limit: heater_current_A where heated (current drive), or, switching the
-        # supply voltage, V/R(ξ, ε) at each step's start (voltage drive; > 0 where heated)
-        voltage = rig.drive == "voltage"
-        max_current = heater_on.astype(np.float64) if voltage else rig.heater_current_A * heater_on
-        strain = np.multiply(self._wire_lengths(length[rows, tendons]), inv_length)
-        strain += offset
-        state, tension = wires.state, wires.tension_N
-        wires_move = self.model.nv > 0          # with no degree of freedom, lengths never change
-        n_dead = dead_units(self.dead_fraction, self.n_units)
-        turn, meter = self.shards.numpy_turn, _Meter(wires, max_current)
+        tendons, actuators = _as_slice(bundle.index.tendon_ids), _as_slice(bundle.index.actuator_ids)
+        params, state, tension = wires.params, wires.state, wires.tension_N
+        strain = bundle.strain(length[rows, tendons], params)
+        n_dead = self.faults.n_dead(self.n_units)
+        turn, meter = self.shards.numpy_turn, _Meter(wires, heater_on & rig.heats)
         for k in range(rig.n_sub):
             with turn:                          # one shard's NumPy at a time, the other steps MuJoCo
-                if wires_move and k:
-                    np.multiply(self._wire_lengths(length[rows, tendons]), inv_length, out=strain)
-                    strain += offset
-                if voltage:
-                    max_current = np.divide(rig.supply_voltage_V, sma.wire_resistance_ohm(
-                        wires.params, state.martensite_fraction, strain))
-                    max_current *= heater_on
-                current = sma.driver_current_A(wires.params, state.temperature_K, state.martensite_fraction,
-                                               hold_K, max_current, DRIVER_RESPONSE_S, rig.physics_step_s)
-                meter.heat(current, state.martensite_fraction)
-                state, tension = sma.step(wires.params, state, current, strain, rig.physics_step_s)
+                if bundle.moves and k:
+                    strain = bundle.strain(length[rows, tendons], params)
+                start_xi = state.martensite_fraction
+                current, state, tension = wire_step(params, state, heater_on, strain, rig)
+                meter.heat(current, start_xi)
                 if n_dead:
                     tension[:, :n_dead] = 0.0       # broken wires carry nothing
                 meter.load(tension)
-                if wires_move:
-                    ctrl[rows, actuators] = self._tendon_tension(tension)
-            if wires_move:
+                if bundle.moves:
+                    ctrl[rows, actuators] = bundle.tendon_tension(tension)
+            if bundle.moves:
                 self._mujoco_step(shard, ids, first_row, k)
-        if not wires_move:                      # the outputs of the final tensions
-            ctrl[rows, actuators] = self._tendon_tension(tension)
+        if not bundle.moves:                    # the outputs of the final tensions
+            ctrl[rows, actuators] = bundle.tendon_tension(tension)
             shard.batch.forward(ids=ids)
-        shard.state = _Wires(wires.params, state, tension, meter.total(rig.physics_step_s))
+        shard.state = _Wires(params, state, tension, meter.total(rig.physics_step_s))
         shard.read_period_data()
-
-    def _wire_lengths(self, tendon_lengths: np.ndarray) -> np.ndarray:
-        """``(n_runs, n_units)`` wire lengths from the tendons' (a fascicle's wires share its)."""
-        return tendon_lengths if self.n_tendons == self.n_units else tendon_lengths[:, self.fascicle_of]
-
-    def _tendon_tension(self, tension: np.ndarray) -> np.ndarray:
-        """``(n_runs, n_tendons)``: each fascicle pulls with the sum of its wires' tensions."""
-        if self.n_tendons == self.n_units:
-            return tension
-        return np.add.reduceat(tension, self._fascicle_starts, axis=1)
 
     def _mujoco_step(self, shard: Shard, ids, first_row: int, k: int) -> None:
         try:
@@ -665,8 +598,8 @@ class PhysicsPlant:
             run, kind, info = warning
             where = ""
             if kind == mujoco.mjtWarning.mjWARN_BADCTRL:   # lastinfo is the actuator
-                tendon = int(np.flatnonzero(self.index.actuator_ids == info)[0])
-                where = f", unit {int(self._fascicle_starts[tendon])}"
+                tendon = int(np.flatnonzero(self.bundle.index.actuator_ids == info)[0])
+                where = f", unit {int(self.bundle.fascicle_starts[tendon])}"
             text = f": {MUJOCO_WARNINGS[-1].strip()}" if MUJOCO_WARNINGS else ""
             raise PhysicsError(f"MuJoCo warning {kind.name} by t = {self.time_s:.3f} s "
                                f"in run position {run}{where}{text}")

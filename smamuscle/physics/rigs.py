@@ -40,6 +40,7 @@ from ..scenario import (
 )
 from . import mjcf
 from .calibrate import cached_calibration
+from .faults import FaultSchedule
 from .plant import OUTPUTS, PhysicsPlant, Rig
 from .wire import WIRE_PARAMETER, ZERO_CELSIUS_K, Variability, load_wire
 
@@ -175,12 +176,12 @@ def _build(scene: str, p: Parameters) -> PlantBuild:
     cal = cached_calibration(the_rig).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
     check_reachable(p, units.force_row)
-    plant = PhysicsPlant(
-        units, p.n_units, the_rig, sensor(p, p.latency_periods), n_threads=p.n_threads,
-        dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss, stuck_on_fraction=p.stuck_on_fraction,
-        ambient_step_C=p.ambient_step_C, ambient_step_at=p.ambient_step_at,
-        load_step_kg=p.get("load_step_kg") or 0.0, load_step_at=p.get("load_step_at") or 0,
-        fascicles=min(p.fascicles, p.n_units))
+    faults = FaultSchedule(dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss,
+                           stuck_on_fraction=p.stuck_on_fraction, ambient_step_C=p.ambient_step_C,
+                           ambient_step_at=p.ambient_step_at, load_step_kg=p.get("load_step_kg") or 0.0,
+                           load_step_at=p.get("load_step_at") or 0)
+    plant = PhysicsPlant(agent_model=units, n_units=p.n_units, rig=the_rig, sensor=sensor(p, p.latency_periods),
+                         n_threads=p.n_threads, faults=faults, fascicles=min(p.fascicles, p.n_units))
     return PlantBuild(plant, units, tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance))
 
 

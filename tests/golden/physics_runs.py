@@ -37,7 +37,7 @@ def path(scene: str) -> Path:
 def run(scene: str) -> dict:
     rig = Rig(scene, wire=WireParams(), control_period_s=0.2, physics_step_s=0.002, heater_current_A=0.17,
               hold_temperature_C=90.0)
-    plant = PhysicsPlant(markov.refractory(), N_UNITS, rig)
+    plant = PhysicsPlant(agent_model=markov.refractory(), n_units=N_UNITS, rig=rig)
     plant.reset(run_seeds(SEED, [0]))
     commands = np.random.default_rng(SEED).uniform(0.0, 0.6, size=(N_PERIODS, 1, 2))
     signals = {name: [] for name in TOLERANCES}

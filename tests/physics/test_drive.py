@@ -10,6 +10,7 @@ import pytest
 from smamuscle import catalog, markov
 from smamuscle.cli import main
 from smamuscle.physics import calibrate, sma
+from smamuscle.physics.faults import FaultSchedule
 from smamuscle.physics.plant import DRIVES, PhysicsPlant, Rig
 from smamuscle.physics.rigs import rig, rig_parameters
 from smamuscle.physics.wire import ZERO_CELSIUS_K, Variability, WireParams
@@ -40,7 +41,8 @@ def test_the_resistance_of_a_wire_by_hand():
 def _plant(n_units=4, **rig_settings):
     settings = {"control_period_s": 0.5, "physics_step_s": 0.002, "variability": EXACT, "wire": WIRE,
                 **rig_settings}
-    return PhysicsPlant(markov.two_state(), n_units, Rig(**settings), n_threads=1, stuck_on_fraction=1.0)
+    return PhysicsPlant(agent_model=markov.two_state(), n_units=n_units, rig=Rig(**settings), n_threads=1,
+                        faults=FaultSchedule(stuck_on_fraction=1.0))
 
 
 class _Spy:

@@ -1,4 +1,6 @@
 """The SMA physics plant closed in the one loop: contracts, seeds, calibration, policies."""
+import dataclasses
+import functools
 import os
 
 import numpy as np
@@ -17,7 +19,8 @@ pytestmark = pytest.mark.physics
 
 def _plant(sensor=None, n_threads=2, **rig_settings):
     rig_ = Rig(**{"control_period_s": 0.1, **rig_settings})
-    return PhysicsPlant(markov.refractory(), 8, rig_, sensor or Sensor(), n_threads)
+    return PhysicsPlant(agent_model=markov.refractory(), n_units=8, rig=rig_, sensor=sensor or Sensor(),
+                        n_threads=n_threads)
 
 
 def test_control_period_must_be_a_multiple_of_the_physics_step():
@@ -126,13 +129,15 @@ def test_kalman_policy_beats_two_state_on_the_physics():
 
 
 def test_step_guard_refuses_a_step_past_the_stable_limit_of_the_scene():
-    plant = PhysicsPlant(markov.two_state(), 4, Rig("isotonic", physics_step_s=0.006, control_period_s=0.6))
-    assert 313 < plant.fastest_mode_rad_s < 314 and abs(plant.stable_step_s - 2 / plant.fastest_mode_rad_s) < 1e-15
+    bundle = PhysicsPlant(agent_model=markov.two_state(), n_units=4,
+                          rig=Rig("isotonic", physics_step_s=0.006, control_period_s=0.6)).bundle
+    assert 313 < bundle.fastest_mode_rad_s < 314 and abs(bundle.stable_step_s - 2 / bundle.fastest_mode_rad_s) < 1e-15
     with pytest.raises(ValueError, match=r"physics_step_s=0\.01 s is past the stable limit 6\.38 ms of scene "
                                          r"'isotonic' .*use physics_step_s below 0\.00638"):
-        PhysicsPlant(markov.two_state(), 4, Rig("isotonic", physics_step_s=0.01, control_period_s=0.1))
-    assert PhysicsPlant(markov.two_state(), 4, Rig("isometric", physics_step_s=0.05,
-                                                   control_period_s=0.1)).stable_step_s == np.inf
+        PhysicsPlant(agent_model=markov.two_state(), n_units=4,
+                     rig=Rig("isotonic", physics_step_s=0.01, control_period_s=0.1))
+    isometric = Rig("isometric", physics_step_s=0.05, control_period_s=0.1)
+    assert PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=isometric).bundle.stable_step_s == np.inf
 
 
 @pytest.mark.parametrize("command", [["run", "sma-isotonic-staircase"], ["calibrate", "--scene", "spring"]])
@@ -149,9 +154,12 @@ def test_the_cli_refuses_an_unstable_step_in_one_line_with_exit_code_2(command):
 
 def test_a_divergence_past_the_guard_names_the_time_run_unit_and_quantity():
     class Unguarded(PhysicsPlant):
-        stable_step_s = np.inf
+        @functools.cached_property
+        def bundle(self):                       # a geometry whose fastest mode the guard does not see
+            return dataclasses.replace(super().bundle, fastest_mode_rad_s=0.0)
 
-    plant = Unguarded(markov.two_state(), 4, Rig("isotonic", physics_step_s=0.1, control_period_s=0.1))
+    plant = Unguarded(agent_model=markov.two_state(), n_units=4,
+                      rig=Rig("isotonic", physics_step_s=0.1, control_period_s=0.1))
     plant.reset(run_seeds(0, range(2)))
     with pytest.raises(RuntimeError, match=r"the physics diverged: wire tension .* N at t = [0-9.]+ s in run "
                                            r"position \d, unit \d .*physics_step_s=0\.1 s"):
@@ -190,7 +198,7 @@ def test_kalman_output_variance_follows_variability_and_sensor_noise():
 def test_n_units_sizes_plant_estimator_policy_and_the_mjcf():
     setup = catalog.load("sma-kalman").with_parameters(n_units=12, y_ref=10.0).setup()
     assert setup.plant.n_units == 12 and setup.estimator.n_total == 12
-    assert setup.plant.model.nu == 12 and setup.plant.index.n_units == 12
+    assert setup.plant.bundle.model.nu == 12 and setup.plant.bundle.index.n_units == 12
     assert setup.reference_values(3).tolist() == [10.0] * 3
 
 
@@ -223,7 +231,8 @@ def test_mujoco_warnings_leave_no_log_file_and_print_nothing(capfd):
     import mujoco
 
     from smamuscle.physics import plant as physics_plant
-    PhysicsPlant(markov.two_state(), 2, Rig(control_period_s=0.1))   # a plant collects MuJoCo's warnings
+    # a plant collects MuJoCo's warnings
+    PhysicsPlant(agent_model=markov.two_state(), n_units=2, rig=Rig(control_period_s=0.1))
     model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint name="j" type="slide"/>'
                                            '<geom size=".1"/></body></worldbody></mujoco>')
     data = mujoco.MjData(model)
@@ -239,7 +248,7 @@ SPRING = Rig("spring", "force", control_period_s=0.6, physics_step_s=0.005, hold
 
 
 def _spring_force(fascicles: int, commands) -> np.ndarray:
-    plant = PhysicsPlant(markov.two_state(), 20, SPRING, fascicles=fascicles)
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=20, rig=SPRING, fascicles=fascicles)
     plant.reset(run_seeds(0, range(3)))
     forces = []
     for command in commands:
@@ -266,14 +275,14 @@ def test_fascicles_pull_like_one_tendon_per_wire():
 def test_ten_thousand_wires_need_only_a_hundred_tendons():
     sc = catalog.load("sma-kalman").with_parameters(n_units=10_000, y_ref=0.6 * 10_000 * 1.592)
     setup = sc.setup()
-    assert setup.plant.model.ntendon == 100 and setup.plant.n_units == 10_000
-    assert np.bincount(setup.plant.fascicle_of).tolist() == [100] * 100
+    assert setup.plant.bundle.model.ntendon == 100 and setup.plant.n_units == 10_000
+    assert np.bincount(setup.plant.bundle.fascicle_of).tolist() == [100] * 100
     from smamuscle.simulate import simulate
     trace = simulate(sc, seed=0, runs=[0], n_steps=8, setup=setup)
     assert trace.counts.shape == (8, 1, setup.plant.agent_model.n_states)
     assert np.isclose(trace.y_true[-1, 0], 0.6 * 10_000 * 1.592, rtol=0.1)
     with pytest.raises(ValueError, match="fascicles must be"):
-        PhysicsPlant(markov.two_state(), 4, Rig(), fascicles=5)
+        PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(), fascicles=5)
 
 
 def test_the_mujoco_warning_handler_is_installed_by_a_plant_not_by_the_import():
@@ -281,7 +290,7 @@ def test_the_mujoco_warning_handler_is_installed_by_a_plant_not_by_the_import():
     import sys
     code = ("import mujoco; import smamuscle.physics.plant as p; from smamuscle import markov\n"
             "assert mujoco.get_mju_user_warning() is None, 'installed at import'\n"
-            "p.PhysicsPlant(markov.two_state(), 2, p.Rig(control_period_s=0.1))\n"
+            "p.PhysicsPlant(agent_model=markov.two_state(), n_units=2, rig=p.Rig(control_period_s=0.1))\n"
             "assert mujoco.get_mju_user_warning() is not None, 'not installed by the plant'\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr

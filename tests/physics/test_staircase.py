@@ -21,8 +21,8 @@ pytestmark = pytest.mark.physics
 
 
 def _small(scene, output, n_units=4):
-    return PhysicsPlant(markov.two_state(), n_units, Rig(scene, output, WireParams(), control_period_s=0.1,
-                                                         hold_temperature_C=70.0))
+    return PhysicsPlant(agent_model=markov.two_state(), n_units=n_units,
+                        rig=Rig(scene, output, WireParams(), control_period_s=0.1, hold_temperature_C=70.0))
 
 
 def test_position_output_reads_the_load_slide_in_mm_and_force_the_load_cell():
@@ -34,18 +34,18 @@ def test_position_output_reads_the_load_slide_in_mm_and_force_the_load_cell():
     for _ in range(3):
         for plant in (position, force):
             plant.advance(np.array([[1.0, 0.0], [0.5, 0.0]]))
-        slide = position.period_data("qpos")[:, position.index.load_qpos_adr]
-        assert position.index.position_sensor_adr >= 0
+        slide = position.period_data("qpos")[:, position.bundle.index.load_qpos_adr]
+        assert position.bundle.index.position_sensor_adr >= 0
         np.testing.assert_allclose(position.measure(), 1e3 * slide, rtol=1e-12)
         np.testing.assert_array_equal(force.measure(),
-                                      force.period_data("sensordata")[:, force.index.load_cell_adr])
+                                      force.period_data("sensordata")[:, force.bundle.index.load_cell_adr])
 
 
 def test_output_option_is_validated():
     with pytest.raises(ValueError, match="output must be one of 'force', 'position'"):
         _small("spring", "lift")
     with pytest.raises(ValueError, match="needs a load slide; scene 'isometric' has none"):
-        PhysicsPlant(markov.two_state(), 4, Rig("isometric", "position"))
+        PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig("isometric", "position"))
 
 
 def test_the_isotonic_load_cell_is_refused_as_a_calibration_output():

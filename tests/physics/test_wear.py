@@ -11,6 +11,7 @@ from smamuscle import catalog, markov
 from smamuscle.cli import main
 from smamuscle.montecarlo import run_batch
 from smamuscle.physics import shards, sma
+from smamuscle.physics.faults import FaultSchedule
 from smamuscle.physics.plant import ULTIMATE_STRESS_PA, PhysicsPlant, Rig, _Meter, _Wear, _Wires
 from smamuscle.physics.wire import ZERO_CELSIUS_K, Variability, WireParams
 from smamuscle.plant import WEAR, MarkovPlant, MeteredPlant, run_seeds
@@ -26,8 +27,8 @@ EXACT = Variability(0.0, 0.0, 0.0)
 
 def _plant(model=None, n_units=4, stuck_on_fraction=0.0, **rig):
     settings = {"control_period_s": 0.2, "physics_step_s": 0.002, "variability": EXACT, **rig}
-    return PhysicsPlant(model or markov.refractory(), n_units, Rig(**settings), n_threads=1,
-                        stuck_on_fraction=stuck_on_fraction)
+    return PhysicsPlant(agent_model=model or markov.refractory(), n_units=n_units, rig=Rig(**settings), n_threads=1,
+                        faults=FaultSchedule(stuck_on_fraction=stuck_on_fraction))
 
 
 def _drive(plant, broadcasts, runs=(0,)):
@@ -61,7 +62,7 @@ def test_a_wire_held_at_a_known_current_takes_i_squared_r_t():
 def test_a_bundle_never_recruited_takes_no_energy_and_keeps_its_installed_stress():
     plant = _plant()
     wear = _drive(plant, np.zeros((4, 2)))
-    installed = plant.tension_N / plant.wire.area_m2 * 1e-6                 # relaxed: never moved
+    installed = plant.tension_N / plant.bundle.wire.area_m2 * 1e-6                 # relaxed: never moved
     assert wear["joule_energy_J"][0] == wear["heater_on_fraction"][0] == 0.0
     assert wear["actuation_cycles_max"][0] == 0.0
     np.testing.assert_allclose(wear["peak_stress_MPa"], installed.max(), rtol=1e-12)
@@ -88,7 +89,8 @@ def test_the_meter_counts_every_step_of_a_period():
     resistance = sma.joule_power_W(wire, sma.initial_state(wire, ()), 1.0)         # cold martensite
 
     def period(max_current, currents, tensions=None):                   # from the last period's wear
-        meter = _Meter(_Wires(wire, sma.initial_state(wire, shape), np.zeros(shape), wear), np.array([max_current]))
+        meter = _Meter(_Wires(wire, sma.initial_state(wire, shape), np.zeros(shape), wear),
+                       np.array([max_current]) > 0)
         for current, tension in zip(currents, np.zeros((6, 3)) if tensions is None else tensions):
             meter.heat(np.array([current]), np.ones(shape))
             meter.load(np.array([tension]))
@@ -112,7 +114,7 @@ def test_the_meter_counts_every_step_of_a_period():
 def test_peak_stress_reaches_the_hot_isometric_stress_and_stays_below_the_guard():
     plant = _plant(n_units=3, stuck_on_fraction=1.0)
     wear = _drive(plant, np.zeros((15, 2)))                        # 3 s heated: austenite, held at 90 °C
-    wire = plant.wire
+    wire = plant.bundle.wire
     hot = sma.stress_Pa(wire, wire.pre_strain, plant.rig.hold_temperature_C + ZERO_CELSIUS_K, 0.0, 0.0) * 1e-6
     assert plant.sma_state.martensite_fraction.max() < 1e-3
     assert hot <= wear["peak_stress_MPa"][0] <= ULTIMATE_STRESS_PA * 1e-6

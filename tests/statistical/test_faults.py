@@ -101,9 +101,11 @@ def test_a_known_broadcast_loss_is_folded_into_the_policy():
 @pytest.mark.physics
 def test_physics_dead_wires_carry_no_force():
     from smamuscle import markov
+    from smamuscle.physics.faults import FaultSchedule
     from smamuscle.physics.plant import PhysicsPlant, Rig
     from smamuscle.plant import run_seeds
-    plant = PhysicsPlant(markov.two_state(), 4, Rig(control_period_s=0.2), dead_fraction=0.5)
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(control_period_s=0.2),
+                         faults=FaultSchedule(dead_fraction=0.5))
     plant.reset(run_seeds(0, range(2)))
     for _ in range(5):
         plant.advance(np.tile([1.0, 0.0], (2, 1)))
@@ -143,9 +145,11 @@ def test_nis_is_about_one_for_a_right_model_and_grows_under_an_unknown_fault(tmp
 @pytest.mark.physics
 def test_physics_stuck_heaters_heat_whatever_the_broadcast_and_the_controller_copes():
     from smamuscle import markov
+    from smamuscle.physics.faults import FaultSchedule
     from smamuscle.physics.plant import PhysicsPlant, Rig
     from smamuscle.plant import run_seeds
-    plant = PhysicsPlant(markov.two_state(), 4, Rig(control_period_s=0.2), stuck_on_fraction=0.5)
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(control_period_s=0.2),
+                         faults=FaultSchedule(stuck_on_fraction=0.5))
     plant.reset(run_seeds(0, range(2)))
     for _ in range(10):
         plant.advance(np.zeros((2, 2)))                          # nobody is told to contract
@@ -159,10 +163,12 @@ def test_physics_ambient_step_changes_cooling_without_a_jump_in_force():
     falls by their thermal expansion, E_M α_M ΔT A each, gradually (no jump at the step:
     the installation temperature stays the strain's reference)."""
     from smamuscle import markov
+    from smamuscle.physics.faults import FaultSchedule
     from smamuscle.physics.plant import PhysicsPlant, Rig
     from smamuscle.plant import run_seeds
     rig = Rig(control_period_s=0.2, physics_step_s=0.01)
-    plant = PhysicsPlant(markov.two_state(), 4, rig, ambient_step_C=20.0, ambient_step_at=5)
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=rig,
+                         faults=FaultSchedule(ambient_step_C=20.0, ambient_step_at=5))
     plant.reset(run_seeds(0, range(2)))
     force = []
     for _ in range(30):
@@ -182,16 +188,18 @@ def test_isotonic_load_step_adds_weight_and_the_lift_drops():
     """+1 kg on the 3 kg hanging load at step 3, all wires held: the load cell reads the new
     weight at rest, (3 + 1) kg · g, and the lift sags by the wires' extra stretch."""
     from smamuscle import markov
+    from smamuscle.physics.faults import FaultSchedule
     from smamuscle.physics.plant import PhysicsPlant, Rig
     from smamuscle.plant import run_seeds
     rig = Rig("isotonic", "force", control_period_s=0.6, physics_step_s=0.003, hold_temperature_C=90.0)
-    plant = PhysicsPlant(markov.two_state(), 50, rig, load_step_kg=1.0, load_step_at=3)
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=50, rig=rig,
+                         faults=FaultSchedule(load_step_kg=1.0, load_step_at=3))
     plant.reset(run_seeds(0, range(2)))
     for _ in range(8):
         plant.advance(np.tile([1.0, 0.0], (2, 1)))
     np.testing.assert_allclose(plant.true_output(), 4.0 * 9.81, rtol=2e-3)
     with pytest.raises(ValueError, match="needs the isotonic rig"):
-        PhysicsPlant(markov.two_state(), 4, Rig(), load_step_kg=1.0)
+        PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(), faults=FaultSchedule(load_step_kg=1.0))
 
 
 def test_a_non_finite_true_output_stops_the_run_naming_step_and_run():

@@ -1,0 +1,111 @@
+"""The frozen geometry of a wire bundle in its scene: compiled once, read by every step.
+
+A :class:`BundleGeometry` is what the physics plant derives from its configuration and
+never changes: the compiled MuJoCo model, its resolved indices, how the wires are
+grouped into fascicle tendons, the wire as installed (a loaded scene's bias stretches
+and orients the cold wire) and the scene's fastest mode, which bounds the physics step.
+It also maps between wires and tendons (a fascicle's wires share its length; its tendon
+pulls with their summed tension) and installs the wires of a block of runs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from . import mjcf, sma
+from .wire import WireParams
+
+#: above this many wires, the MuJoCo model has this many tendons, each a fascicle of parallel
+#: wires (every wire keeps its own thermal and phase state; a fascicle's share its length)
+FASCICLES_AUTO = 100
+
+
+@dataclass(frozen=True, eq=False)
+class BundleGeometry:
+    """``n_units`` wires on ``n_tendons`` tendons of ``model`` (see the module docstring).
+
+    Build it with :meth:`build`; its arrays are read-only.
+    """
+
+    model: mujoco.MjModel
+    index: mjcf.BundleIndex
+    n_units: int
+    fascicle_of: np.ndarray         # (n_units,) the tendon of each wire
+    fascicle_starts: np.ndarray     # (n_tendons,) the first wire of each tendon
+    wire: WireParams                # as installed (pre-strain under the scene's bias)
+    bias_tension_N: float           # per-wire tension of the load at rest at the reference (0: isometric)
+    fastest_mode_rad_s: float       # with austenite (stiffest) wires; 0 without a degree of freedom
+
+    @classmethod
+    def build(cls, scene: str, wire: WireParams, n_units: int, *, physics_step_s: float,
+              fascicles: int = 0) -> BundleGeometry:
+        """The bundle of ``n_units`` wires in ``scene``: one tendon per wire up to
+        :data:`FASCICLES_AUTO` wires, else that many fascicles (or ``fascicles`` if set),
+        contiguous groups of wires whose sizes differ by at most one."""
+        if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
+            raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
+                             f"got {fascicles!r}")
+        n_tendons = int(fascicles) or min(n_units, FASCICLES_AUTO)
+        fascicle_of = _read_only((np.arange(n_units) * n_tendons) // n_units)
+        model = mjcf.build_model(scene, n_tendons, float(np.mean(wire.length_m)), timestep_s=physics_step_s,
+                                 n_wires=n_units)
+        wires_per_tendon = np.bincount(fascicle_of)
+        bias = mjcf.bias_tension_N(model, wires_per_tendon)
+        if bias:       # the bias has stretched the cold wire: its pre-strain is the cold strain under it
+            stress = bias / float(np.mean(wire.area_m2))
+            wire = wire.replace(pre_strain=float(sma.cold_strain_for_stress(wire, stress)))
+        stiffness = wire.modulus_austenite_Pa * np.mean(wire.area_m2) / np.mean(wire.length_m)
+        return cls(model, mjcf.BundleIndex.from_model(model), n_units, fascicle_of,
+                   _read_only(np.searchsorted(fascicle_of, np.arange(n_tendons))), wire, bias,
+                   mjcf.fastest_mode_rad_s(model, stiffness * wires_per_tendon))
+
+    @property
+    def n_tendons(self) -> int:
+        return self.fascicle_starts.size
+
+    @property
+    def stable_step_s(self) -> float:
+        """The largest stable physics step, 2/ω (inf for a scene without a degree of freedom)."""
+        omega = self.fastest_mode_rad_s
+        return 2.0 / omega if omega > 0 else np.inf
+
+    @property
+    def moves(self) -> bool:
+        """Whether the load has a degree of freedom (else the wires keep their lengths)."""
+        return self.model.nv > 0
+
+    def strain(self, tendon_lengths: np.ndarray, params: WireParams) -> np.ndarray:
+        """``(n_runs, n_units)`` wire strain from the tendon lengths: pre_strain + (L − ℓ_i)/ℓ_i,
+        ℓ_i each unit's wire length (a fascicle's wires share its tendon's L)."""
+        strain = np.multiply(self.wire_lengths(tendon_lengths), np.reciprocal(params.length_m))
+        strain += params.pre_strain - 1.0
+        return strain
+
+    def wire_lengths(self, tendon_lengths: np.ndarray) -> np.ndarray:
+        """``(n_runs, n_units)`` wire lengths from the tendons' ``(n_runs, n_tendons)``."""
+        return tendon_lengths if self.n_tendons == self.n_units else tendon_lengths[:, self.fascicle_of]
+
+    def tendon_tension(self, tension: np.ndarray) -> np.ndarray:
+        """``(n_runs, n_tendons)``: each fascicle pulls with the sum of its wires' tensions."""
+        if self.n_tendons == self.n_units:
+            return tension
+        return np.add.reduceat(tension, self.fascicle_starts, axis=1)
+
+    def installed(self, params: WireParams) -> tuple[sma.SMAState, np.ndarray]:
+        """The state and tension of wires ``params`` (per-unit rows ``(n_runs, n_units)``)
+        relaxed at ambient at the reference, as installed. A loaded wire is oriented by its
+        bias; a wire held at fixed length was trained there (one heating and cooling cycle,
+        as actuators are before use)."""
+        rest = self.index.rest_length_m[self.fascicle_of]
+        strain = params.pre_strain + (rest - params.length_m) / params.length_m
+        detwinned = sma.installed_detwinned_fraction if self.bias_tension_N else sma.trained_detwinned_fraction
+        state = sma.initial_state(params, (np.shape(params.length_m)[0], self.n_units), detwinned(params, strain))
+        return state, sma.tension_N(params, strain, state.temperature_K, state.martensite_fraction,
+                                    state.detwinned_fraction)
+
+
+def _read_only(values: np.ndarray) -> np.ndarray:
+    values.setflags(write=False)
+    return values
