@@ -20,7 +20,6 @@
   <statistic center="0 0 0.35" extent="0.25"/>
 
   <asset>
-    <model name="muscle" file="muscle.xml"/>
     <texture name="grid_texture" type="2d" builtin="checker" rgb1="0.25 0.27 0.3" rgb2="0.3 0.32 0.35" width="256" height="256"/>
     <material name="floor_material" texture="grid_texture" texrepeat="8 8"/>
   </asset>
@@ -32,8 +31,18 @@
 
     <!-- Origin of this frame = the hook's position; the plate is wire_length_m above. -->
     <frame name="muscle_mount" pos="0 0 0.3">
-      <attach model="muscle" body="plate" prefix="muscle/"/>
-      <attach model="muscle" body="hook" prefix="muscle/"/>
+      <!-- The anchor plate (fixed): the wires start at site muscle_origin on its lower face;
+           build_spec sets its height to wire_length_m and adds the bundle. -->
+      <body name="plate" pos="0 0 0.1">
+        <geom name="plate_geom" type="box" size="0.003 0.003 0.0015" pos="0 0 0.0015" density="2700" contype="0" conaffinity="0" rgba="0.55 0.57 0.6 1"/>
+        <site name="muscle_origin" pos="0 0 0" size="0.0003" group="3"/>
+      </body>
+      <!-- The hook plate: the far end of every wire (site muscle_insertion on its upper
+           face). Joint-less and massless: its mass is part of the load. -->
+      <body name="hook" pos="0 0 0">
+        <geom name="hook_geom" type="box" size="0.003 0.003 0.0015" pos="0 0 -0.0015" mass="0" contype="0" conaffinity="0" rgba="0.55 0.57 0.6 1"/>
+        <site name="muscle_insertion" pos="0 0 0" size="0.0003" group="3"/>
+      </body>
       <!-- The load cell's housing, rigid with the world (visual). -->
       <geom name="load_cell_housing" type="cylinder" pos="0 0 -0.009" size="0.006 0.006" rgba="0.2 0.35 0.6 1" contype="0" conaffinity="0"/>
       <geom name="load_cell_post" type="cylinder" fromto="0 0 -0.015 0 0 -0.3" size="0.003" rgba="0.3 0.3 0.32 1" contype="0" conaffinity="0"/>

@@ -17,10 +17,6 @@ import numpy as np
 from . import mjcf, sma
 from .wire import WireParams
 
-#: above this many wires, the MuJoCo model has this many tendons, each a fascicle of parallel
-#: wires (every wire keeps its own thermal and phase state; a fascicle's share its length)
-FASCICLES_AUTO = 100
-
 
 @dataclass(frozen=True, eq=False)
 class BundleGeometry:
@@ -42,15 +38,15 @@ class BundleGeometry:
     def build(cls, scene: str, wire: WireParams, n_units: int, *, physics_step_s: float,
               fascicles: int = 0) -> BundleGeometry:
         """The bundle of ``n_units`` wires in ``scene``: one tendon per wire up to
-        :data:`FASCICLES_AUTO` wires, else that many fascicles (or ``fascicles`` if set),
+        :data:`~smamuscle.physics.mjcf.FASCICLES_AUTO` wires, else that many fascicles (or ``fascicles`` if set),
         contiguous groups of wires whose sizes differ by at most one."""
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
-        n_tendons = int(fascicles) or min(n_units, FASCICLES_AUTO)
+        n_tendons = int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO)
         fascicle_of = _read_only((np.arange(n_units) * n_tendons) // n_units)
         model = mjcf.build_model(scene, n_tendons, float(np.mean(wire.length_m)), timestep_s=physics_step_s,
-                                 n_wires=n_units)
+                                 n_wires=n_units, wire=wire)
         wires_per_tendon = np.bincount(fascicle_of)
         bias = mjcf.bias_tension_N(model, wires_per_tendon)
         if bias:       # the bias has stretched the cold wire: its pre-strain is the cold strain under it

@@ -1,22 +1,21 @@
-"""Build the MuJoCo model of the SMA muscle in one of its test rigs.
+"""The SMA muscle in MuJoCo: bundles of wires attached to any MJCF model, and the test rigs.
 
-One template, ``models/muscle.xml``, holds the anchor plate, the hook plate and ONE
-wire unit (``unit_000_*``: two sites, a spatial tendon, a tension actuator, a length
-and a force sensor). :func:`build_spec` copies that unit ``n_units`` times, lays the
-wires out on a square grid and places the muscle in a scene file
-(``models/scene_<scene>.xml``), which marks where the two plates go with
-``<attach model="muscle" body="plate"/>`` and ``<attach model="muscle" body="hook"/>``.
-The builder resolves those two attachments itself (MuJoCo's own attach of two bodies
-of one model forces a name prefix and writes its default classes twice), so the
-compiled names are plain: ``unit_007_wire``, ``plate``, ``hook``, ``load_cell``.
+:func:`attach_bundle` adds one named bundle of ``n_units`` parallel wires to a
+``mujoco.MjSpec``, between an origin site and an insertion site (through optional via
+sites or wrapping geoms): per tendon (a wire, or a fascicle of wires) a spatial tendon,
+a tension actuator, a length and a force sensor, and at the origin a massless mount body
+carrying the bundle's load cell. Its :class:`AttachedBundle` handle resolves the indices
+of the compiled model once (:class:`BundleIndex`).
 
-Scene files carry PER-UNIT rig values for one wire of ``REFERENCE_WIRE_LENGTH_M``;
-the builder scales them (mass, inertia, damping, stiffness by ``n_units``; lengths by
-``wire_length_m``). Conventions, units and sources: ``models/README.md``.
+The three bench rigs, ``models/scene_<scene>.xml``, hold an anchor ``plate`` (with site
+``muscle_origin`` on its lower face) and a ``hook`` (site ``muscle_insertion``);
+:func:`build_spec` sizes them for the bundle, scales the scene's per-unit rig values
+(mass, inertia, damping, stiffness by the number of wires; lengths by ``wire_length_m``,
+for scene files written for one wire of ``REFERENCE_WIRE_LENGTH_M``) and attaches the
+bundle ``muscle`` on a square grid. Conventions, units and sources: ``models/README.md``.
 
-The plant writes wire tensions to ``ctrl`` (newtons, >= 0, positive pulls the plates
-together) and reads wire lengths from ``ten_length``; :class:`BundleIndex` resolves
-every index once, so the plant's loop never looks a name up. Compute each step's
+The plant writes wire tensions to ``ctrl`` (newtons, >= 0, positive pulls origin and
+insertion together) and reads wire lengths from ``ten_length``. Compute each step's
 tension from the CURRENT lengths (``mj_step1`` / ctrl / ``mj_step2``, or
 ``mujoco.batch.Batch.step(stage=mjSTAGE_VEL)``): the lengths ``mj_step`` leaves behind
 are one step old, and that lag destabilises the load on stiff wires (models/README.md,
@@ -24,28 +23,34 @@ are one step old, and that lag destabilises the load on stiff wires (models/READ
 """
 from __future__ import annotations
 
-import copy
 import importlib.resources
 import math
 import re
-import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from .wire import WireParams, load_wire
+
 SCENES = ("isometric", "isotonic", "spring")
-MUSCLE_MODEL = "muscle"
-PLATE_BODY, HOOK_BODY, LOAD_CELL_SENSOR = "plate", "hook", "load_cell"
+#: the bench rigs' bundle, and the sites it runs between
+BENCH_BUNDLE, ORIGIN_SITE, INSERTION_SITE = "muscle", "muscle_origin", "muscle_insertion"
+PLATE_BODY, HOOK_BODY = "plate", "hook"
 PLATE_GEOM, HOOK_GEOM, POSITION_SENSOR = "plate_geom", "hook_geom", "load_position"
-TEMPLATE_PREFIX = "unit_000_"
+#: above this many wires, a bundle has this many tendons, each a fascicle of parallel wires
+#: (every wire keeps its own thermal and phase state; a fascicle's share its length)
+FASCICLES_AUTO = 100
 #: The wire length the scene files are written for (their per-unit rig values).
 REFERENCE_WIRE_LENGTH_M = 0.1
-#: Component of the load-cell force sensor along the wires (site z axis, plate -> hook);
-#: positive when the wires pull.
+#: Component of a load cell's force along the wires (its site's z axis, away from the
+#: bundle); positive when the wires pull.
 LOAD_CELL_AXIS = 2
-_GLOBAL_SECTIONS = ("compiler", "option", "size", "visual", "statistic")
+#: how wires are drawn: the render radius is this many times the real one (visible in the
+#: viewer; no physical effect on a tendon), and their colour
+RENDER_WIDTH_FACTOR, WIRE_RGBA, SITE_SIZE_M = 5.0, (0.78, 0.78, 0.84, 1.0), 0.0003
 
 
 def models_dir():
@@ -61,18 +66,204 @@ def models_dir():
 
 
 def unit_prefix(unit: int, n_units: int) -> str:
-    """Name prefix of unit ``unit``: ``unit_007_`` (at least 3 digits, more if needed)."""
-    return f"unit_{unit:0{_digits(n_units)}d}_"
+    """Name prefix of tendon ``unit``: ``unit_007_`` (at least 3 digits, more if needed)."""
+    return f"unit_{unit:0{max(3, len(str(n_units - 1)))}d}_"
 
 
-def _digits(n_units: int) -> int:
-    return max(3, len(str(n_units - 1)))
+@dataclass(frozen=True)
+class AttachedBundle:
+    """The handle of a bundle added by :func:`attach_bundle`: ``n_units`` wires of ``wire``
+    on ``n_tendons`` tendons, their elements named ``<name>/unit_007_wire`` and so on."""
+
+    name: str
+    n_units: int
+    n_tendons: int
+    wire: WireParams
+
+    def element(self, tendon: int, part: str) -> str:
+        """The name of tendon ``tendon``'s ``part`` (origin, insertion, wire, act, len, frc)."""
+        return f"{self.name}/{unit_prefix(tendon, self.n_tendons)}{part}"
+
+    @property
+    def load_cell(self) -> str:
+        """The bundle's force sensor at its origin (component 2: the pull, N)."""
+        return f"{self.name}/load_cell"
+
+    @property
+    def fascicle_of(self) -> np.ndarray:
+        """``(n_units,)`` the tendon of each wire: contiguous groups whose sizes differ by ≤ 1."""
+        return (np.arange(self.n_units) * self.n_tendons) // self.n_units
+
+    def index(self, model: mujoco.MjModel) -> BundleIndex:
+        """The bundle's indices in ``model`` (compiled from the spec it was attached to)."""
+        return BundleIndex.from_model(model, self.name)
+
+
+def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str, n_units: int,
+                  via: Sequence[str] = (), wire: WireParams | str | None = None, fascicles: int | None = None,
+                  wire_pitch_m: float = 0.0) -> AttachedBundle:
+    """Add the bundle ``name`` of ``n_units`` parallel SMA wires to ``spec``; return its handle.
+
+    Parameters
+    ----------
+    spec : the model to attach to (changed in place; compile it after the last bundle).
+    name : the bundle's name, the prefix of every element it adds (``<name>/...``).
+    origin, insertion : sites the wires run between. The origin's end is fixed in the
+        muscle's frame (its load cell is there); the insertion's pulls the load.
+    via : sites the wires pass through, or geoms (spheres, cylinders) they wrap around
+        (a pulley), in order from the origin.
+    wire : the wire: a :class:`~smamuscle.physics.wire.WireParams`, a wire file or
+        ``"flexinol"``; default Flexinol 0.100 mm LT. It sets the render width here; the
+        handle carries it to the plant.
+    fascicles : MuJoCo tendons the wires are grouped into (each wire keeps its own
+        thermal and phase state, a fascicle's share its length); default one per wire up
+        to :data:`FASCICLES_AUTO` wires, then that many.
+    wire_pitch_m : lay straight bundles (no ``via``) out on a square grid of this pitch
+        across the line between the ends, each tendon between its own pair of sites
+        (geometric only: the wires stay parallel); 0 puts every tendon on the two sites.
+    """
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z_][\w.-]*", name):
+        raise ValueError(f"bundle name must be a word (letters, digits, _ . -), got {name!r}")
+    if isinstance(n_units, bool) or not isinstance(n_units, (int, np.integer)) or n_units < 1:
+        raise ValueError(f"n_units must be an integer >= 1, got {n_units!r}")
+    n_units = int(n_units)
+    if fascicles is not None and (isinstance(fascicles, bool) or int(fascicles) != fascicles
+                                  or not 1 <= fascicles <= n_units):
+        raise ValueError(f"fascicles must be an integer from 1 to n_units={n_units} (or None: automatic), "
+                         f"got {fascicles!r}")
+    if not (math.isfinite(wire_pitch_m) and wire_pitch_m >= 0):
+        raise ValueError(f"wire_pitch_m must be a finite number >= 0, got {wire_pitch_m!r}")
+    if wire_pitch_m and via:
+        raise ValueError("wire_pitch_m lays out straight bundles only; a bundle with via points runs on its sites")
+    wire = WireParams() if wire is None else load_wire(wire) if isinstance(wire, str) else wire
+    handle = AttachedBundle(name, n_units, int(fascicles or min(n_units, FASCICLES_AUTO)), wire)
+    if any(s.name.startswith(name + "/") for s in spec.sites):
+        raise ValueError(f"the model already has a bundle named {name!r}; give each bundle its own name")
+    model = _compiled(spec)
+    ends = [_site_id(model, origin, "origin"), _site_id(model, insertion, "insertion")]
+    path = [_via(model, v) for v in via]
+    offsets = grid_offsets(handle.n_tendons, wire_pitch_m) if wire_pitch_m else np.zeros((handle.n_tendons, 3))
+    toward = _position(model, *path[0]) if path else _position(model, "site", insertion)
+    origin_sites = _mount(spec, model, handle, ends[0], toward, offsets)
+    insertion_sites = _sites_at(spec, model, ends[1], origin_sites.world_offsets, handle, "insertion")
+    radius = float(np.mean(wire.diameter_m)) / 2
+    for k in range(handle.n_tendons):
+        tendon = spec.add_tendon(name=handle.element(k, "wire"), width=RENDER_WIDTH_FACTOR * radius,
+                                 rgba=list(WIRE_RGBA))
+        tendon.wrap_site(origin_sites.names[k])
+        for kind, target in path:
+            if kind == "site":
+                tendon.wrap_site(target)
+            else:
+                tendon.wrap_geom(target, "")
+        tendon.wrap_site(insertion_sites[k])
+        actuator = spec.add_actuator(name=handle.element(k, "act"), target=handle.element(k, "wire"),
+                                     trntype=mujoco.mjtTrn.mjTRN_TENDON)
+        actuator.set_to_motor()
+        actuator.gear[0] = -1.0                 # ctrl > 0 shortens the tendon: the wire's pull
+        actuator.ctrllimited = False
+    for part, kind, target in (("len", mujoco.mjtSensor.mjSENS_TENDONPOS, mujoco.mjtObj.mjOBJ_TENDON),
+                               ("frc", mujoco.mjtSensor.mjSENS_ACTUATORFRC, mujoco.mjtObj.mjOBJ_ACTUATOR)):
+        for k in range(handle.n_tendons):
+            spec.add_sensor(name=handle.element(k, part), type=kind, objtype=target,
+                            objname=handle.element(k, "wire" if part == "len" else "act"))
+    spec.add_sensor(name=handle.load_cell, type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                    objname=handle.load_cell)
+    return handle
+
+
+@dataclass(frozen=True)
+class _Mount:
+    names: list[str]
+    world_offsets: np.ndarray
+
+
+def _compiled(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as failure:
+        raise ValueError(f"the model does not compile before the bundle is attached: {failure}") from None
+
+
+def _site_id(model: mujoco.MjModel, name: str, role: str) -> int:
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+    if site < 0:
+        raise ValueError(f"the bundle's {role} {name!r} is not a site of the model; add <site name={name!r}/> "
+                         f"to the body the wires {'start from' if role == 'origin' else 'pull'}")
+    return site
+
+
+def _via(model: mujoco.MjModel, name: str) -> tuple[str, str]:
+    """``("site", name)`` or ``("geom", name)`` of a via point (a wrapping geom must be a
+    sphere or a cylinder)."""
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) >= 0:
+        return "site", name
+    geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+    if geom >= 0 and int(model.geom_type[geom]) in (int(mujoco.mjtGeom.mjGEOM_SPHERE),
+                                                     int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
+        return "geom", name
+    raise ValueError(f"via point {name!r} is neither a site nor a sphere or cylinder geom of the model")
+
+
+def _frame(model: mujoco.MjModel, site: int) -> tuple[np.ndarray, np.ndarray]:
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy()
+
+
+def _position(model: mujoco.MjModel, kind: str, name: str) -> np.ndarray:
+    """World position of site or geom ``name`` at the model's reference configuration."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    if kind == "site":
+        return data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)].copy()
+    return data.geom_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)].copy()
+
+
+def _mount(spec, model, handle: AttachedBundle, origin: int, toward: np.ndarray, offsets: np.ndarray) -> _Mount:
+    """A massless mount at the origin, its z axis away from the bundle (from ``toward``,
+    the next point), carrying the bundle's load cell and each tendon's origin site
+    (offset across the bundle)."""
+    position, rotation = _frame(model, origin)
+    direction = position - toward
+    if not np.linalg.norm(direction) > 0:
+        raise ValueError(f"the origin and the next point of bundle {handle.name!r} coincide; the wires need a length")
+    z = direction / np.linalg.norm(direction)
+    across = np.eye(3)[int(np.argmin(np.abs(z)))]   # the world axis most across the bundle
+    x = across - (across @ z) * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)                              # the grid's rows (a bundle along +z: x, y)
+    world_offsets = offsets[:, :1] * x + offsets[:, 1:2] * y
+    parent = spec.site(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, origin)).parent
+    mount = parent.add_body(name=f"{handle.name}/mount", pos=model.site_pos[origin].copy(),
+                            quat=model.site_quat[origin].copy())
+    mount.add_site(name=handle.load_cell, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.001, 0.001, 0.001],
+                   zaxis=rotation.T @ z, rgba=[0.9, 0.3, 0.2, 1.0], group=3)
+    names = [handle.element(k, "origin") for k in range(handle.n_tendons)]
+    for k, name in enumerate(names):
+        mount.add_site(name=name, pos=rotation.T @ world_offsets[k], size=[SITE_SIZE_M, 0, 0], group=3)
+    return _Mount(names, world_offsets)
+
+
+def _sites_at(spec, model, site: int, world_offsets: np.ndarray, handle: AttachedBundle, part: str) -> list[str]:
+    """Each tendon's site beside ``site``, on its body, offset by ``world_offsets``."""
+    body = int(model.site_bodyid[site])
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    rotation = data.xmat[body].reshape(3, 3)
+    parent = spec.site(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, site)).parent
+    names = [handle.element(k, part) for k in range(handle.n_tendons)]
+    for k, name in enumerate(names):
+        parent.add_site(name=name, pos=model.site_pos[site] + rotation.T @ world_offsets[k],
+                        size=[SITE_SIZE_M, 0, 0], group=3)
+    return names
 
 
 def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float = 0.1, *,
                wire_pitch_m: float = 0.002, timestep_s: float | None = None,
-               load_mass_kg: float | None = None, n_wires: int | None = None) -> mujoco.MjSpec:
-    """The MjSpec of an ``n_units``-wire muscle in rig ``scene``.
+               load_mass_kg: float | None = None, n_wires: int | None = None,
+               wire: WireParams | None = None) -> mujoco.MjSpec:
+    """The MjSpec of an ``n_units``-tendon muscle in rig ``scene``.
 
     Parameters
     ----------
@@ -81,20 +272,20 @@ def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float
         ``isotonic``: hook carries a hanging mass on a damped vertical slide.
         ``spring``: hook rides a slide against a pre-loaded bias spring.
     n_units : int
-        Number of parallel wires (motor units), >= 1.
+        Number of tendons, >= 1: one per wire, or each a fascicle of the ``n_wires``.
     wire_length_m : float
         Wire length at the reference configuration (slide coordinate 0).
     wire_pitch_m : float
-        Spacing of the square wire grid (visual and geometric only: the wires are
+        Spacing of the square tendon grid (visual and geometric only: the wires are
         parallel, so it does not change the mechanics).
     timestep_s : float, optional
         Physics step; default the scene file's (1 ms, see models/README.md).
     load_mass_kg : float, optional
         Moving mass of the isotonic/spring load; default 60 g per wire.
     n_wires : int, optional
-        Wires the rig is sized for (its load scales with them), when each of the
-        ``n_units`` tendons is a fascicle of several parallel wires; default ``n_units``
-        (one tendon per wire).
+        Wires the rig is sized for (its load scales with them); default ``n_units``.
+    wire : WireParams, optional
+        The wire (its diameter sets the render width); default Flexinol 0.100 mm LT.
 
     Returns
     -------
@@ -114,22 +305,24 @@ def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
-    xml = _compose(scene, n_units)
-    spec = mujoco.MjSpec.from_string(xml)
+    spec = mujoco.MjSpec.from_string((models_dir() / f"scene_{scene}.xml").read_text())
     if timestep_s is not None:
         spec.option.timestep = timestep_s
-    _place_units(spec, n_units, wire_pitch_m, n_wires)
+    _size_plates(spec, n_wires, wire_pitch_m)
     spec.body(PLATE_BODY).pos[2] = wire_length_m
     _scale_load(spec, n_wires, wire_length_m / REFERENCE_WIRE_LENGTH_M, load_mass_kg)
+    attach_bundle(spec, BENCH_BUNDLE, origin=ORIGIN_SITE, insertion=INSERTION_SITE, n_units=n_wires,
+                  wire=wire, fascicles=n_units, wire_pitch_m=wire_pitch_m)
     return spec
 
 
 def build_model(scene: str = "isometric", n_units: int = 50, wire_length_m: float = 0.1, *,
                 wire_pitch_m: float = 0.002, timestep_s: float | None = None,
-                load_mass_kg: float | None = None, n_wires: int | None = None) -> mujoco.MjModel:
+                load_mass_kg: float | None = None, n_wires: int | None = None,
+                wire: WireParams | None = None) -> mujoco.MjModel:
     """Compile :func:`build_spec` (same arguments) and check every wire's rest length."""
-    model = build_spec(scene, n_units, wire_length_m, wire_pitch_m=wire_pitch_m,
-                       timestep_s=timestep_s, load_mass_kg=load_mass_kg, n_wires=n_wires).compile()
+    model = build_spec(scene, n_units, wire_length_m, wire_pitch_m=wire_pitch_m, timestep_s=timestep_s,
+                       load_mass_kg=load_mass_kg, n_wires=n_wires, wire=wire).compile()
     index = BundleIndex.from_model(model)
     if not np.allclose(index.rest_length_m, wire_length_m, rtol=1e-9, atol=0.0):
         raise ValueError(f"scene {scene!r} is malformed: wire rest lengths "
@@ -137,79 +330,6 @@ def build_model(scene: str = "isometric", n_units: int = 50, wire_length_m: floa
                          f"{wire_length_m} m; the frame holding the plate must have its origin "
                          "at the hook's reference position")
     return model
-
-
-# --- composition (XML) ---------------------------------------------------------------
-
-def _child(element: ET.Element, tag: str) -> ET.Element:
-    """The first ``tag`` child of ``element``; a ValueError names it if there is none."""
-    found = element.find(tag)
-    if found is None:
-        raise ValueError(f"<{element.tag}> has no <{tag}>; the scene and muscle templates need one")
-    return found
-
-
-def _compose(scene: str, n_units: int) -> str:
-    """The scene's XML with the n-unit muscle in place of its two <attach> elements."""
-    folder = models_dir()
-    scene_root = ET.fromstring((folder / f"scene_{scene}.xml").read_text())
-    models = {m.get("name", ""): m for m in scene_root.iterfind("asset/model")}
-    if set(models) != {MUSCLE_MODEL}:
-        raise ValueError(f"scene_{scene}.xml must declare exactly one model asset named "
-                         f"{MUSCLE_MODEL!r}, found {sorted(models)}")
-    muscle_root = ET.fromstring((folder / models[MUSCLE_MODEL].get("file", "")).read_text())
-    _replicate_units(muscle_root, n_units)
-
-    bodies = {b.get("name", ""): b for b in _child(muscle_root, "worldbody").findall("body")}
-    parents = {child: parent for parent in scene_root.iter() for child in parent}
-    attached = []
-    for attach in list(scene_root.iter("attach")):
-        name = attach.get("body", "")
-        if attach.get("model") != MUSCLE_MODEL or name not in bodies or name in attached:
-            raise ValueError(f"scene_{scene}.xml: each <attach> must name model "
-                             f"{MUSCLE_MODEL!r} and one of the bodies {sorted(bodies)} once")
-        parent = parents[attach]
-        position = list(parent).index(attach)
-        parent.remove(attach)
-        parent.insert(position, bodies[name])
-        attached.append(name)
-    if sorted(attached) != sorted(bodies):
-        raise ValueError(f"scene_{scene}.xml attaches {sorted(attached)}; "
-                         f"it must attach every muscle body {sorted(bodies)}")
-
-    assets = _child(scene_root, "asset")
-    assets.remove(models[MUSCLE_MODEL])
-    if len(assets) == 0:
-        scene_root.remove(assets)
-    for section in muscle_root:
-        if section.tag == "worldbody":
-            continue
-        if section.tag in _GLOBAL_SECTIONS:
-            raise ValueError(f"muscle template must not set <{section.tag}>; scenes own it")
-        target = scene_root.find(section.tag)
-        if target is None:
-            target = ET.SubElement(scene_root, section.tag)
-        target.extend(list(section))
-    return ET.tostring(scene_root, encoding="unicode")
-
-
-def _replicate_units(root: ET.Element, n_units: int) -> None:
-    """Copy every element named ``unit_000_*`` in place, once per unit, renaming it and
-    every reference to a ``unit_000_*`` name inside it."""
-    template = [(parent, child) for parent in root.iter() for child in parent
-                if child.get("name", "").startswith(TEMPLATE_PREFIX)]
-    for parent, child in template:
-        position = list(parent).index(child)
-        copies = [copy.deepcopy(child) for _ in range(n_units)]
-        for unit, element in enumerate(copies):
-            prefix = unit_prefix(unit, n_units)
-            for node in element.iter():
-                for key, value in node.attrib.items():
-                    if value.startswith(TEMPLATE_PREFIX):
-                        node.set(key, prefix + value[len(TEMPLATE_PREFIX):])
-        parent.remove(child)
-        for offset, element in enumerate(copies):
-            parent.insert(position + offset, element)
 
 
 # --- numbers (MjSpec) ----------------------------------------------------------------
@@ -225,17 +345,8 @@ def grid_offsets(n_units: int, wire_pitch_m: float) -> np.ndarray:
                      np.zeros(n_units)], axis=1)
 
 
-def _place_units(spec: mujoco.MjSpec, n_units: int, wire_pitch_m: float, n_wires: int) -> None:
-    """Tendons on the grid; plates sized for the grid of all ``n_wires`` (their mass with them)."""
-    offsets = grid_offsets(n_units, wire_pitch_m)
-    prefixes = [unit_prefix(k, n_units) for k in range(n_units)]
-    unit_of = {p: k for k, p in enumerate(prefixes)}
-    width = len(prefixes[0])
-    for site in spec.sites:
-        k = unit_of.get(site.name[:width])
-        if k is not None:
-            site.pos = site.pos + offsets[k]
-    # Plates cover the grid of every wire with a margin of 1.5 pitches.
+def _size_plates(spec: mujoco.MjSpec, n_wires: int, wire_pitch_m: float) -> None:
+    """Plates sized for the grid of all ``n_wires`` (their mass with them): 1.5 pitches of margin."""
     half = np.abs(grid_offsets(n_wires, wire_pitch_m)[:, :2]).max(axis=0) + 1.5 * wire_pitch_m
     for body in (spec.body(PLATE_BODY), spec.body(HOOK_BODY)):
         for geom in body.geoms:
@@ -338,29 +449,27 @@ def _frozen(values) -> np.ndarray:
 
 @dataclass(frozen=True)
 class BundleIndex:
-    """Indices of a compiled muscle model, resolved once from names.
+    """Indices of one bundle in a compiled model, resolved once from its names.
 
-    All per-unit arrays are ``(n_units,)`` in unit order; in models built here each
-    is a contiguous ascending range (so ``ids[0]:ids[-1] + 1`` is an equivalent slice).
+    All per-tendon arrays are ``(n_units,)`` in tendon order, each a contiguous ascending
+    range (so ``ids[0]:ids[-1] + 1`` is an equivalent slice).
 
     Attributes
     ----------
-    actuator_ids : ctrl / actuator_force columns of the wire tensions (N, >= 0 pulls).
-    tendon_ids : ten_length / ten_velocity columns of the wires (m, m/s).
-    length_sensor_adr, force_sensor_adr : sensordata indices of ``unit_*_len`` and
-        ``unit_*_frc``.
-    anchor_site_ids, hook_site_ids : the wire end sites ``unit_*_anchor``, ``unit_*_hook``.
-    load_cell_adr : sensordata index of the load cell's axial component (component
-        ``LOAD_CELL_AXIS`` of sensor ``load_cell``); positive = wires pulling, equal to
-        the sum of wire tensions when the load is at rest.
-    hook_body_id, load_body_id : the hook plate and the body carrying it (0 = world in
-        the isometric scene).
-    load_joint_id, load_qpos_adr, load_dof_adr : the load's slide (-1 if none);
-        positive = toward the plate (wire contraction).
-    position_sensor_adr : sensordata index of ``load_position`` (the slide, m), -1 if none.
-    plate_geom_id, hook_geom_id : the two plates' box geoms.
-    rest_length_m : wire lengths at the reference configuration (model.tendon_length0).
+    n_units : the bundle's tendons (wires, or fascicles of wires).
+    actuator_ids : ctrl / actuator_force columns of the tensions (N, >= 0 pulls).
+    tendon_ids : ten_length / ten_velocity columns (m, m/s).
+    length_sensor_adr, force_sensor_adr : sensordata indices of ``*_len`` and ``*_frc``.
+    origin_site_ids, insertion_site_ids : each tendon's end sites.
+    load_cell_adr : sensordata index of the pull at the origin (component
+        ``LOAD_CELL_AXIS`` of ``<name>/load_cell``): the sum of the tensions.
+    rest_length_m : tendon lengths at the reference configuration (model.tendon_length0).
     timestep_s : the physics step.
+    The bench rigs' (-1 in a model without them): ``hook_body_id``, the body of the
+    insertion, and ``load_body_id``, the body carrying it (0 = world in the isometric
+    scene); ``load_joint_id``, ``load_qpos_adr``, ``load_dof_adr``, the load's slide, +
+    toward the plate; ``position_sensor_adr`` of ``load_position`` (the slide, m);
+    ``plate_geom_id``, ``hook_geom_id``, the two plates' box geoms.
     """
 
     n_units: int
@@ -368,8 +477,8 @@ class BundleIndex:
     tendon_ids: np.ndarray
     length_sensor_adr: np.ndarray
     force_sensor_adr: np.ndarray
-    anchor_site_ids: np.ndarray
-    hook_site_ids: np.ndarray
+    origin_site_ids: np.ndarray
+    insertion_site_ids: np.ndarray
     load_cell_adr: int
     hook_body_id: int
     load_body_id: int
@@ -383,32 +492,34 @@ class BundleIndex:
     timestep_s: float
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> BundleIndex:
-        """Resolve the names of a model from :func:`build_model`."""
-        pattern = re.compile(r"^unit_(\d+)_act$")
+    def from_model(cls, model: mujoco.MjModel, name: str = BENCH_BUNDLE) -> BundleIndex:
+        """Resolve the names of bundle ``name`` (attached by :func:`attach_bundle`)."""
+        pattern = re.compile(rf"^{re.escape(name)}/unit_(\d+)_act$")
         units = sorted((int(match.group(1)), match.group(0)[:-3])
                        for i in range(model.nu)
                        if (match := pattern.match(model.actuator(i).name)))
         if not units or [k for k, _ in units] != list(range(len(units))):
-            raise ValueError("model has no wire units unit_000_act ... numbered 0..n-1; "
-                             "build it with smamuscle.physics.mjcf.build_model")
+            raise ValueError(f"model has no bundle {name!r} (actuators {name}/unit_000_act ... numbered 0..n-1); "
+                             "attach one with smamuscle.physics.attach_bundle")
 
         def ids(kind: mujoco.mjtObj, suffix: str) -> list[int]:
             found = [mujoco.mj_name2id(model, kind, prefix + suffix) for _, prefix in units]
             if min(found) < 0:
-                raise ValueError(f"model lacks some wire element *_{suffix}")
+                raise ValueError(f"bundle {name!r} lacks some element *_{suffix}")
             return found
 
-        tendons = ids(mujoco.mjtObj.mjOBJ_TENDON, "wire")
-        sensor = mujoco.mjtObj.mjOBJ_SENSOR
-        load_cell = mujoco.mj_name2id(model, sensor, LOAD_CELL_SENSOR)
-        hook = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, HOOK_BODY)
-        geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in (PLATE_GEOM, HOOK_GEOM)]
-        if load_cell < 0 or hook < 0 or min(geoms) < 0:
-            raise ValueError("model lacks the load_cell sensor, the hook body or a plate geom")
-        position = mujoco.mj_name2id(model, sensor, POSITION_SENSOR)
+        def named(kind: mujoco.mjtObj, element: str) -> int:
+            return mujoco.mj_name2id(model, kind, element)
+
+        tendons, sensor = ids(mujoco.mjtObj.mjOBJ_TENDON, "wire"), mujoco.mjtObj.mjOBJ_SENSOR
+        load_cell = named(sensor, f"{name}/load_cell")
+        if load_cell < 0:
+            raise ValueError(f"bundle {name!r} lacks its load cell {name}/load_cell")
+        insertion = ids(mujoco.mjtObj.mjOBJ_SITE, "insertion")
+        hook = int(model.site_bodyid[insertion[0]])
         load = int(model.body_parentid[hook])
         joint = int(model.body_jntadr[load]) if load > 0 and model.body_jntnum[load] else -1
+        position = named(sensor, POSITION_SENSOR)
         rest = np.array(model.tendon_length0[tendons])
         rest.setflags(write=False)
         return cls(
@@ -417,8 +528,8 @@ class BundleIndex:
             tendon_ids=_frozen(tendons),
             length_sensor_adr=_frozen(model.sensor_adr[ids(sensor, "len")]),
             force_sensor_adr=_frozen(model.sensor_adr[ids(sensor, "frc")]),
-            anchor_site_ids=_frozen(ids(mujoco.mjtObj.mjOBJ_SITE, "anchor")),
-            hook_site_ids=_frozen(ids(mujoco.mjtObj.mjOBJ_SITE, "hook")),
+            origin_site_ids=_frozen(ids(mujoco.mjtObj.mjOBJ_SITE, "origin")),
+            insertion_site_ids=_frozen(insertion),
             load_cell_adr=int(model.sensor_adr[load_cell]) + LOAD_CELL_AXIS,
             hook_body_id=hook,
             load_body_id=load,
@@ -426,8 +537,8 @@ class BundleIndex:
             load_qpos_adr=int(model.jnt_qposadr[joint]) if joint >= 0 else -1,
             load_dof_adr=int(model.jnt_dofadr[joint]) if joint >= 0 else -1,
             position_sensor_adr=int(model.sensor_adr[position]) if position >= 0 else -1,
-            plate_geom_id=geoms[0],
-            hook_geom_id=geoms[1],
+            plate_geom_id=named(mujoco.mjtObj.mjOBJ_GEOM, PLATE_GEOM),
+            hook_geom_id=named(mujoco.mjtObj.mjOBJ_GEOM, HOOK_GEOM),
             rest_length_m=rest,
             timestep_s=float(model.opt.timestep),
         )

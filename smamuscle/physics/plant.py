@@ -323,7 +323,7 @@ class PhysicsPlant:
     sensor: Sensor = Sensor()
     n_threads: int = 2
     faults: FaultSchedule = FaultSchedule()
-    fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: bundle.FASCICLES_AUTO)
+    fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: mjcf.FASCICLES_AUTO)
     _runs: _Runs | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -480,7 +480,8 @@ class PhysicsPlant:
         xpos, index = self.period_data("site_xpos"), self.bundle.index
         hook = index.hook_body_id
         wires = self.bundle.fascicle_of                        # a fascicle's wires are drawn along its tendon
-        return {"wire_start": xpos[:, index.anchor_site_ids[wires]], "wire_end": xpos[:, index.hook_site_ids[wires]],
+        return {"wire_start": xpos[:, index.origin_site_ids[wires]],
+                "wire_end": xpos[:, index.insertion_site_ids[wires]],
                 "hook_position": self.period_data("xpos")[:, hook],
                 "hook_quat": self.period_data("xquat")[:, hook]}
 

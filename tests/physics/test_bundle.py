@@ -10,7 +10,7 @@ from smamuscle.physics import sma
 from smamuscle.physics.bundle import BundleGeometry
 from smamuscle.physics.faults import FaultSchedule
 from smamuscle.physics.plant import PhysicsPlant, Rig, wire_step
-from smamuscle.physics.wire import ZERO_CELSIUS_K, WireParams
+from smamuscle.physics.wire import WireParams
 from smamuscle.plant import run_seeds
 
 pytestmark = pytest.mark.physics

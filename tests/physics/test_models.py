@@ -57,8 +57,8 @@ def test_scene_compiles_with_every_element_named(scene, n_units):
         names = [getattr(model, kind)(i).name for i in range(count)]
         assert all(names), f"unnamed {kind} in {scene}: {names}"
         assert len(set(names)) == count
-    assert model.actuator(index.actuator_ids[0]).name == "unit_000_act"
-    assert model.tendon(index.tendon_ids[-1]).name == f"unit_{n_units - 1:03d}_wire"
+    assert model.actuator(index.actuator_ids[0]).name == "muscle/unit_000_act"
+    assert model.tendon(index.tendon_ids[-1]).name == f"muscle/unit_{n_units - 1:03d}_wire"
     for ids in (index.actuator_ids, index.tendon_ids, index.length_sensor_adr,
                 index.force_sensor_adr):
         assert np.array_equal(ids, np.arange(ids[0], ids[0] + n_units))   # contiguous
@@ -189,8 +189,8 @@ def test_wire_length_and_pitch_parameters():
     index = mjcf.BundleIndex.from_model(model)
     np.testing.assert_allclose(index.rest_length_m, 0.05, rtol=1e-12)
     np.testing.assert_allclose(model.jnt_range[index.load_joint_id], [-0.005, 0.005])
-    anchors = np.array([model.site(f"unit_{k:03d}_anchor").pos for k in range(9)])
-    hooks = np.array([model.site(f"unit_{k:03d}_hook").pos for k in range(9)])
+    anchors = np.array([model.site(f"muscle/unit_{k:03d}_origin").pos for k in range(9)])
+    hooks = np.array([model.site(f"muscle/unit_{k:03d}_insertion").pos for k in range(9)])
     np.testing.assert_array_equal(anchors[:, :2], hooks[:, :2])      # parallel wires
     np.testing.assert_allclose(sorted(set(anchors[:, 0].round(9))), [-0.003, 0.0, 0.003])
 
@@ -205,7 +205,7 @@ def test_generated_spec_round_trips_through_xml():
 
 def test_models_ship_with_the_package():
     folder = mjcf.models_dir()
-    for name in ["muscle.xml", "README.md"] + [f"scene_{s}.xml" for s in mjcf.SCENES]:
+    for name in ["README.md"] + [f"scene_{s}.xml" for s in mjcf.SCENES]:
         assert (folder / name).is_file(), name
 
 
