@@ -100,7 +100,8 @@ class AttachedBundle:
 
 
 def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str, n_units: int,
-                  via: Sequence[str] = (), wire: WireParams | str | None = None, fascicles: int | None = None,
+                  via: Sequence[str | tuple[str, str]] = (), wire: WireParams | str | None = None,
+                  fascicles: int | None = None,
                   wire_pitch_m: float = 0.0) -> AttachedBundle:
     """Add the bundle ``name`` of ``n_units`` parallel SMA wires to ``spec``; return its handle.
 
@@ -111,7 +112,9 @@ def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str
     origin, insertion : sites the wires run between. The origin's end is fixed in the
         muscle's frame (its load cell is there); the insertion's pulls the load.
     via : sites the wires pass through, or geoms (spheres, cylinders) they wrap around
-        (a pulley), in order from the origin.
+        (a pulley), in order from the origin; ``(geom, side_site)`` makes a wire wrap
+        on the side of the geom where ``side_site`` is (MuJoCo's sidesite), where the
+        shortest way round would take the other side.
     wire : the wire: a :class:`~smamuscle.physics.wire.WireParams`, a wire file or
         ``"flexinol"``; default Flexinol 0.100 mm LT. It sets the render width here; the
         handle carries it to the plant.
@@ -142,20 +145,28 @@ def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str
     model = _compiled(spec)
     ends = [_site_id(model, origin, "origin"), _site_id(model, insertion, "insertion")]
     path = [_via(model, v) for v in via]
-    offsets = grid_offsets(handle.n_tendons, wire_pitch_m) if wire_pitch_m else np.zeros((handle.n_tendons, 3))
-    toward = _position(model, *path[0]) if path else _position(model, "site", insertion)
-    origin_sites = _mount(spec, model, handle, ends[0], toward, offsets)
-    insertion_sites = _sites_at(spec, model, ends[1], origin_sites.world_offsets, handle, "insertion")
+    offsets = np.zeros((handle.n_tendons, 3))
+    if wire_pitch_m:
+        grid = grid_offsets(handle.n_tendons, wire_pitch_m)
+        across = _across(model, ends)
+        offsets = grid[:, :1] * across[0] + grid[:, 1:2] * across[1]
+    mount = _add_sites(spec, model, ends[0], offsets, handle, "origin",
+                       parent=spec.site(origin).parent.add_body(name=f"{handle.name}/mount",
+                                                                pos=model.site_pos[ends[0]].copy(),
+                                                                quat=model.site_quat[ends[0]].copy()))
+    mount_sites = [handle.element(k, "origin") for k in range(handle.n_tendons)]
+    _add_sites(spec, model, ends[1], offsets, handle, "insertion")
+    insertion_sites = [handle.element(k, "insertion") for k in range(handle.n_tendons)]
     radius = float(np.mean(wire.diameter_m)) / 2
     for k in range(handle.n_tendons):
         tendon = spec.add_tendon(name=handle.element(k, "wire"), width=RENDER_WIDTH_FACTOR * radius,
                                  rgba=list(WIRE_RGBA))
-        tendon.wrap_site(origin_sites.names[k])
-        for kind, target in path:
+        tendon.wrap_site(mount_sites[k])
+        for kind, target, side in path:
             if kind == "site":
                 tendon.wrap_site(target)
             else:
-                tendon.wrap_geom(target, "")
+                tendon.wrap_geom(target, side)
         tendon.wrap_site(insertion_sites[k])
         actuator = spec.add_actuator(name=handle.element(k, "act"), target=handle.element(k, "wire"),
                                      trntype=mujoco.mjtTrn.mjTRN_TENDON)
@@ -167,22 +178,19 @@ def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str
         for k in range(handle.n_tendons):
             spec.add_sensor(name=handle.element(k, part), type=kind, objtype=target,
                             objname=handle.element(k, "wire" if part == "len" else "act"))
+    cell = mount.add_site(name=handle.load_cell, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.001, 0.001, 0.001],
+                          rgba=[0.9, 0.3, 0.2, 1.0], group=3)
     spec.add_sensor(name=handle.load_cell, type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
                     objname=handle.load_cell)
+    cell.quat = _away_from_the_wires(_compiled(spec), handle)
     return handle
-
-
-@dataclass(frozen=True)
-class _Mount:
-    names: list[str]
-    world_offsets: np.ndarray
 
 
 def _compiled(spec: mujoco.MjSpec) -> mujoco.MjModel:
     try:
         return spec.compile()
     except ValueError as failure:
-        raise ValueError(f"the model does not compile before the bundle is attached: {failure}") from None
+        raise ValueError(f"the model does not compile with the bundle attached: {failure}") from None
 
 
 def _site_id(model: mujoco.MjModel, name: str, role: str) -> int:
@@ -193,70 +201,72 @@ def _site_id(model: mujoco.MjModel, name: str, role: str) -> int:
     return site
 
 
-def _via(model: mujoco.MjModel, name: str) -> tuple[str, str]:
-    """``("site", name)`` or ``("geom", name)`` of a via point (a wrapping geom must be a
-    sphere or a cylinder)."""
-    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) >= 0:
-        return "site", name
+def _via(model: mujoco.MjModel, point: str | tuple[str, str]) -> tuple[str, str, str]:
+    """``("site", name, "")`` or ``("geom", name, side site)`` of a via point (a wrapping
+    geom must be a sphere or a cylinder)."""
+    name, side = (point, "") if isinstance(point, str) else point
+    if not side and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) >= 0:
+        return "site", name, ""
     geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-    if geom >= 0 and int(model.geom_type[geom]) in (int(mujoco.mjtGeom.mjGEOM_SPHERE),
-                                                     int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
-        return "geom", name
-    raise ValueError(f"via point {name!r} is neither a site nor a sphere or cylinder geom of the model")
+    if geom < 0 or int(model.geom_type[geom]) not in (int(mujoco.mjtGeom.mjGEOM_SPHERE),
+                                                      int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
+        raise ValueError(f"via point {name!r} is neither a site nor a sphere or cylinder geom of the model")
+    if side:
+        _site_id(model, side, "side site")
+    return "geom", name, side
 
 
-def _frame(model: mujoco.MjModel, site: int) -> tuple[np.ndarray, np.ndarray]:
+def _posed(model: mujoco.MjModel) -> mujoco.MjData:
+    """The model's data at its reference configuration, positions and tendon paths computed."""
     data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    return data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy()
+    mujoco.mj_fwdPosition(model, data)
+    return data
 
 
-def _position(model: mujoco.MjModel, kind: str, name: str) -> np.ndarray:
-    """World position of site or geom ``name`` at the model's reference configuration."""
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    if kind == "site":
-        return data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)].copy()
-    return data.geom_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)].copy()
-
-
-def _mount(spec, model, handle: AttachedBundle, origin: int, toward: np.ndarray, offsets: np.ndarray) -> _Mount:
-    """A massless mount at the origin, its z axis away from the bundle (from ``toward``,
-    the next point), carrying the bundle's load cell and each tendon's origin site
-    (offset across the bundle)."""
-    position, rotation = _frame(model, origin)
-    direction = position - toward
-    if not np.linalg.norm(direction) > 0:
-        raise ValueError(f"the origin and the next point of bundle {handle.name!r} coincide; the wires need a length")
-    z = direction / np.linalg.norm(direction)
-    across = np.eye(3)[int(np.argmin(np.abs(z)))]   # the world axis most across the bundle
-    x = across - (across @ z) * z
+def _across(model: mujoco.MjModel, ends: list[int]) -> np.ndarray:
+    """Two world unit vectors across a straight bundle: the rows x and columns y of its
+    grid (for a bundle along z, the world's x and y)."""
+    data = _posed(model)
+    line = data.site_xpos[ends[0]] - data.site_xpos[ends[1]]
+    if not np.linalg.norm(line) > 0:
+        raise ValueError("the origin and the insertion coincide; the wires need a length")
+    z = line / np.linalg.norm(line)
+    x = np.eye(3)[int(np.argmin(np.abs(z)))]          # the world axis most across the bundle
+    x = x - (x @ z) * z
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)                              # the grid's rows (a bundle along +z: x, y)
-    world_offsets = offsets[:, :1] * x + offsets[:, 1:2] * y
-    parent = spec.site(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, origin)).parent
-    mount = parent.add_body(name=f"{handle.name}/mount", pos=model.site_pos[origin].copy(),
-                            quat=model.site_quat[origin].copy())
-    mount.add_site(name=handle.load_cell, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.001, 0.001, 0.001],
-                   zaxis=rotation.T @ z, rgba=[0.9, 0.3, 0.2, 1.0], group=3)
-    names = [handle.element(k, "origin") for k in range(handle.n_tendons)]
-    for k, name in enumerate(names):
-        mount.add_site(name=name, pos=rotation.T @ world_offsets[k], size=[SITE_SIZE_M, 0, 0], group=3)
-    return _Mount(names, world_offsets)
+    return np.stack([x, np.cross(z, x)])
 
 
-def _sites_at(spec, model, site: int, world_offsets: np.ndarray, handle: AttachedBundle, part: str) -> list[str]:
-    """Each tendon's site beside ``site``, on its body, offset by ``world_offsets``."""
-    body = int(model.site_bodyid[site])
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    rotation = data.xmat[body].reshape(3, 3)
-    parent = spec.site(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, site)).parent
-    names = [handle.element(k, part) for k in range(handle.n_tendons)]
-    for k, name in enumerate(names):
-        parent.add_site(name=name, pos=model.site_pos[site] + rotation.T @ world_offsets[k],
-                        size=[SITE_SIZE_M, 0, 0], group=3)
-    return names
+def _add_sites(spec, model, site: int, world_offsets: np.ndarray, handle: AttachedBundle, part: str,
+               parent=None):
+    """Each tendon's ``part`` site at ``site`` (on ``parent``, a body whose frame is the
+    site's, or else beside it on its own body), offset by ``world_offsets``; returns the
+    body they are on."""
+    rotation = _posed(model).site_xmat[site].reshape(3, 3) if parent is not None else \
+        _posed(model).xmat[int(model.site_bodyid[site])].reshape(3, 3)
+    at = np.zeros(3) if parent is not None else model.site_pos[site]
+    body = parent if parent is not None else spec.site(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, site)).parent
+    for k in range(handle.n_tendons):
+        body.add_site(name=handle.element(k, part), pos=at + rotation.T @ world_offsets[k],
+                      size=[SITE_SIZE_M, 0, 0], group=3)
+    return body
+
+
+def _away_from_the_wires(model: mujoco.MjModel, handle: AttachedBundle) -> np.ndarray:
+    """The load cell's orientation in its mount: z along the first segment of tendon 0,
+    pointing away from the wires (so its component 2 is the pull)."""
+    data = _posed(model)
+    tendon = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, handle.element(0, "wire"))
+    first = int(data.ten_wrapadr[tendon])
+    points = data.wrap_xpos.reshape(-1, 3)           # the path points of every tendon, in order
+    start, next_point = points[first], points[first + 1]
+    if not np.linalg.norm(start - next_point) > 0:
+        raise ValueError(f"bundle {handle.name!r} starts on its next point; the wires need a length")
+    mount = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{handle.name}/mount")
+    away = data.xmat[mount].reshape(3, 3).T @ (start - next_point)
+    quat = np.zeros(4)
+    mujoco.mju_quatZ2Vec(quat, away / np.linalg.norm(away))
+    return quat
 
 
 def build_spec(scene: str = "isometric", n_units: int = 50, wire_length_m: float = 0.1, *,
@@ -383,11 +393,12 @@ def _scale_load(spec: mujoco.MjSpec, n_units: int, length_ratio: float,
 
 # --- mechanics of a compiled scene -----------------------------------------------------
 
-def wire_jacobian(model: mujoco.MjModel) -> np.ndarray:
-    """(n_units, nv): d(wire length)/dq at the reference configuration (central differences)."""
-    index = BundleIndex.from_model(model)
+def wire_jacobian(model: mujoco.MjModel, tendon_ids=None) -> np.ndarray:
+    """(n_tendons, nv): d(tendon length)/dq at the reference configuration (central
+    differences), of ``tendon_ids`` (default: the bench bundle's)."""
+    tendons = BundleIndex.from_model(model).tendon_ids if tendon_ids is None else np.asarray(tendon_ids)
     data = mujoco.MjData(model)
-    jacobian = np.empty((index.n_units, model.nv))
+    jacobian = np.empty((tendons.size, model.nv))
     h = 1e-7 * REFERENCE_WIRE_LENGTH_M
     for dof in range(model.nv):
         lengths = []
@@ -397,7 +408,7 @@ def wire_jacobian(model: mujoco.MjModel) -> np.ndarray:
             velocity[dof] = sign * h
             mujoco.mj_integratePos(model, data.qpos, velocity, 1.0)
             mujoco.mj_fwdPosition(model, data)
-            lengths.append(data.ten_length[index.tendon_ids].copy())
+            lengths.append(data.ten_length[tendons].copy())
         jacobian[:, dof] = (lengths[0] - lengths[1]) / (2 * h)
     return jacobian
 
@@ -418,7 +429,7 @@ def bias_tension_N(model: mujoco.MjModel, wires_per_tendon=1) -> float:
     return float(np.linalg.lstsq(per_tension[:, None], load, rcond=None)[0][0])
 
 
-def fastest_mode_rad_s(model: mujoco.MjModel, wire_stiffness_N_m) -> float:
+def fastest_mode_rad_s(model: mujoco.MjModel, wire_stiffness_N_m, tendon_ids=None) -> float:
     """Highest natural frequency of the load on its wires (and springs): √ max eig(M⁻¹ K),
     K = Σ k_i J_iᵀ J_i + joint stiffness, at the reference; 0 without a degree of freedom.
 
@@ -430,7 +441,7 @@ def fastest_mode_rad_s(model: mujoco.MjModel, wire_stiffness_N_m) -> float:
     mujoco.mj_forward(model, data)
     mass = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, mass)
-    jacobian = wire_jacobian(model)
+    jacobian = wire_jacobian(model, tendon_ids)
     stiffness = jacobian.T @ (np.broadcast_to(wire_stiffness_N_m, jacobian.shape[:1])[:, None] * jacobian)
     for joint in range(model.njnt):
         if int(model.jnt_type[joint]) in (int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE)):

@@ -205,7 +205,7 @@ def test_generated_spec_round_trips_through_xml():
 
 def test_models_ship_with_the_package():
     folder = mjcf.models_dir()
-    for name in ["README.md"] + [f"scene_{s}.xml" for s in mjcf.SCENES]:
+    for name in ["README.md", "scene_joint.xml"] + [f"scene_{s}.xml" for s in mjcf.SCENES]:
         assert (folder / name).is_file(), name
 
 
