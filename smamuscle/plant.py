@@ -11,8 +11,9 @@ derived from the configuration can go stale, and ``reset`` starts the state afre
 
 Per-run seeds: run k uses ``SeedSequence(seed, spawn_key=(k,))``; its children, in
 this fixed order, are ``0`` agent streams, ``1`` manufacturing variability,
-``2`` sensor noise, ``3`` sensor dropout (new subsystems are appended, so old streams
-never move).
+``2`` sensor noise, ``3`` sensor dropout, ``4`` the bundles of a plant with more than one
+(bundle b's units and wires draw from child ``b`` of it as a single bundle does from the
+run seed; new subsystems are appended, so old streams never move).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ import numpy as np
 from . import ensemble
 from .markov import AgentModel, with_broadcast_loss
 
-AGENT_STREAMS, VARIABILITY, SENSOR_NOISE, SENSOR_DROPOUT = 0, 1, 2, 3
+AGENT_STREAMS, VARIABILITY, SENSOR_NOISE, SENSOR_DROPOUT, BUNDLE_STREAMS = 0, 1, 2, 3, 4
 #: what :meth:`MeteredPlant.wear` gives per run (the campaign's columns of the same names)
 WEAR = ("joule_energy_J", "heater_on_fraction", "actuation_cycles_mean", "actuation_cycles_max", "peak_stress_MPa")
 #: the output unit of the abstract plant: multiples of one contracted unit's force

@@ -1,9 +1,10 @@
-"""The frozen geometry of a wire bundle in its scene: compiled once, read by every step.
+"""The frozen geometry of the wire bundles in their scene: compiled once, read by every step.
 
 A :class:`BundleGeometry` is what the physics plant derives from its configuration and
-never changes: the compiled MuJoCo model, its resolved indices, how the wires are
-grouped into fascicle tendons, the wire as installed (a loaded scene's bias stretches
-and orients the cold wire) and the scene's fastest mode, which bounds the physics step.
+never changes: the compiled MuJoCo model, its bundles and their resolved indices, how the
+wires are grouped into fascicle tendons, the wire as installed (a loaded scene's bias
+stretches and orients the cold wire) and the scene's fastest mode, which bounds the
+physics step.
 It also maps between wires and tendons (a fascicle's wires share its length; its tendon
 pulls with their summed tension) and installs the wires of a block of runs.
 """
@@ -14,22 +15,28 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from . import mjcf, sma
+from . import joint, mjcf, sma
 from .wire import WireParams
 
 
 @dataclass(frozen=True, eq=False)
 class BundleGeometry:
-    """``n_units`` wires on ``n_tendons`` tendons of ``model`` (see the module docstring).
+    """The plant's wires in ``model``: one or more bundles (:attr:`names`) of
+    ``units_per_bundle`` wires each, side by side in the wire arrays (bundle b's wires are
+    columns :meth:`columns` (b)), on ``n_tendons`` tendons (see the module docstring).
 
     Build it with :meth:`build`; its arrays are read-only.
     """
 
     model: mujoco.MjModel
-    index: mjcf.BundleIndex
-    n_units: int
-    fascicle_of: np.ndarray         # (n_units,) the tendon of each wire
+    names: tuple[str, ...]          # the bundles, in the order of their wires and tendons
+    indices: tuple[mjcf.BundleIndex, ...]
+    units_per_bundle: int
+    fascicle_of: np.ndarray         # (n_units,) the tendon of each wire, over all bundles
     fascicle_starts: np.ndarray     # (n_tendons,) the first wire of each tendon
+    tendon_ids: np.ndarray          # (n_tendons,) every bundle's tendons, in order
+    actuator_ids: np.ndarray        # (n_tendons,) and their actuators
+    rest_length_m: np.ndarray       # (n_tendons,) at the reference configuration
     wire: WireParams                # as installed (pre-strain under the scene's bias)
     bias_tension_N: float           # per-wire tension of the load at rest at the reference (0: isometric)
     fastest_mode_rad_s: float       # with austenite (stiffest) wires; 0 without a degree of freedom
@@ -37,29 +44,60 @@ class BundleGeometry:
     @classmethod
     def build(cls, scene: str, wire: WireParams, n_units: int, *, physics_step_s: float,
               fascicles: int = 0) -> BundleGeometry:
-        """The bundle of ``n_units`` wires in ``scene``: one tendon per wire up to
-        :data:`~smamuscle.physics.mjcf.FASCICLES_AUTO` wires, else that many fascicles (or ``fascicles`` if set),
-        contiguous groups of wires whose sizes differ by at most one."""
+        """The bundles of ``n_units`` wires each in ``scene`` (the bench rigs: one, ``muscle``;
+        the joint: the flexor and the extensor): one tendon per wire up to
+        :data:`~smamuscle.physics.mjcf.FASCICLES_AUTO` wires, else that many fascicles (or
+        ``fascicles`` if set), contiguous groups of wires whose sizes differ by at most one."""
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
         n_tendons = int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO)
-        fascicle_of = _read_only((np.arange(n_units) * n_tendons) // n_units)
-        model = mjcf.build_model(scene, n_tendons, float(np.mean(wire.length_m)), timestep_s=physics_step_s,
-                                 n_wires=n_units, wire=wire)
+        length = float(np.mean(wire.length_m))
+        names: tuple[str, ...]
+        if scene == joint.SCENE:        # antagonists, installed stretched at angle 0
+            model, handles = joint.build_joint_model(n_units, length, fascicles=n_tendons, wire=wire,
+                                                     timestep_s=physics_step_s)
+            names, wire = joint.BUNDLES, wire.replace(pre_strain=joint.INSTALLED_STRAIN)
+        else:
+            model = mjcf.build_model(scene, n_tendons, length, timestep_s=physics_step_s, n_wires=n_units, wire=wire)
+            names = (mjcf.BENCH_BUNDLE,)
+        indices = tuple(mjcf.BundleIndex.from_model(model, name) for name in names)
+        one = (np.arange(n_units) * n_tendons) // n_units
+        fascicle_of = np.concatenate([one + b * n_tendons for b in range(len(names))])
         wires_per_tendon = np.bincount(fascicle_of)
-        bias = mjcf.bias_tension_N(model, wires_per_tendon)
+        tendons = _read_only(np.concatenate([ix.tendon_ids for ix in indices]))
+        bias = mjcf.bias_tension_N(model, wires_per_tendon) if scene != joint.SCENE else 0.0
         if bias:       # the bias has stretched the cold wire: its pre-strain is the cold strain under it
             stress = bias / float(np.mean(wire.area_m2))
             wire = wire.replace(pre_strain=float(sma.cold_strain_for_stress(wire, stress)))
         stiffness = wire.modulus_austenite_Pa * np.mean(wire.area_m2) / np.mean(wire.length_m)
-        return cls(model, mjcf.BundleIndex.from_model(model), n_units, fascicle_of,
-                   _read_only(np.searchsorted(fascicle_of, np.arange(n_tendons))), wire, bias,
-                   mjcf.fastest_mode_rad_s(model, stiffness * wires_per_tendon))
+        return cls(model, names, indices, n_units, _read_only(fascicle_of),
+                   _read_only(np.searchsorted(fascicle_of, np.arange(wires_per_tendon.size))), tendons,
+                   _read_only(np.concatenate([ix.actuator_ids for ix in indices])),
+                   _read_only(np.concatenate([ix.rest_length_m for ix in indices])), wire, bias,
+                   mjcf.fastest_mode_rad_s(model, stiffness * wires_per_tendon, tendons))
+
+    @property
+    def index(self) -> mjcf.BundleIndex:
+        """The first bundle's indices (the bench rigs' only one)."""
+        return self.indices[0]
+
+    @property
+    def n_units(self) -> int:
+        """Every bundle's wires."""
+        return self.fascicle_of.size
 
     @property
     def n_tendons(self) -> int:
         return self.fascicle_starts.size
+
+    def columns(self, bundle: int) -> slice:
+        """The wire columns of bundle ``bundle``."""
+        return slice(bundle * self.units_per_bundle, (bundle + 1) * self.units_per_bundle)
+
+    def site_ids(self, end: str) -> np.ndarray:
+        """``(n_tendons,)`` every tendon's ``"origin"`` or ``"insertion"`` site."""
+        return np.concatenate([getattr(ix, f"{end}_site_ids") for ix in self.indices])
 
     @property
     def stable_step_s(self) -> float:
@@ -94,7 +132,7 @@ class BundleGeometry:
         relaxed at ambient at the reference, as installed. A loaded wire is oriented by its
         bias; a wire held at fixed length was trained there (one heating and cooling cycle,
         as actuators are before use)."""
-        rest = self.index.rest_length_m[self.fascicle_of]
+        rest = self.rest_length_m[self.fascicle_of]
         strain = params.pre_strain + (rest - params.length_m) / params.length_m
         detwinned = sma.installed_detwinned_fraction if self.bias_tension_N else sma.trained_detwinned_fraction
         state = sma.initial_state(params, (np.shape(params.length_m)[0], self.n_units), detwinned(params, strain))

@@ -17,7 +17,11 @@ import numpy as np
 from . import mjcf
 from .wire import WireParams
 
-SCENE_FILE = "scene_joint.xml"
+SCENE, SCENE_FILE = "joint", "scene_joint.xml"
+#: the strain both antagonists are installed at, at angle 0: half of Flexinol's 4 %
+#: recommended cyclic strain, so that either can recover 2 % (23° of the joint at r = 5 mm)
+#: while its antagonist is stretched by as much
+INSTALLED_STRAIN = 0.02
 #: the bundles, in the order of their tendons, broadcasts and force outputs
 BUNDLES = ("flexor", "extensor")
 JOINT, ANGLE_SENSOR, PULLEY, LINK_BODY = "elbow", "joint_angle", "pulley", "link"

@@ -53,6 +53,7 @@ import numpy as np
 from ..errors import PhysicsError
 from ..markov import AgentModel
 from ..plant import (
+    BUNDLE_STREAMS,
     VARIABILITY,
     WEAR,
     MarkovPlant,
@@ -60,14 +61,16 @@ from ..plant import (
     SensorReadings,
     subsystem_seeds,
 )
-from . import mjcf, sma
+from . import joint, mjcf, sma
 from .bundle import BundleGeometry
 from .faults import FaultSchedule
 from .shards import Shard, Shards
 from .wire import PER_UNIT_FIELDS, ZERO_CELSIUS_K, Variability, WireParams
 
 #: Selectable measured outputs and their units (see the module docstring).
-OUTPUTS = {"force": "N", "position": "mm"}
+OUTPUTS = {"force": "N", "position": "mm", "angle": "deg"}
+#: the scenes: the bench rigs (one bundle) and the joint (a flexor and an extensor)
+SCENES = (*mjcf.SCENES, joint.SCENE)
 #: closed-loop response time of the heater driver's feedback (s): about 10 physics steps
 #: of a resistance-sensing driver, 5x faster than the wire's own thermal time constant
 DRIVER_RESPONSE_S = 0.1
@@ -116,10 +119,13 @@ class Rig:
     supply_voltage_V: float = 2.5
 
     def __post_init__(self):
-        if self.scene not in mjcf.SCENES:
-            raise ValueError(f"unknown scene {self.scene!r}; valid scenes: {', '.join(mjcf.SCENES)}")
+        if self.scene not in SCENES:
+            raise ValueError(f"unknown scene {self.scene!r}; valid scenes: {', '.join(SCENES)}")
         if self.output not in OUTPUTS:
             raise ValueError(f"output must be one of {', '.join(map(repr, OUTPUTS))}, got {self.output!r}")
+        if (self.output == "angle") != (self.scene == joint.SCENE):
+            raise ValueError(f"output 'angle' is the joint scene's, and the joint's output is its angle; "
+                             f"got output {self.output!r} in scene {self.scene!r}")
         for name in ("control_period_s", "physics_step_s"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be a finite number > 0 s, got {getattr(self, name)!r}")
@@ -266,10 +272,11 @@ class _Wires:
 
 @dataclass
 class _Runs:
-    """The runs since the last :meth:`PhysicsPlant.reset`, owned by the plant: the units' FSMs,
-    the wires on their shards, the runs' positions since reset, wear, clock and sensor."""
+    """The runs since the last :meth:`PhysicsPlant.reset`, owned by the plant: the units' FSMs
+    (one ensemble per bundle), the wires on their shards, the runs' positions since reset,
+    wear, clock and sensor."""
 
-    units: MarkovPlant
+    units: tuple[MarkovPlant, ...]
     shards: Shards[_Wires]
     ids: np.ndarray
     wear: dict[str, np.ndarray]
@@ -377,9 +384,12 @@ class PhysicsPlant:
     def reset(self, seeds):
         if self._runs is not None:
             self._runs.shards.close()
-        units = MarkovPlant(self.agent_model, self.n_units, broadcast_loss=self.faults.broadcast_loss)
-        units.reset(seeds)
-        params = self._draw_wires(seeds)
+        units = tuple(MarkovPlant(self.agent_model, self.n_units, broadcast_loss=self.faults.broadcast_loss)
+                      for _ in self.bundle.names)
+        per_bundle = self._bundle_seeds(seeds)
+        for ensemble, bundle_seeds in zip(units, per_bundle):
+            ensemble.reset(bundle_seeds)
+        params = self._draw_wires(per_bundle)
         blocks = Shards.split(len(seeds), self.n_threads)
         shards = Shards(self.bundle.model, [self._installed(_take(params, b)) for b in blocks], self.n_threads)
         for shard in shards.shards:
@@ -396,11 +406,13 @@ class PhysicsPlant:
         if faults.load_change_kg(run.period):
             self._change_load(faults.load_change_kg(run.period))
         run.period += 1
-        run.units.advance(broadcast_params)
-        heater_on = self.agent_model.heater_mask[run.units.unit_states()]
+        n_params = len(self.agent_model.parameter_names)
+        for b, ensemble in enumerate(run.units):
+            ensemble.advance(np.asarray(broadcast_params)[:, b * n_params:(b + 1) * n_params])
+        heater_on = self.agent_model.heater_mask[self.unit_states()]
         stuck = faults.n_stuck(self.n_units)
-        if stuck:
-            heater_on[:, self.n_units - stuck:] = True
+        for b in range(len(run.units)) if stuck else ():
+            heater_on[:, self.bundle.columns(b).stop - stuck:self.bundle.columns(b).stop] = True
         run.shards.run(lambda shard, first: self._step_shard(shard, heater_on[first:first + shard.active.size],
                                                              first))
         run.time_s += self.control_period_s
@@ -412,10 +424,12 @@ class PhysicsPlant:
         return self._run.readings.read()
 
     def counts(self):
-        return self._run.units.counts()
+        """True counts per state ``(n_runs, m)``, of each bundle side by side ``(n_runs, bundles · m)``."""
+        return np.concatenate([ensemble.counts() for ensemble in self._run.units], axis=1)
 
     def unit_states(self):
-        return self._run.units.unit_states()
+        """FSM state of every unit ``(n_runs, n_units)``, bundle after bundle."""
+        return np.concatenate([ensemble.unit_states() for ensemble in self._run.units], axis=1)
 
     def keep(self, runs):
         run = self._run
@@ -430,7 +444,8 @@ class PhysicsPlant:
         if np.any(np.diff(runs) <= 0) or (runs.size and (runs[0] < 0 or runs[-1] >= n_active)):
             raise ValueError(f"PhysicsPlant.keep: give the runs to keep as increasing positions in "
                              f"0..{n_active - 1} (a subset in order, e.g. np.flatnonzero(mask))")
-        run.units.keep(runs)
+        for ensemble in run.units:
+            ensemble.keep(runs)
         run.shards.keep(runs)
         run.readings.keep(runs)
         run.ids = run.ids[runs]
@@ -480,8 +495,8 @@ class PhysicsPlant:
         xpos, index = self.period_data("site_xpos"), self.bundle.index
         hook = index.hook_body_id
         wires = self.bundle.fascicle_of                        # a fascicle's wires are drawn along its tendon
-        return {"wire_start": xpos[:, index.origin_site_ids[wires]],
-                "wire_end": xpos[:, index.insertion_site_ids[wires]],
+        return {"wire_start": xpos[:, self.bundle.site_ids("origin")[wires]],
+                "wire_end": xpos[:, self.bundle.site_ids("insertion")[wires]],
                 "hook_position": self.period_data("xpos")[:, hook],
                 "hook_quat": self.period_data("xquat")[:, hook]}
 
@@ -499,17 +514,46 @@ class PhysicsPlant:
     # --- internals ----------------------------------------------------------------
 
     def true_output(self) -> np.ndarray:
-        """The selected output now (load cell in N, or load slide in mm), active runs only."""
-        index = self.bundle.index
-        if self.rig.output == "force":
-            return self.period_data("sensordata")[:, index.load_cell_adr]
-        return self.period_data("sensordata")[:, index.position_sensor_adr] * 1e3      # m -> mm
+        """The selected output now (load cell in N, load slide in mm, joint angle in deg),
+        active runs only."""
+        name = {"force": f"{self.bundle.names[0]}_N", "position": "position_mm", "angle": "angle_deg"}
+        return self.outputs()[name[self.rig.output]]
 
-    def _draw_wires(self, seeds) -> WireParams:
+    def outputs(self) -> dict[str, np.ndarray]:
+        """The plant's named sensors now, ``(n_runs,)`` each, active runs only: every bundle's
+        load cell ``<bundle>_N`` (its pull), and the load slide ``position_mm`` (isotonic,
+        spring) or the joint angle ``angle_deg`` (+ = flexion)."""
+        data = self.period_data("sensordata")
+        named = {f"{name}_N": data[:, index.load_cell_adr] for name, index in zip(self.bundle.names,
+                                                                                    self.bundle.indices)}
+        if self.bundle.index.position_sensor_adr >= 0:
+            named["position_mm"] = data[:, self.bundle.index.position_sensor_adr] * 1e3      # m -> mm
+        if self._angle_adr >= 0:
+            named["angle_deg"] = np.degrees(data[:, self._angle_adr])
+        return named
+
+    @functools.cached_property
+    def _angle_adr(self) -> int:
+        model = self.bundle.model
+        sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, joint.ANGLE_SENSOR)
+        return int(model.sensor_adr[sensor]) if sensor >= 0 else -1
+
+    def _bundle_seeds(self, seeds) -> list:
+        """The seeds of each bundle's units and wires: the run seeds themselves for one bundle,
+        else child b of the runs' :data:`~smamuscle.plant.BUNDLE_STREAMS` for bundle b."""
+        if len(self.bundle.names) == 1:
+            return [seeds]
+        parent = subsystem_seeds(seeds, BUNDLE_STREAMS)
+        return [subsystem_seeds(parent, b) for b in range(len(self.bundle.names))]
+
+    def _draw_wires(self, per_bundle: list) -> WireParams:
+        """Each run's wires, bundle after bundle, from its bundles' variability streams."""
         wire = self.bundle.wire
-        per_run = [wire.with_variability(np.random.default_rng(s), (self.n_units,), self.rig.variability)
-                   for s in subsystem_seeds(seeds, VARIABILITY)]
-        return wire.replace(**{f: np.stack([getattr(p, f) for p in per_run]) for f in PER_UNIT_FIELDS})
+        per_run = [[wire.with_variability(np.random.default_rng(s), (self.n_units,), self.rig.variability)
+                    for s in subsystem_seeds(seeds, VARIABILITY)] for seeds in per_bundle]
+        return wire.replace(**{f: np.stack([np.concatenate([np.broadcast_to(getattr(b[k], f), (self.n_units,))
+                                                            for b in per_run]) for k in range(len(per_run[0]))])
+                               for f in PER_UNIT_FIELDS})
 
     def _tally_wear(self) -> None:
         """The active runs' wear totals, at their positions since reset (a retired run keeps
@@ -541,13 +585,20 @@ class PhysicsPlant:
     def _installed(self, params: WireParams) -> _Wires:
         """Wires relaxed at ambient at the reference, as installed; broken ones carry nothing."""
         state, tension = self.bundle.installed(params)
-        tension[:, :self.faults.n_dead(self.n_units)] = 0.0
+        for columns in self._dead_columns():
+            tension[:, columns] = 0.0
         return _Wires(params, state, tension, _Wear.start(tension))
+
+    def _dead_columns(self) -> list[slice]:
+        """The broken wires: the first round(f·N) of each bundle (none: an empty list)."""
+        n_dead = self.faults.n_dead(self.n_units)
+        return [slice(c.start, c.start + n_dead) for c in map(self.bundle.columns, range(len(self.bundle.names)))
+                if n_dead]
 
     def _settle(self, shard: Shard) -> None:
         """Write the relaxed tensions and make the outputs consistent with them."""
         bundle = self.bundle
-        shard.fields["ctrl"][:, _as_slice(bundle.index.actuator_ids)] = bundle.tendon_tension(shard.state.tension_N)
+        shard.fields["ctrl"][:, _as_slice(bundle.actuator_ids)] = bundle.tendon_tension(shard.state.tension_N)
         shard.batch.forward()
         shard.read_period_data()
 
@@ -559,10 +610,10 @@ class PhysicsPlant:
         rig, bundle, wires = self.rig, self.bundle, shard.state
         rows, ids = (slice(None), None) if shard.everyone else (shard.active, shard.active)
         length, ctrl = shard.fields["ten_length"], shard.fields["ctrl"]
-        tendons, actuators = _as_slice(bundle.index.tendon_ids), _as_slice(bundle.index.actuator_ids)
+        tendons, actuators = _as_slice(bundle.tendon_ids), _as_slice(bundle.actuator_ids)
         params, state, tension = wires.params, wires.state, wires.tension_N
         strain = bundle.strain(length[rows, tendons], params)
-        n_dead = self.faults.n_dead(self.n_units)
+        dead = self._dead_columns()
         turn, meter = self.shards.numpy_turn, _Meter(wires, heater_on & rig.heats)
         for k in range(rig.n_sub):
             with turn:                          # one shard's NumPy at a time, the other steps MuJoCo
@@ -571,8 +622,8 @@ class PhysicsPlant:
                 start_xi = state.martensite_fraction
                 current, state, tension = wire_step(params, state, heater_on, strain, rig)
                 meter.heat(current, start_xi)
-                if n_dead:
-                    tension[:, :n_dead] = 0.0       # broken wires carry nothing
+                for columns in dead:
+                    tension[:, columns] = 0.0       # broken wires carry nothing
                 meter.load(tension)
                 if bundle.moves:
                     ctrl[rows, actuators] = bundle.tendon_tension(tension)
@@ -599,7 +650,7 @@ class PhysicsPlant:
             run, kind, info = warning
             where = ""
             if kind == mujoco.mjtWarning.mjWARN_BADCTRL:   # lastinfo is the actuator
-                tendon = int(np.flatnonzero(self.bundle.index.actuator_ids == info)[0])
+                tendon = int(np.flatnonzero(self.bundle.actuator_ids == info)[0])
                 where = f", unit {int(self.bundle.fascicle_starts[tendon])}"
             text = f": {MUJOCO_WARNINGS[-1].strip()}" if MUJOCO_WARNINGS else ""
             raise PhysicsError(f"MuJoCo warning {kind.name} by t = {self.time_s:.3f} s "

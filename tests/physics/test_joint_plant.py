@@ -1,0 +1,97 @@
+"""The physics plant on the joint: two bundles, each with its own units, streams and
+broadcast, moving a link; checked against torques derived by hand and the SMA's hysteresis."""
+import math
+
+import numpy as np
+import pytest
+
+from smamuscle import markov
+from smamuscle.physics.faults import FaultSchedule
+from smamuscle.physics.plant import PhysicsPlant, Rig
+from smamuscle.plant import run_seeds
+
+pytestmark = pytest.mark.physics
+
+R, MASS, COM, G = 0.005, 0.02, 0.05, 9.81          # models/scene_joint.xml
+RIG = Rig("joint", "angle", control_period_s=0.4, physics_step_s=0.002)
+FLEX, EXTEND, REST = [1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0]   # two-state: (p_c, p_r) each
+
+
+def _plant(n_units=20, **settings):
+    return PhysicsPlant(agent_model=markov.two_state(), n_units=n_units, rig=RIG, n_threads=1, **settings)
+
+
+def _drive(plant, schedule, runs=(0, 1)):
+    plant.reset(run_seeds(0, runs))
+    outputs = []
+    for broadcast in schedule:
+        plant.advance(np.tile(broadcast, (len(runs), 1)))
+        outputs.append(plant.outputs())
+    return outputs
+
+
+@pytest.fixture(scope="module")
+def cycle():
+    """Flex 8 periods, rest 8, extend 8, rest 8."""
+    plant = _plant()
+    return plant, _drive(plant, [FLEX] * 8 + [REST] * 8 + [EXTEND] * 8 + [REST] * 8)
+
+
+def test_a_heated_bundle_turns_the_joint_its_way_and_the_turn_stays_when_it_cools(cycle):
+    """Flexor heated: the link flexes by most of the 2 % the flexor recovers (23°), against
+    the cold extensor it stretches; cooled, the flexor's martensite is oriented back only by
+    a stress it does not get, so the angle stays (the SMA's hysteresis): the extensor must be
+    heated to bring the link back."""
+    _, outputs = cycle
+    angle = np.array([o["angle_deg"] for o in outputs])          # (periods, runs)
+    assert np.all(angle[7] > 15.0) and np.all(angle[15] > 15.0) and np.all(angle[15] < angle[7])
+    assert np.all(angle[23] < -15.0) and np.all(angle[31] < -15.0)
+    assert np.all(np.abs(angle) < 25.0)                          # short of the limits
+
+
+def test_at_rest_the_two_pulls_balance_gravity(cycle):
+    """(F_flexor − F_extensor) r = m g r_c cos θ at the end of every hold (the link at rest)."""
+    _, outputs = cycle
+    for period in (7, 15, 23, 31):
+        o = outputs[period]
+        torque = (o["flexor_N"] - o["extensor_N"]) * R
+        np.testing.assert_allclose(torque, MASS * G * COM * np.cos(np.radians(o["angle_deg"])), rtol=0.02)
+
+
+def test_each_bundle_has_its_own_units_streams_and_broadcast():
+    plant = _plant(n_units=30)
+    plant.reset(run_seeds(4, [0, 1, 2]))
+    for _ in range(3):
+        plant.advance(np.tile([0.5, 0.5, 0.5, 0.5], (3, 1)))
+    states = plant.unit_states()
+    assert states.shape == (3, 60) and plant.counts().shape == (3, 4)
+    assert not np.array_equal(states[:, :30], states[:, 30:])                  # not one stream twice
+    np.testing.assert_array_equal(plant.counts().reshape(3, 2, 2).sum(axis=2), 30)
+    plant.advance(np.tile([1.0, 0.0, 0.0, 1.0], (3, 1)))                        # flexor only
+    assert plant.unit_states()[:, :30].all() and not plant.unit_states()[:, 30:].any()
+    alone = _plant(n_units=30)                                                  # a run alone: the same run
+    alone.reset(run_seeds(4, [2]))
+    for broadcast in [[0.5] * 4] * 3 + [[1.0, 0.0, 0.0, 1.0]]:
+        alone.advance(np.array([broadcast]))
+    np.testing.assert_array_equal(alone.unit_states()[0], plant.unit_states()[2])
+    np.testing.assert_array_equal(alone.outputs()["angle_deg"], plant.outputs()["angle_deg"][2:])
+
+
+def test_faults_strike_each_bundle():
+    plant = _plant(n_units=4, faults=FaultSchedule(dead_fraction=0.5, stuck_on_fraction=0.25))
+    _drive(plant, [REST] * 3, runs=(0,))
+    tension, temperature = plant.tension_N[0], plant.sma_state.temperature_K[0] - 273.15
+    assert np.all(tension[[0, 1, 4, 5]] == 0.0) and np.all(tension[[3, 7]] > 1.0)    # broken; stuck on, pulling
+    assert np.all(temperature[[3, 7]] > 60.0) and np.all(temperature[[0, 1, 2, 4, 5, 6]] < 30.0)
+
+
+def test_the_step_guard_covers_the_hinge():
+    """2/ω of the link on austenite wires: 6.7 ms at N = 20, 2/√2 as long at N = 40."""
+    assert _plant().bundle.stable_step_s == pytest.approx(6.73e-3, rel=2e-3)
+    assert _plant(n_units=80).bundle.stable_step_s == pytest.approx(6.73e-3 / 2, rel=2e-3)
+    with pytest.raises(ValueError, match=r"past the stable limit 3\.3\d ms of scene 'joint'"):
+        PhysicsPlant(agent_model=markov.two_state(), n_units=80,
+                     rig=Rig("joint", "angle", control_period_s=0.4, physics_step_s=0.004))
+    with pytest.raises(ValueError, match="output 'angle' is the joint scene's"):
+        Rig("joint", "force")
+    assert math.isclose(RIG.n_sub, 200)
