@@ -1,10 +1,11 @@
 <!--
-  Isometric scene: the hook plate is welded to the world through the load cell, so
-  the wires keep their length (strain is set by the wire's own contraction only) and
-  the load cell (sensor "load_cell", z component) reads the sum of the wire tensions.
+  Isometric scene: the hook plate is welded to the world, so the wires keep their
+  length (strain is set by the wire's own contraction only) and the bundle's load cell
+  (sensor "muscle/load_cell", z component, on its mount at the plate) reads the sum of
+  the wire tensions.
 
-  Built by smamuscle.physics.mjcf.build_spec("isometric", n_units, wire_length_m). Loaded on
-  its own (MuJoCo attaches the template, one wire, with the "muscle/" name prefix).
+  Built by smamuscle.physics.mjcf.build_spec("isometric", n_units, wire_length_m), which
+  attaches the bundle; loaded on its own this file is the rig without wires.
   Units SI; see models/README.md.
 -->
 <mujoco model="sma_muscle_isometric">
@@ -43,9 +44,9 @@
         <geom name="hook_geom" type="box" size="0.003 0.003 0.0015" pos="0 0 -0.0015" mass="0" contype="0" conaffinity="0" rgba="0.55 0.57 0.6 1"/>
         <site name="muscle_insertion" pos="0 0 0" size="0.0003" group="3"/>
       </body>
-      <!-- The load cell's housing, rigid with the world (visual). -->
-      <geom name="load_cell_housing" type="cylinder" pos="0 0 -0.009" size="0.006 0.006" rgba="0.2 0.35 0.6 1" contype="0" conaffinity="0"/>
-      <geom name="load_cell_post" type="cylinder" fromto="0 0 -0.015 0 0 -0.3" size="0.003" rgba="0.3 0.3 0.32 1" contype="0" conaffinity="0"/>
+      <!-- The coupling of the hook to the world (visual). -->
+      <geom name="hook_coupling" type="cylinder" pos="0 0 -0.009" size="0.006 0.006" rgba="0.2 0.35 0.6 1" contype="0" conaffinity="0"/>
+      <geom name="hook_post" type="cylinder" fromto="0 0 -0.015 0 0 -0.3" size="0.003" rgba="0.3 0.3 0.32 1" contype="0" conaffinity="0"/>
     </frame>
   </worldbody>
 </mujoco>

@@ -1,9 +1,9 @@
 <!--
   Isotonic scene: a mass hangs from the hook under gravity on a vertical slide. The
   wires carry its weight; when they contract they lift it, so the wire strain follows
-  the load's position. The load cell sits between the hook plate and the load and
-  reads the transmitted wire force (= the weight at rest, plus inertia and guide
-  damping while it moves). Sensor "load_position" is the slide coordinate.
+  the load's position. The bundle's load cell (sensor "muscle/load_cell", on its
+  massless mount at the plate) reads the wire force (= the weight at rest, plus inertia
+  and guide damping while it moves). Sensor "load_position" is the slide coordinate.
 
   PER-UNIT values: the numbers below describe the rig for ONE wire of 0.1 m (this file
   loaded on its own). build_spec(n_units=N, wire_length_m=L) multiplies the load mass,
@@ -56,7 +56,7 @@
         <geom name="hook_geom" type="box" size="0.003 0.003 0.0015" pos="0 0 -0.0015" mass="0" contype="0" conaffinity="0" rgba="0.55 0.57 0.6 1"/>
         <site name="muscle_insertion" pos="0 0 0" size="0.0003" group="3"/>
       </body>
-      <geom name="load_cell_housing" type="cylinder" pos="0 0 -0.009" size="0.006 0.006" rgba="0.2 0.35 0.6 1" contype="0" conaffinity="0" mass="0"/>
+      <geom name="hook_coupling" type="cylinder" pos="0 0 -0.009" size="0.006 0.006" rgba="0.2 0.35 0.6 1" contype="0" conaffinity="0" mass="0"/>
       <geom name="load_rod" type="cylinder" fromto="0 0 -0.015 0 0 -0.03" size="0.002" rgba="0.6 0.6 0.6 1" contype="0" conaffinity="0" mass="0"/>
       <geom name="load_weight" type="cylinder" pos="0 0 -0.05" size="0.025 0.02" rgba="0.35 0.35 0.38 1" contype="0" conaffinity="0" mass="0"/>
     </body>

@@ -63,7 +63,7 @@
         <geom name="hook_geom" type="box" size="0.003 0.003 0.0015" pos="0 0 -0.0015" mass="0" contype="0" conaffinity="0" rgba="0.55 0.57 0.6 1"/>
         <site name="muscle_insertion" pos="0 0 0" size="0.0003" group="3"/>
       </body>
-      <geom name="load_cell_housing" type="cylinder" pos="0 0 -0.009" size="0.006 0.006" rgba="0.2 0.35 0.6 1" contype="0" conaffinity="0" mass="0"/>
+      <geom name="hook_coupling" type="cylinder" pos="0 0 -0.009" size="0.006 0.006" rgba="0.2 0.35 0.6 1" contype="0" conaffinity="0" mass="0"/>
       <geom name="carriage_block" type="box" pos="0 0 -0.02" size="0.012 0.012 0.005" rgba="0.35 0.35 0.38 1" contype="0" conaffinity="0" mass="0"/>
     </body>
   </worldbody>

@@ -47,7 +47,12 @@ def subsystem_seeds(seeds: Sequence[np.random.SeedSequence], subsystem: int):
 
 
 class Plant(Protocol):
-    """What the closed loop needs from a plant. Shapes lead with ``n_runs``."""
+    """What the closed loop needs from a plant. Shapes lead with ``n_runs``.
+
+    A plant with several bundles of ``n_units`` units each (the physics plant's joint)
+    lays them side by side: its broadcast is ``(n_runs, bundles · n_params)``, its counts
+    ``(n_runs, bundles · m)`` and its per-unit arrays ``(n_runs, bundles · n_units)``,
+    bundle after bundle."""
 
     @property
     def agent_model(self) -> AgentModel:

@@ -3,6 +3,10 @@
 ``attach_bundle`` (:func:`smamuscle.physics.mjcf.attach_bundle`) is loaded on first use,
 so that importing the MuJoCo-free parts (``smamuscle.physics.wire``) needs no MuJoCo.
 """
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .mjcf import attach_bundle as attach_bundle
 
 
 def __getattr__(name: str):

@@ -55,8 +55,8 @@ class BundleGeometry:
         length = float(np.mean(wire.length_m))
         names: tuple[str, ...]
         if scene == joint.SCENE:        # antagonists, installed stretched at angle 0
-            model, handles = joint.build_joint_model(n_units, length, fascicles=n_tendons, wire=wire,
-                                                     timestep_s=physics_step_s)
+            model, _ = joint.build_joint_model(n_units, length, fascicles=n_tendons, wire=wire,
+                                               timestep_s=physics_step_s)
             names, wire = joint.BUNDLES, wire.replace(pre_strain=joint.INSTALLED_STRAIN)
         else:
             model = mjcf.build_model(scene, n_tendons, length, timestep_s=physics_step_s, n_wires=n_units, wire=wire)

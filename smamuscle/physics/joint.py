@@ -24,7 +24,7 @@ SCENE, SCENE_FILE = "joint", "scene_joint.xml"
 INSTALLED_STRAIN = 0.02
 #: the bundles, in the order of their tendons, broadcasts and force outputs
 BUNDLES = ("flexor", "extensor")
-JOINT, ANGLE_SENSOR, PULLEY, LINK_BODY = "elbow", "joint_angle", "pulley", "link"
+JOINT, ANGLE_SENSOR, PULLEY = "elbow", "joint_angle", "pulley"
 
 
 def build_joint_spec(n_units: int = 20, wire_length_m: float = 0.1, *, fascicles: int | None = None,

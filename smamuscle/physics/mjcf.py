@@ -142,6 +142,14 @@ def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str
     handle = AttachedBundle(name, n_units, int(fascicles or min(n_units, FASCICLES_AUTO)), wire)
     if any(s.name.startswith(name + "/") for s in spec.sites):
         raise ValueError(f"the model already has a bundle named {name!r}; give each bundle its own name")
+    _add_bundle(spec.copy(), handle, origin, insertion, via, wire_pitch_m)    # a bad bundle changes nothing
+    _add_bundle(spec, handle, origin, insertion, via, wire_pitch_m)
+    return handle
+
+
+def _add_bundle(spec: mujoco.MjSpec, handle: AttachedBundle, origin: str, insertion: str,
+                via: Sequence[str | tuple[str, str]], wire_pitch_m: float) -> None:
+    """Add the elements of ``handle``'s bundle to ``spec`` (see :func:`attach_bundle`)."""
     model = _compiled(spec)
     ends = [_site_id(model, origin, "origin"), _site_id(model, insertion, "insertion")]
     path = [_via(model, v) for v in via]
@@ -157,7 +165,7 @@ def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str
     mount_sites = [handle.element(k, "origin") for k in range(handle.n_tendons)]
     _add_sites(spec, model, ends[1], offsets, handle, "insertion")
     insertion_sites = [handle.element(k, "insertion") for k in range(handle.n_tendons)]
-    radius = float(np.mean(wire.diameter_m)) / 2
+    radius = float(np.mean(handle.wire.diameter_m)) / 2
     for k in range(handle.n_tendons):
         tendon = spec.add_tendon(name=handle.element(k, "wire"), width=RENDER_WIDTH_FACTOR * radius,
                                  rgba=list(WIRE_RGBA))
@@ -183,7 +191,6 @@ def attach_bundle(spec: mujoco.MjSpec, name: str, *, origin: str, insertion: str
     spec.add_sensor(name=handle.load_cell, type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
                     objname=handle.load_cell)
     cell.quat = _away_from_the_wires(_compiled(spec), handle)
-    return handle
 
 
 def _compiled(spec: mujoco.MjSpec) -> mujoco.MjModel:
@@ -193,11 +200,16 @@ def _compiled(spec: mujoco.MjSpec) -> mujoco.MjModel:
         raise ValueError(f"the model does not compile with the bundle attached: {failure}") from None
 
 
+#: where each of a bundle's sites belongs, for the error that names a missing one
+_SITE_ROLES = {"origin": "the body the wires start from", "insertion": "the body the wires pull",
+               "side site": "the side of the wrapping geom the wires must pass"}
+
+
 def _site_id(model: mujoco.MjModel, name: str, role: str) -> int:
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
     if site < 0:
         raise ValueError(f"the bundle's {role} {name!r} is not a site of the model; add <site name={name!r}/> "
-                         f"to the body the wires {'start from' if role == 'origin' else 'pull'}")
+                         f"to {_SITE_ROLES[role]}")
     return site
 
 
@@ -473,13 +485,16 @@ class BundleIndex:
     length_sensor_adr, force_sensor_adr : sensordata indices of ``*_len`` and ``*_frc``.
     origin_site_ids, insertion_site_ids : each tendon's end sites.
     load_cell_adr : sensordata index of the pull at the origin (component
-        ``LOAD_CELL_AXIS`` of ``<name>/load_cell``): the sum of the tensions.
+        ``LOAD_CELL_AXIS`` of ``<name>/load_cell``): the sum of the tensions, while the
+        wires leave the origin in the direction they had when the bundle was attached
+        (so in the shipped scenes; a first segment turned by Δ reads the pull · cos Δ).
     rest_length_m : tendon lengths at the reference configuration (model.tendon_length0).
     timestep_s : the physics step.
-    The bench rigs' (-1 in a model without them): ``hook_body_id``, the body of the
-    insertion, and ``load_body_id``, the body carrying it (0 = world in the isometric
-    scene); ``load_joint_id``, ``load_qpos_adr``, ``load_dof_adr``, the load's slide, +
-    toward the plate; ``position_sensor_adr`` of ``load_position`` (the slide, m);
+    The bench rigs' view: ``hook_body_id``, the body of the insertion, and
+    ``load_body_id``, the body carrying it (0 = world in the isometric scene);
+    ``load_joint_id``, ``load_qpos_adr``, ``load_dof_adr``, that body's first joint (the
+    load's slide, + toward the plate; -1 if it has none); and, -1 in a model without
+    them, ``position_sensor_adr`` of ``load_position`` (the slide, m) and
     ``plate_geom_id``, ``hook_geom_id``, the two plates' box geoms.
     """
 

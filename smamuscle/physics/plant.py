@@ -27,9 +27,18 @@ per run, retired runs included.
 
 The controller sees nothing but that output, chosen by ``Rig.output`` (:data:`OUTPUTS`):
 ``"force"`` (default), the load-cell force in N (component along the wires, + when
-they pull); or ``"position"``, the load slide coordinate (sensor ``load_position``)
+they pull); ``"position"``, the load slide coordinate (sensor ``load_position``)
 in **mm**, + toward the plate (= lift, wire contraction), 0 at the reference where
-every wire has its rest length. Only the isotonic and spring scenes have a slide.
+every wire has its rest length (the isotonic and spring scenes); or ``"angle"``, the
+joint scene's hinge angle in **deg**, + = flexion. :meth:`PhysicsPlant.outputs` gives
+every named sensor.
+
+The bench scenes have one bundle of ``n_units`` wires; the joint scene two, the flexor
+and the extensor, of ``n_units`` wires each. Each bundle has its own ensemble of units
+and reads its own columns of the broadcast, bundle after bundle (``(n_runs, bundles ·
+n_params)``); its wires follow the previous bundle's in every ``(n_runs, wires)`` array,
+and faults strike each bundle alike (its first round(f·N) wires broken, its last
+round(f·N) heaters stuck on).
 
 The plant is frozen configuration, given by keyword (``agent_model``, ``n_units``,
 :class:`Rig`, :class:`~smamuscle.plant.Sensor`, ``n_threads``, the
@@ -311,7 +320,8 @@ def wire_step(params: WireParams, state: sma.SMAState, heater_on: np.ndarray, st
 
 @dataclass(frozen=True, kw_only=True)
 class PhysicsPlant:
-    """N SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see the module docstring.
+    """Bundles of ``n_units`` SMA wires in a MuJoCo scene, under the FSM ``agent_model``; see
+    the module docstring.
 
     It composes the frozen :class:`~smamuscle.physics.bundle.BundleGeometry` (derived from
     the configuration once), the :class:`~smamuscle.physics.faults.FaultSchedule`, the pure
@@ -362,7 +372,7 @@ class PhysicsPlant:
 
     @property
     def output_unit(self) -> str:
-        """Unit of :meth:`measure`: ``"N"`` (force) or ``"mm"`` (position)."""
+        """Unit of :meth:`measure`: ``"N"`` (force), ``"mm"`` (position) or ``"deg"`` (angle)."""
         return self.rig.output_unit
 
     @property
@@ -401,14 +411,20 @@ class PhysicsPlant:
 
     def advance(self, broadcast_params):
         run, faults = self._run, self.faults
+        n_params, bundles = len(self.agent_model.parameter_names), len(self.bundle.names)
+        broadcast_params = np.asarray(broadcast_params, dtype=float)
+        if broadcast_params.shape != (run.shards.n_active, bundles * n_params):
+            raise ValueError(f"PhysicsPlant.advance: the broadcast must be (runs, bundles · parameters) = "
+                             f"({run.shards.n_active}, {bundles * n_params}): {n_params} parameters "
+                             f"{self.agent_model.parameter_names} for each of the bundles {self.bundle.names}, "
+                             f"got shape {broadcast_params.shape}")
         if faults.ambient_change_K(run.period):
             self._change_ambient(faults.ambient_change_K(run.period))
         if faults.load_change_kg(run.period):
             self._change_load(faults.load_change_kg(run.period))
         run.period += 1
-        n_params = len(self.agent_model.parameter_names)
         for b, ensemble in enumerate(run.units):
-            ensemble.advance(np.asarray(broadcast_params)[:, b * n_params:(b + 1) * n_params])
+            ensemble.advance(broadcast_params[:, b * n_params:(b + 1) * n_params])
         heater_on = self.agent_model.heater_mask[self.unit_states()]
         stuck = faults.n_stuck(self.n_units)
         for b in range(len(run.units)) if stuck else ():
@@ -503,6 +519,9 @@ class PhysicsPlant:
     def bundle_static(self) -> dict:
         """Geometry that never moves: the anchor plate, the hook's box, wire radius, colour range."""
         m, index, wire = self.bundle.model, self.bundle.index, self.rig.wire
+        if index.plate_geom_id < 0 or index.hook_geom_id < 0:
+            raise ValueError(f"scene {self.rig.scene!r} has no anchor plate and hook to draw; recordings draw the "
+                             "bench scenes' bundle only")
         data = mujoco.MjData(m)
         mujoco.mj_forward(m, data)
         plate, hook = index.plate_geom_id, index.hook_geom_id

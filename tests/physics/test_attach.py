@@ -1,5 +1,10 @@
 """SMA bundles attached to a model written here, not from models/: names, indices, lengths
 through via points and around a pulley, load cells, errors, and the bench rig rebuilt."""
+import contextlib
+import io
+import re
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -152,3 +157,24 @@ def test_a_bundle_attached_by_hand_moves_like_the_built_in_isotonic_scene():
         assert data.sensordata[index.load_cell_adr] == pytest.approx(data.ctrl[index.actuator_ids].sum(), rel=1e-12)
     np.testing.assert_allclose(lifts[0], lifts[1], rtol=1e-12, atol=1e-15)
     assert lifts[0][-1] > 1e-3                                                  # it lifted
+
+
+def test_the_example_in_models_readme_runs_and_prints_the_pull():
+    readme = (Path(__file__).resolve().parents[2] / "models" / "README.md").read_text()
+    example = next(b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "attach_bundle(" in b)
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        exec(compile(example, "models/README.md", "exec"), {})
+    assert float(printed.getvalue()) == pytest.approx(20.0, rel=1e-12)
+
+
+def test_a_bundle_that_cannot_be_attached_leaves_the_model_as_it_was():
+    """The origin on the insertion itself: refused, and nothing of it stays in the spec."""
+    spec = _spec()
+    before = spec.to_xml()
+    with pytest.raises(ValueError, match="need a length|coincide"):
+        attach_bundle(spec, "nil", origin="top", insertion="top", n_units=2)
+    assert spec.to_xml() == before
+    with pytest.raises(ValueError, match="side site 'nowhere' is not a site .* the side of the wrapping geom"):
+        attach_bundle(spec, "lost", origin="left", insertion="right", n_units=1, via=(("pulley", "nowhere"),))
+    assert spec.to_xml() == before

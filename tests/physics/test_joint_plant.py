@@ -86,7 +86,7 @@ def test_faults_strike_each_bundle():
 
 
 def test_the_step_guard_covers_the_hinge():
-    """2/ω of the link on austenite wires: 6.7 ms at N = 20, 2/√2 as long at N = 40."""
+    """2/ω of the link on austenite wires: 6.7 ms at N = 20, half as long at N = 80 (ω ∝ √N)."""
     assert _plant().bundle.stable_step_s == pytest.approx(6.73e-3, rel=2e-3)
     assert _plant(n_units=80).bundle.stable_step_s == pytest.approx(6.73e-3 / 2, rel=2e-3)
     with pytest.raises(ValueError, match=r"past the stable limit 3\.3\d ms of scene 'joint'"):
@@ -95,3 +95,17 @@ def test_the_step_guard_covers_the_hinge():
     with pytest.raises(ValueError, match="output 'angle' is the joint scene's"):
         Rig("joint", "force")
     assert math.isclose(RIG.n_sub, 200)
+
+
+def test_a_broadcast_of_the_wrong_width_is_refused_by_name():
+    plant = _plant(n_units=2)
+    plant.reset(run_seeds(0, [0]))
+    wrong = r"\(1, 4\): 2 parameters .* bundles \('flexor', 'extensor'\), got shape \(1, 2\)"
+    with pytest.raises(ValueError, match=wrong):
+        plant.advance(np.array([[1.0, 0.0]]))
+    bench = PhysicsPlant(agent_model=markov.two_state(), n_units=2, rig=Rig(control_period_s=0.1))
+    bench.reset(run_seeds(0, [0]))
+    with pytest.raises(ValueError, match=r"must be \(runs, bundles · parameters\) = \(1, 2\)"):
+        bench.advance(np.array([[1.0, 0.0, 0.0, 1.0]]))      # once silently cut to its first two columns
+    with pytest.raises(ValueError, match="no anchor plate and hook to draw"):
+        plant.bundle_static()
