@@ -109,3 +109,46 @@ def test_a_broadcast_of_the_wrong_width_is_refused_by_name():
         bench.advance(np.array([[1.0, 0.0, 0.0, 1.0]]))      # once silently cut to its first two columns
     with pytest.raises(ValueError, match="no anchor plate and hook to draw"):
         plant.bundle_static()
+
+
+def test_energy_over_a_flex_and_extend_cycle_balances():
+    """The wires' work on the link, ∫ −Σ T_i dL_i/dt dt, equals the hinge damping's
+    dissipation ∫ b θ̇² dt plus the change of the link's energy (kinetic + gravity), over
+    flexing 2 s, extending 2 s and resting 2 s, stepped here with the plant's own parts:
+    the geometry and the pure wire kernel between mj_step1 and mj_step2 (trapezoidal
+    power; the residual is the time step's, measured 0.5 % of the dissipation)."""
+    import mujoco
+
+    from smamuscle.physics.bundle import BundleGeometry
+    from smamuscle.physics.plant import wire_step
+    from smamuscle.physics.wire import WireParams
+
+    n, dt = 10, 0.002
+    geometry = BundleGeometry.build("joint", WireParams(), n, physics_step_s=dt)
+    model = geometry.model
+    model.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_ENERGY)
+    data = mujoco.MjData(model)
+    params = geometry.wire.replace(length_m=np.full((1, 2 * n), float(np.mean(geometry.wire.length_m))))
+    state, tension = geometry.installed(params)
+    rig = Rig("joint", "angle", control_period_s=0.4, physics_step_s=dt)
+    data.ctrl[geometry.actuator_ids] = geometry.tendon_tension(tension)[0]
+    mujoco.mj_forward(model, data)
+    start, work, dissipated, damping = data.energy.sum(), 0.0, 0.0, model.dof_damping[0]
+    flexor = np.r_[np.ones(n, bool), np.zeros(n, bool)][None]
+    angles = []
+    for heater in [flexor] * 1000 + [~flexor] * 1000 + [np.zeros_like(flexor)] * 1000:
+        mujoco.mj_step1(model, data)
+        strain = geometry.strain(data.ten_length[geometry.tendon_ids][None], params)
+        _, state, tension = wire_step(params, state, heater, strain, rig)
+        pull = geometry.tendon_tension(tension)[0]
+        data.ctrl[geometry.actuator_ids] = pull
+        before, spin = data.ten_velocity[geometry.tendon_ids].copy(), data.qvel[0]
+        mujoco.mj_step2(model, data)
+        work -= pull @ (before + data.ten_velocity[geometry.tendon_ids]) / 2 * dt
+        dissipated += damping * ((spin + data.qvel[0]) / 2) ** 2 * dt
+        angles.append(math.degrees(data.qpos[0]))
+    mujoco.mj_forward(model, data)
+    change = data.energy.sum() - start
+    assert max(angles) > 15.0 and min(angles) < -15.0 and max(map(abs, angles)) < 25.0   # never at a limit
+    assert change == pytest.approx(-MASS * G * COM * math.sin(math.radians(-angles[-1])), rel=1e-3)
+    assert abs(work - dissipated - change) < 0.02 * dissipated
