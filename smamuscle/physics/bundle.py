@@ -10,7 +10,8 @@ pulls with their summed tension) and installs the wires of a block of runs.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import hashlib
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -42,31 +43,35 @@ class BundleGeometry:
     fastest_mode_rad_s: float       # with austenite (stiffest) wires; 0 without a degree of freedom
 
     @classmethod
-    def build(cls, scene: str, wire: WireParams, n_units: int, *, physics_step_s: float,
+    def build(cls, scene: str | UserScene, wire: WireParams, n_units: int, *, physics_step_s: float,
               fascicles: int = 0) -> BundleGeometry:
-        """The bundles of ``n_units`` wires each in ``scene`` (the bench rigs: one, ``muscle``;
-        the joint: the flexor and the extensor): one tendon per wire up to
-        :data:`~smamuscle.physics.mjcf.FASCICLES_AUTO` wires, else that many fascicles (or
-        ``fascicles`` if set), contiguous groups of wires whose sizes differ by at most one."""
+        """The bundles of ``n_units`` wires each in ``scene``: a bench rig (one, ``muscle``),
+        the joint (the flexor and the extensor) or a :class:`UserScene`. The built-in scenes
+        get one tendon per wire up to :data:`~smamuscle.physics.mjcf.FASCICLES_AUTO` wires,
+        else that many fascicles (or ``fascicles`` if set), contiguous groups of wires whose
+        sizes differ by at most one; a user's bundles have the tendons they were attached with."""
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
-        n_tendons = int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO)
         length = float(np.mean(wire.length_m))
         names: tuple[str, ...]
-        if scene == joint.SCENE:        # antagonists, installed stretched at angle 0
-            model, _ = joint.build_joint_model(n_units, length, fascicles=n_tendons, wire=wire,
-                                               timestep_s=physics_step_s)
+        if isinstance(scene, UserScene):
+            model, names = scene.compiled(physics_step_s), scene.bundles
+        elif scene == joint.SCENE:      # antagonists, installed stretched at angle 0
+            model, _ = joint.build_joint_model(n_units, length, fascicles=int(fascicles) or
+                                               min(n_units, mjcf.FASCICLES_AUTO), wire=wire, timestep_s=physics_step_s)
             names, wire = joint.BUNDLES, wire.replace(pre_strain=joint.INSTALLED_STRAIN)
         else:
-            model = mjcf.build_model(scene, n_tendons, length, timestep_s=physics_step_s, n_wires=n_units, wire=wire)
+            model = mjcf.build_model(scene, int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO), length,
+                                     timestep_s=physics_step_s, n_wires=n_units, wire=wire)
             names = (mjcf.BENCH_BUNDLE,)
         indices = tuple(mjcf.BundleIndex.from_model(model, name) for name in names)
+        n_tendons = _tendons_per_bundle(indices, names, n_units, fascicles)
         one = (np.arange(n_units) * n_tendons) // n_units
         fascicle_of = np.concatenate([one + b * n_tendons for b in range(len(names))])
         wires_per_tendon = np.bincount(fascicle_of)
         tendons = _read_only(np.concatenate([ix.tendon_ids for ix in indices]))
-        bias = mjcf.bias_tension_N(model, wires_per_tendon) if scene != joint.SCENE else 0.0
+        bias = mjcf.bias_tension_N(model, wires_per_tendon, tendons)
         if bias:       # the bias has stretched the cold wire: its pre-strain is the cold strain under it
             stress = bias / float(np.mean(wire.area_m2))
             wire = wire.replace(pre_strain=float(sma.cold_strain_for_stress(wire, stress)))
@@ -138,6 +143,52 @@ class BundleGeometry:
         state = sma.initial_state(params, (np.shape(params.length_m)[0], self.n_units), detwinned(params, strain))
         return state, sma.tension_N(params, strain, state.temperature_K, state.martensite_fraction,
                                     state.detwinned_fraction)
+
+
+@dataclass(frozen=True)
+class UserScene:
+    """A MuJoCo model of the user's with SMA bundles attached (:func:`~smamuscle.physics.mjcf.attach_bundle`):
+    a private copy of its spec and the bundles' names, in the order of the plant's wires and
+    broadcast. The physics plant steps it like a built-in scene
+    (``Rig(scene=UserScene.of(spec, flexor, extensor))``)."""
+
+    spec: mujoco.MjSpec = field(repr=False, compare=False)
+    bundles: tuple[str, ...]
+    name: str = "user model"
+
+    @classmethod
+    def of(cls, spec: mujoco.MjSpec, *bundles: mjcf.AttachedBundle, name: str = "user model") -> UserScene:
+        """The scene of ``spec`` with ``bundles`` attached (each the handle attach_bundle returned);
+        later changes to ``spec`` do not reach it."""
+        if not bundles:
+            raise ValueError("a user scene needs at least one bundle: attach one with attach_bundle")
+        return cls(spec.copy(), tuple(b.name for b in bundles), name)
+
+    def compiled(self, physics_step_s: float) -> mujoco.MjModel:
+        spec = self.spec.copy()
+        spec.option.timestep = physics_step_s
+        return spec.compile()
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the model's MJCF text: the scene's identity in a calibration key."""
+        return hashlib.sha256(self.spec.to_xml().encode()).hexdigest()
+
+    def __str__(self) -> str:
+        return f"{self.name} (bundles {', '.join(self.bundles)})"
+
+
+def _tendons_per_bundle(indices, names, n_units: int, fascicles: int) -> int:
+    """The tendons of each bundle, the same for all, and no more than its ``n_units`` wires."""
+    counts = {ix.n_units for ix in indices}
+    if len(counts) != 1:
+        raise ValueError(f"the bundles {names} have different numbers of tendons "
+                         f"({[ix.n_units for ix in indices]}); attach them with the same n_units and fascicles")
+    n_tendons = counts.pop()
+    if n_tendons > n_units or (fascicles and fascicles != n_tendons):
+        raise ValueError(f"each bundle has {n_tendons} tendons: n_units={n_units} wires must be at least that "
+                         f"many (and fascicles 0 or {n_tendons})")
+    return n_tendons
 
 
 def _read_only(values: np.ndarray) -> np.ndarray:

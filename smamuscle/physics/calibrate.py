@@ -247,7 +247,7 @@ def calibrate(rig: Rig, n_units: int = CALIBRATION_UNITS, hold_periods: int = 12
     row = [s.mean() / unit_output for s in stages]
     variance = [per_sample * s.var() / unit_output ** 2 for s in stages]
     return Calibration(
-        scene=rig.scene, control_period_s=rig.control_period_s,
+        scene=str(rig.scene), control_period_s=rig.control_period_s,
         delay_states_heating=n_heat, delay_states_cooling=n_cool,
         K=max(n_heat, n_cool) + 1,
         force_row=tuple(round(float(f), 6) for f in row),

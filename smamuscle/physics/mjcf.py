@@ -425,19 +425,24 @@ def wire_jacobian(model: mujoco.MjModel, tendon_ids=None) -> np.ndarray:
     return jacobian
 
 
-def bias_tension_N(model: mujoco.MjModel, wires_per_tendon=1) -> float:
+def bias_tension_N(model: mujoco.MjModel, wires_per_tendon=1, tendon_ids=None) -> float:
     """The tension each wire carries when the bundle holds the load at the reference,
-    at rest (the hanging weight, the bias spring's preload); 0 in the isometric rig.
+    at rest (the hanging weight, the bias spring's preload); 0 in the isometric rig, and
+    0 where equal tensions in every wire pull no way at all (antagonists: the joint).
     ``wires_per_tendon`` (one value per tendon, or one for all): the wires of each
-    fascicle, which share its tendon's length and add their tensions."""
+    fascicle, which share its tendon's length and add their tensions; ``tendon_ids`` the
+    wires' tendons (default: the bench bundle's)."""
     if model.nv == 0:
         return 0.0
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     load = data.qfrc_bias - data.qfrc_passive            # what the wires must supply
-    jacobian = wire_jacobian(model)
+    jacobian = wire_jacobian(model, tendon_ids)
     weights = np.broadcast_to(np.asarray(wires_per_tendon, dtype=float), jacobian.shape[:1])
-    per_tension = -(weights[:, None] * jacobian).sum(axis=0)   # a tension t in every wire pulls t·Σ n_f(−J_f)
+    pulls = -(weights[:, None] * jacobian)
+    per_tension = pulls.sum(axis=0)                      # a tension t in every wire pulls t·Σ n_f(−J_f)
+    if np.linalg.norm(per_tension) <= 1e-6 * np.abs(pulls).sum():
+        return 0.0
     return float(np.linalg.lstsq(per_tension[:, None], load, rcond=None)[0][0])
 
 

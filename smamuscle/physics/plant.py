@@ -71,7 +71,7 @@ from ..plant import (
     subsystem_seeds,
 )
 from . import joint, mjcf, sma
-from .bundle import BundleGeometry
+from .bundle import BundleGeometry, UserScene
 from .faults import FaultSchedule
 from .shards import Shard, Shards
 from .wire import PER_UNIT_FIELDS, ZERO_CELSIUS_K, Variability, WireParams
@@ -116,7 +116,7 @@ class Rig:
     ``heater_current_A`` is not used.
     """
 
-    scene: str = "isometric"
+    scene: str | UserScene = "isometric"
     output: str = "force"
     wire: WireParams = WireParams()
     control_period_s: float = 0.4
@@ -128,8 +128,12 @@ class Rig:
     supply_voltage_V: float = 2.5
 
     def __post_init__(self):
-        if self.scene not in SCENES:
-            raise ValueError(f"unknown scene {self.scene!r}; valid scenes: {', '.join(SCENES)}")
+        if not isinstance(self.scene, UserScene) and self.scene not in SCENES:
+            raise ValueError(f"unknown scene {self.scene!r}; valid scenes: {', '.join(SCENES)}, or a "
+                             "physics.bundle.UserScene of a model of your own")
+        if isinstance(self.scene, UserScene) and self.output != "force":
+            raise ValueError(f"a user scene's output is its first bundle's load cell (output 'force'), got "
+                             f"{self.output!r}; read the other sensors from PhysicsPlant.outputs()")
         if self.output not in OUTPUTS:
             raise ValueError(f"output must be one of {', '.join(map(repr, OUTPUTS))}, got {self.output!r}")
         if (self.output == "angle") != (self.scene == joint.SCENE):
@@ -175,7 +179,10 @@ class Rig:
         wire = {k: v for k, v in self.wire.as_dict().items() if k != "rated_stress_Pa"}
         limit = ({"heater_current_A": self.heater_current_A} if self.drive == "current"
                  else {"supply_voltage_V": self.supply_voltage_V})
-        return {"scene": self.scene, "output": self.output, "wire": wire,
+        scene = self.scene if isinstance(self.scene, str) else {"user model": self.scene.name,
+                                                                 "bundles": list(self.scene.bundles),
+                                                                 "sha256": self.scene.digest}
+        return {"scene": scene, "output": self.output, "wire": wire,
                 "control_period_s": self.control_period_s, "physics_step_s": self.physics_step_s,
                 "drive": self.drive, **limit, "hold_temperature_C": self.hold_temperature_C,
                 "variability": vars(self.variability)}

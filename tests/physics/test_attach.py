@@ -178,3 +178,28 @@ def test_a_bundle_that_cannot_be_attached_leaves_the_model_as_it_was():
     with pytest.raises(ValueError, match="side site 'nowhere' is not a site .* the side of the wrapping geom"):
         attach_bundle(spec, "lost", origin="left", insertion="right", n_units=1, via=(("pulley", "nowhere"),))
     assert spec.to_xml() == before
+
+
+def test_the_physics_plant_heats_a_bundle_in_a_model_written_here():
+    """A 1 kg load hanging 0.1 m below a fixed site on 20 wires (0.49 N each, 62 MPa: the
+    bias stretches and orients them): heated, they lift it by most of their ~4 % stroke;
+    the load cell reads the weight at rest."""
+    from smamuscle import markov
+    from smamuscle.physics.bundle import UserScene
+    from smamuscle.physics.plant import PhysicsPlant, Rig
+    from smamuscle.plant import run_seeds
+
+    spec = mujoco.MjSpec.from_string(MODEL)
+    spec.body("load").mass = 1.0
+    spec.joint("slide").damping[0] = 80.0
+    muscle = attach_bundle(spec, "lifter", origin="top", insertion="bottom", n_units=20)
+    rig = Rig(UserScene.of(spec, muscle), "force", control_period_s=0.5, physics_step_s=0.001)
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=20, rig=rig, n_threads=1)
+    assert plant.bundle.bias_tension_N == pytest.approx(9.81 / 20, rel=1e-6)
+    plant.reset(run_seeds(0, [0]))
+    rest = plant.period_data("qpos")[0, 0]
+    for _ in range(6):
+        plant.advance(np.array([[1.0, 0.0]]))                       # two-state: every unit contracts
+    lift = plant.period_data("qpos")[0, 0] - rest
+    assert 2e-3 < lift < 4.5e-3, lift
+    np.testing.assert_allclose(plant.outputs()["lifter_N"], 9.81, rtol=2e-3)

@@ -152,3 +152,29 @@ def test_energy_over_a_flex_and_extend_cycle_balances():
     assert max(angles) > 15.0 and min(angles) < -15.0 and max(map(abs, angles)) < 25.0   # never at a limit
     assert change == pytest.approx(-MASS * G * COM * math.sin(math.radians(-angles[-1])), rel=1e-3)
     assert abs(work - dissipated - change) < 0.02 * dissipated
+
+
+def test_the_joint_as_a_user_scene_runs_like_the_built_in_joint():
+    """The joint's bundles attached by the user's route (attach_bundle, UserScene) give the
+    built-in joint scene's plant, step for step and bit for bit."""
+    from smamuscle.physics import joint
+    from smamuscle.physics.bundle import UserScene
+    from smamuscle.physics.wire import WireParams
+
+    spec, handles = joint.build_joint_spec(6)
+    scene = UserScene.of(spec, handles["flexor"], handles["extensor"], name="my joint")
+    wire = WireParams().replace(pre_strain=joint.INSTALLED_STRAIN)      # what the built-in joint installs
+    mine = PhysicsPlant(agent_model=markov.two_state(), n_units=6, n_threads=1,
+                        rig=Rig(scene, "force", wire=wire, control_period_s=0.4, physics_step_s=0.002))
+    built = _plant(n_units=6)
+    schedule = [FLEX] * 4 + [EXTEND] * 4 + [[0.5, 0.5, 0.5, 0.5]] * 3
+    for a, b in zip(_drive(mine, schedule), _drive(built, schedule)):
+        for name in ("angle_deg", "flexor_N", "extensor_N"):
+            np.testing.assert_array_equal(a[name], b[name])
+    np.testing.assert_array_equal(mine.true_output(), mine.outputs()["flexor_N"])
+    assert "my joint" in str(mine.rig.as_dict()["scene"]) and len(mine.rig.as_dict()["scene"]["sha256"]) == 64
+    with pytest.raises(ValueError, match="a user scene's output is its first bundle's load cell"):
+        Rig(scene, "angle")
+    with pytest.raises(ValueError, match="each bundle has 6 tendons: n_units=4 wires must be at least"):
+        PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(scene, "force", control_period_s=0.4,
+                                                                         physics_step_s=0.002))
