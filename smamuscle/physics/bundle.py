@@ -148,12 +148,15 @@ class BundleGeometry:
 @dataclass(frozen=True)
 class UserScene:
     """A MuJoCo model of the user's with SMA bundles attached (:func:`~smamuscle.physics.mjcf.attach_bundle`):
-    a private copy of its spec and the bundles' names, in the order of the plant's wires and
-    broadcast. The physics plant steps it like a built-in scene
-    (``Rig(scene=UserScene.of(spec, flexor, extensor))``)."""
+    a private copy of its spec, the bundles' names in the order of the plant's wires and
+    broadcast, and the SHA-256 of its MJCF text, which is its identity (two scenes are equal
+    when their models are). The physics plant steps it like a built-in scene
+    (``Rig(scene=UserScene.of(spec, flexor, extensor))``), with the rig's wire in every bundle.
+    """
 
     spec: mujoco.MjSpec = field(repr=False, compare=False)
     bundles: tuple[str, ...]
+    digest: str = field(repr=False)
     name: str = "user model"
 
     @classmethod
@@ -162,17 +165,13 @@ class UserScene:
         later changes to ``spec`` do not reach it."""
         if not bundles:
             raise ValueError("a user scene needs at least one bundle: attach one with attach_bundle")
-        return cls(spec.copy(), tuple(b.name for b in bundles), name)
+        mine = spec.copy()
+        return cls(mine, tuple(b.name for b in bundles), hashlib.sha256(mine.to_xml().encode()).hexdigest(), name)
 
     def compiled(self, physics_step_s: float) -> mujoco.MjModel:
         spec = self.spec.copy()
         spec.option.timestep = physics_step_s
         return spec.compile()
-
-    @property
-    def digest(self) -> str:
-        """SHA-256 of the model's MJCF text: the scene's identity in a calibration key."""
-        return hashlib.sha256(self.spec.to_xml().encode()).hexdigest()
 
     def __str__(self) -> str:
         return f"{self.name} (bundles {', '.join(self.bundles)})"

@@ -193,7 +193,12 @@ def test_the_physics_plant_heats_a_bundle_in_a_model_written_here():
     spec.body("load").mass = 1.0
     spec.joint("slide").damping[0] = 80.0
     muscle = attach_bundle(spec, "lifter", origin="top", insertion="bottom", n_units=20)
-    rig = Rig(UserScene.of(spec, muscle), "force", control_period_s=0.5, physics_step_s=0.001)
+    scene = UserScene.of(spec, muscle)
+    assert scene == UserScene.of(spec, muscle)                      # a scene is its model
+    spec.body("load").mass = 1.5
+    assert scene != UserScene.of(spec, muscle)                      # ... and keeps its own copy
+    spec.body("load").mass = 1.0
+    rig = Rig(scene, "force", control_period_s=0.5, physics_step_s=0.001)
     plant = PhysicsPlant(agent_model=markov.two_state(), n_units=20, rig=rig, n_threads=1)
     assert plant.bundle.bias_tension_N == pytest.approx(9.81 / 20, rel=1e-6)
     plant.reset(run_seeds(0, [0]))
