@@ -53,17 +53,17 @@ class BundleGeometry:
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
-        length = float(np.mean(wire.length_m))
+        length, tendons_wanted = float(np.mean(wire.length_m)), int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO)
         names: tuple[str, ...]
         if isinstance(scene, UserScene):
             model, names = scene.compiled(physics_step_s), scene.bundles
         elif scene == joint.SCENE:      # antagonists, installed stretched at angle 0
-            model, _ = joint.build_joint_model(n_units, length, fascicles=int(fascicles) or
-                                               min(n_units, mjcf.FASCICLES_AUTO), wire=wire, timestep_s=physics_step_s)
+            model, _ = joint.build_joint_model(n_units, length, fascicles=tendons_wanted, wire=wire,
+                                               timestep_s=physics_step_s)
             names, wire = joint.BUNDLES, wire.replace(pre_strain=joint.INSTALLED_STRAIN)
         else:
-            model = mjcf.build_model(scene, int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO), length,
-                                     timestep_s=physics_step_s, n_wires=n_units, wire=wire)
+            model = mjcf.build_model(scene, tendons_wanted, length, timestep_s=physics_step_s, n_wires=n_units,
+                                     wire=wire)
             names = (mjcf.BENCH_BUNDLE,)
         indices = tuple(mjcf.BundleIndex.from_model(model, name) for name in names)
         n_tendons = _tendons_per_bundle(indices, names, n_units, fascicles)
@@ -115,10 +115,13 @@ class BundleGeometry:
         """Whether the load has a degree of freedom (else the wires keep their lengths)."""
         return self.model.nv > 0
 
-    def strain(self, tendon_lengths: np.ndarray, params: WireParams) -> np.ndarray:
+    def strain(self, tendon_lengths: np.ndarray, params: WireParams, inverse_length=None) -> np.ndarray:
         """``(n_runs, n_units)`` wire strain from the tendon lengths: pre_strain + (L − ℓ_i)/ℓ_i,
-        ℓ_i each unit's wire length (a fascicle's wires share its tendon's L)."""
-        strain = np.multiply(self.wire_lengths(tendon_lengths), np.reciprocal(params.length_m))
+        ℓ_i each unit's wire length (a fascicle's wires share its tendon's L); ``inverse_length``
+        is 1/ℓ_i if already at hand (the plant computes it once per control period)."""
+        if inverse_length is None:
+            inverse_length = np.reciprocal(params.length_m)
+        strain = np.multiply(self.wire_lengths(tendon_lengths), inverse_length)
         strain += params.pre_strain - 1.0
         return strain
 

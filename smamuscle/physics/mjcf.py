@@ -158,13 +158,12 @@ def _add_bundle(spec: mujoco.MjSpec, handle: AttachedBundle, origin: str, insert
         grid = grid_offsets(handle.n_tendons, wire_pitch_m)
         across = _across(model, ends)
         offsets = grid[:, :1] * across[0] + grid[:, 1:2] * across[1]
-    mount = _add_sites(spec, model, ends[0], offsets, handle, "origin",
-                       parent=spec.site(origin).parent.add_body(name=f"{handle.name}/mount",
-                                                                pos=model.site_pos[ends[0]].copy(),
-                                                                quat=model.site_quat[ends[0]].copy()))
-    mount_sites = [handle.element(k, "origin") for k in range(handle.n_tendons)]
-    _add_sites(spec, model, ends[1], offsets, handle, "insertion")
-    insertion_sites = [handle.element(k, "insertion") for k in range(handle.n_tendons)]
+    posed = _posed(model)
+    mount = spec.site(origin).parent.add_body(name=f"{handle.name}/mount", pos=model.site_pos[ends[0]].copy(),
+                                              quat=model.site_quat[ends[0]].copy())
+    mount_sites = _add_sites(mount, handle, "origin", np.zeros(3), posed.site_xmat[ends[0]], offsets)
+    insertion_sites = _add_sites(spec.site(insertion).parent, handle, "insertion", model.site_pos[ends[1]],
+                                 posed.xmat[int(model.site_bodyid[ends[1]])], offsets)
     radius = float(np.mean(handle.wire.diameter_m)) / 2
     for k in range(handle.n_tendons):
         tendon = spec.add_tendon(name=handle.element(k, "wire"), width=RENDER_WIDTH_FACTOR * radius,
@@ -249,19 +248,15 @@ def _across(model: mujoco.MjModel, ends: list[int]) -> np.ndarray:
     return np.stack([x, np.cross(z, x)])
 
 
-def _add_sites(spec, model, site: int, world_offsets: np.ndarray, handle: AttachedBundle, part: str,
-               parent=None):
-    """Each tendon's ``part`` site at ``site`` (on ``parent``, a body whose frame is the
-    site's, or else beside it on its own body), offset by ``world_offsets``; returns the
-    body they are on."""
-    rotation = _posed(model).site_xmat[site].reshape(3, 3) if parent is not None else \
-        _posed(model).xmat[int(model.site_bodyid[site])].reshape(3, 3)
-    at = np.zeros(3) if parent is not None else model.site_pos[site]
-    body = parent if parent is not None else spec.site(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, site)).parent
-    for k in range(handle.n_tendons):
-        body.add_site(name=handle.element(k, part), pos=at + rotation.T @ world_offsets[k],
-                      size=[SITE_SIZE_M, 0, 0], group=3)
-    return body
+def _add_sites(body, handle: AttachedBundle, part: str, at: np.ndarray, frame: np.ndarray,
+               world_offsets: np.ndarray) -> list[str]:
+    """Each tendon's ``part`` site on ``body``: at ``at`` (in the body's frame, whose world
+    orientation is ``frame``, 3x3 flattened) plus its offset across the bundle; their names."""
+    rotation = np.reshape(frame, (3, 3))
+    names = [handle.element(k, part) for k in range(handle.n_tendons)]
+    for name, offset in zip(names, world_offsets):
+        body.add_site(name=name, pos=at + rotation.T @ offset, size=[SITE_SIZE_M, 0, 0], group=3)
+    return names
 
 
 def _away_from_the_wires(model: mujoco.MjModel, handle: AttachedBundle) -> np.ndarray:

@@ -425,17 +425,17 @@ class PhysicsPlant:
                              f"({run.shards.n_active}, {bundles * n_params}): {n_params} parameters "
                              f"{self.agent_model.parameter_names} for each of the bundles {self.bundle.names}, "
                              f"got shape {broadcast_params.shape}")
-        if faults.ambient_change_K(run.period):
-            self._change_ambient(faults.ambient_change_K(run.period))
-        if faults.load_change_kg(run.period):
-            self._change_load(faults.load_change_kg(run.period))
+        ambient_K, load_kg = faults.ambient_change_K(run.period), faults.load_change_kg(run.period)
+        if ambient_K:
+            self._change_ambient(ambient_K)
+        if load_kg:
+            self._change_load(load_kg)
         run.period += 1
         for b, ensemble in enumerate(run.units):
             ensemble.advance(broadcast_params[:, b * n_params:(b + 1) * n_params])
         heater_on = self.agent_model.heater_mask[self.unit_states()]
-        stuck = faults.n_stuck(self.n_units)
-        for b in range(len(run.units)) if stuck else ():
-            heater_on[:, self.bundle.columns(b).stop - stuck:self.bundle.columns(b).stop] = True
+        for columns in self._fault_columns(faults.n_stuck(self.n_units), first=False):
+            heater_on[:, columns] = True
         run.shards.run(lambda shard, first: self._step_shard(shard, heater_on[first:first + shard.active.size],
                                                              first))
         run.time_s += self.control_period_s
@@ -575,11 +575,13 @@ class PhysicsPlant:
     def _draw_wires(self, per_bundle: list) -> WireParams:
         """Each run's wires, bundle after bundle, from its bundles' variability streams."""
         wire = self.bundle.wire
-        per_run = [[wire.with_variability(np.random.default_rng(s), (self.n_units,), self.rig.variability)
-                    for s in subsystem_seeds(seeds, VARIABILITY)] for seeds in per_bundle]
-        return wire.replace(**{f: np.stack([np.concatenate([np.broadcast_to(getattr(b[k], f), (self.n_units,))
-                                                            for b in per_run]) for k in range(len(per_run[0]))])
-                               for f in PER_UNIT_FIELDS})
+        drawn = [[wire.with_variability(np.random.default_rng(s), (self.n_units,), self.rig.variability)
+                  for s in subsystem_seeds(seeds, VARIABILITY)] for seeds in per_bundle]     # [bundle][run]
+
+        def per_unit(name: str) -> np.ndarray:             # (n_runs, bundles · n_units)
+            return np.stack([np.concatenate([np.broadcast_to(getattr(p, name), (self.n_units,)) for p in run])
+                             for run in zip(*drawn)])
+        return wire.replace(**{name: per_unit(name) for name in PER_UNIT_FIELDS})
 
     def _tally_wear(self) -> None:
         """The active runs' wear totals, at their positions since reset (a retired run keeps
@@ -611,15 +613,15 @@ class PhysicsPlant:
     def _installed(self, params: WireParams) -> _Wires:
         """Wires relaxed at ambient at the reference, as installed; broken ones carry nothing."""
         state, tension = self.bundle.installed(params)
-        for columns in self._dead_columns():
+        for columns in self._fault_columns(self.faults.n_dead(self.n_units), first=True):
             tension[:, columns] = 0.0
         return _Wires(params, state, tension, _Wear.start(tension))
 
-    def _dead_columns(self) -> list[slice]:
-        """The broken wires: the first round(f·N) of each bundle (none: an empty list)."""
-        n_dead = self.faults.n_dead(self.n_units)
-        return [slice(c.start, c.start + n_dead) for c in map(self.bundle.columns, range(len(self.bundle.names)))
-                if n_dead]
+    def _fault_columns(self, count: int, first: bool) -> list[slice]:
+        """The first (broken wires) or last (stuck heaters) ``count`` wire columns of every
+        bundle; none for a count of 0."""
+        bundles = [self.bundle.columns(b) for b in range(len(self.bundle.names))] if count else []
+        return [slice(c.start, c.start + count) if first else slice(c.stop - count, c.stop) for c in bundles]
 
     def _settle(self, shard: Shard) -> None:
         """Write the relaxed tensions and make the outputs consistent with them."""
@@ -638,13 +640,14 @@ class PhysicsPlant:
         length, ctrl = shard.fields["ten_length"], shard.fields["ctrl"]
         tendons, actuators = _as_slice(bundle.tendon_ids), _as_slice(bundle.actuator_ids)
         params, state, tension = wires.params, wires.state, wires.tension_N
-        strain = bundle.strain(length[rows, tendons], params)
-        dead = self._dead_columns()
+        inverse_length = np.reciprocal(params.length_m)        # once per period, not per step
+        strain = bundle.strain(length[rows, tendons], params, inverse_length)
+        dead = self._fault_columns(self.faults.n_dead(self.n_units), first=True)
         turn, meter = self.shards.numpy_turn, _Meter(wires, heater_on & rig.heats)
         for k in range(rig.n_sub):
             with turn:                          # one shard's NumPy at a time, the other steps MuJoCo
                 if bundle.moves and k:
-                    strain = bundle.strain(length[rows, tendons], params)
+                    strain = bundle.strain(length[rows, tendons], params, inverse_length)
                 start_xi = state.martensite_fraction
                 current, state, tension = wire_step(params, state, heater_on, strain, rig)
                 meter.heat(current, start_xi)
