@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from .errors import ConfigError
-from .scenario import CONSTANT, STAIRCASE, ReferenceRecipe, Scenario, compose
+from .scenario import ANGLE_SINE, CONSTANT, STAIRCASE, ReferenceRecipe, Scenario, compose
 
 
 class Entry(NamedTuple):
@@ -31,7 +31,11 @@ class Entry(NamedTuple):
 
 
 PAPER, TWO_STATE_UNITS = "smamuscle.paper:REFRACTORY", "smamuscle.paper:TWO_STATE"
-ISOMETRIC, ISOTONIC, SPRING = (f"smamuscle.physics.rigs:{rig}" for rig in ("ISOMETRIC", "ISOTONIC", "SPRING"))
+ISOMETRIC, ISOTONIC, SPRING, JOINT = (f"smamuscle.physics.rigs:{rig}" for rig in ("ISOMETRIC", "ISOTONIC", "SPRING",
+                                                                                   "JOINT"))
+ON_JOINT = ("a link on a hinge, turned by a flexor and an extensor bundle over a 5 mm pulley: the angle sets "
+            "each bundle's count of contracted units (feed-forward of gravity, feedback on the angle, "
+            "co_contraction), which the K-step look-ahead steers on each bundle's Kalman prediction")
 ON_PAPER = "on the six-state Markov plant"
 ON_CELL = "on the SMA physics, isometric load cell"
 #: name -> Entry
@@ -67,6 +71,10 @@ CATALOG = {
                                     "position (mm) tracks a rising staircase", {"y_ref_start": 0.5}),
     "sma-spring-staircase": Entry(SPRING, "kalman", STAIRCASE, "policy 2 against a bias spring: load-cell force "
                                   "(N) tracks a rising staircase", {"y_ref_start": 28.0}),
+    "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps -15, 0, +15°",
+                            {"y_ref_start": -15.0, "y_ref": 15.0, "staircase_levels": 3, "level_steps": 25}),
+    "sma-joint-sine": Entry(JOINT, "joint", ANGLE_SINE, f"{ON_JOINT}; the joint angle (deg) tracks a sine, "
+                            "amplitude_deg at frequency_Hz", {}),
 }
 
 

@@ -20,12 +20,15 @@ import functools
 import itertools
 import statistics
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from .ensemble import transition_covariance
 from .markov import AgentModel, with_broadcast_loss
+
+if TYPE_CHECKING:
+    from .estimate import EstimatorState
 
 HORIZONS = ("one-step", "K-step")
 #: relative round-off: expected counts below this fraction of the ensemble are not units
@@ -72,6 +75,21 @@ class Policy(Protocol):
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
         """c·A(u)·N̂ ``(n_runs,)``: the output the policy expects ``broadcast`` to reach."""
         ...
+
+
+@runtime_checkable
+class StatePolicy(Protocol):
+    """A policy that chooses from the whole estimate, not the counts alone (the joint's
+    cascade, :class:`~smamuscle.joint_control.JointPolicy`, needs the measured angle)."""
+
+    def choose_from(self, state: EstimatorState, y_ref: np.ndarray) -> np.ndarray: ...
+
+
+def decide(policy: Policy, state: EstimatorState, y_ref: np.ndarray) -> np.ndarray:
+    """The broadcast of ``policy`` for the estimate ``state`` and y_ref ``(n_runs,)``."""
+    if isinstance(policy, StatePolicy):
+        return policy.choose_from(state, y_ref)
+    return policy.choose(state.counts, y_ref)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,9 @@ latency (the estimate predicted forward).
 """
 from __future__ import annotations
 
-from . import control, estimate, markov, optimal
+import dataclasses
+
+from . import control, estimate, joint_control, markov, optimal
 from .params import Param, Parameters
 from .scenario import ControllerRecipe, Estimator, Policy
 
@@ -44,6 +46,15 @@ MPC_PARAMETERS = (
           minimum=0.0, maximum=1e6),
 )
 KALMAN_PARAMETERS = (PROCESS_NOISE, *DEAD_ESTIMATE)
+JOINT_PARAMETERS = (
+    Param("co_contraction", float, 0.3, "fraction of each bundle's units the joint controller keeps recruited "
+          "at zero angle error: both bundles pull against each other, which stiffens the joint", minimum=0.0,
+          maximum=1.0),
+    Param("angle_gain_per_deg", float, 0.1, "the joint controller's feedback: fraction of a bundle's units "
+          "recruited (and of the antagonist's released) per degree of angle error", unit="1/deg", minimum=0.0,
+          maximum=10.0),
+    PROCESS_NOISE,
+)
 
 
 def known_latency(p: Parameters) -> int:
@@ -124,6 +135,24 @@ def exact_optimum(model, n_units, p, unit_variance) -> tuple[Estimator, Policy]:
     return _inverse(model, n_units, p), policy
 
 
+def contracted_count_model(model: markov.AgentModel) -> markov.AgentModel:
+    """``model`` whose output is 1 in the contracted state C and 0 elsewhere: its K-step
+    output (eq 28) is the count of units contracted once the forced steps have run."""
+    return dataclasses.replace(model, force_row=tuple(float(s == "C") for s in model.state_names))
+
+
+def joint(model, n_units, p, unit_variance, *, limb) -> tuple[Estimator, Policy]:
+    """The joint's cascade (:mod:`smamuscle.joint_control`): the angle sets each bundle's count
+    of contracted units, which the K-step look-ahead (eq 26-28) steers on the Kalman
+    filter's prediction (eq 18) of that bundle."""
+    counting = contracted_count_model(model)
+    q = known_broadcast_loss(p)
+    bundle = estimate.Kalman(counting, n_units, p.process_noise, broadcast_loss=q)
+    policy = joint_control.JointPolicy(control.LookAhead(counting, "K-step", q), n_units, limb, max(model.force_row),
+                                       p.co_contraction, p.angle_gain_per_deg)
+    return joint_control.JointEstimator(bundle), policy
+
+
 #: name -> recipe
 RECIPES = {recipe.name: recipe for recipe in (
     ControllerRecipe("two-state", (), two_state),
@@ -132,4 +161,5 @@ RECIPES = {recipe.name: recipe for recipe in (
     ControllerRecipe("mpc", (*KALMAN_PARAMETERS, *MPC_PARAMETERS), mpc),
     ControllerRecipe("cautious", (*KALMAN_PARAMETERS, OVERSHOOT_WEIGHT), cautious),
     ControllerRecipe("dp", (), exact_optimum),
+    ControllerRecipe("joint", JOINT_PARAMETERS, joint, needs_limb=True),
 )}

@@ -19,7 +19,7 @@ a row that carries no information. After each update N̂ is projected onto
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -97,6 +97,14 @@ class Estimator(Protocol):
     def step(self, state: EstimatorState, y: np.ndarray, broadcast_prev: np.ndarray | None) -> EstimatorState:
         """N̂(t|t) from N̂(t−1|t−1), the sample y(t) ``(n_runs,)`` (NaN: dropped) and u(t−1)."""
         ...
+
+
+@runtime_checkable
+class OutputEstimator(Protocol):
+    """An estimator with its own view of the output, other than H[0]·N̂ (the joint's, whose
+    output is the angle and whose counts are two bundles')."""
+
+    def estimated_output(self, state: EstimatorState) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)

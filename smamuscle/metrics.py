@@ -1,8 +1,11 @@
 """Performance metrics of a closed-loop output ``y (n_steps, n_runs)`` against ``y_ref (n_steps,)``.
 
 Settling step (the paper's Sec. V definition): the first control step t at which
-y(t), y(t+1) and y(t+2) all lie within 2 % of y_ref (|y − y_ref| ≤ 0.02 |y_ref|).
-A run that never does so within the horizon is *unsettled* and gets -1.
+y(t), y(t+1) and y(t+2) all lie within 2 % of y_ref (|y − y_ref| ≤ 0.02 |y_ref|);
+for an angle (``"deg"``) the band is absolute instead, ±0.5° (:data:`BANDS`), the
+tolerance of a joint's step response. A run that never does so within the horizon is
+*unsettled* and gets -1. :func:`step_settling_steps` applies the same test after every
+change of a stepped reference.
 
 Overshoot: max_t (y(t) − y_ref(t))⁺ / max_t |y_ref(t)|, the peak excess over the
 reference as a fraction of the reference (in output units if y_ref is zero throughout).
@@ -19,6 +22,13 @@ TOLERANCE = 0.02
 WINDOW = 3
 UNSETTLED = -1
 ROUND_OFF = 1e-9  # absolute slack so that y exactly on the band edge counts as inside
+#: output unit -> (relative tolerance, absolute tolerance in that unit) of the settling band
+BANDS = {"deg": (0.0, 0.5)}
+
+
+def band(unit: str | None) -> tuple[float, float]:
+    """The settling band of an output in ``unit``: 2 % of y_ref, or ±0.5° for an angle."""
+    return BANDS.get(unit or "", (TOLERANCE, 0.0))
 
 
 def _along_time(y_ref, ndim: int) -> np.ndarray:
@@ -32,15 +42,17 @@ def error(y, y_ref) -> np.ndarray:
     return y - _along_time(y_ref, y.ndim)
 
 
-def within_band(y, y_ref, tolerance: float = TOLERANCE) -> np.ndarray:
+def within_band(y, y_ref, tolerance: float = TOLERANCE, absolute: float = 0.0) -> np.ndarray:
+    """|y − y_ref| ≤ tolerance |y_ref| + absolute."""
     y = np.asarray(y, dtype=float)
     ref = _along_time(y_ref, y.ndim)
-    return np.abs(y - ref) <= tolerance * np.abs(ref) + ROUND_OFF
+    return np.abs(y - ref) <= tolerance * np.abs(ref) + absolute + ROUND_OFF
 
 
-def settling_step(y, y_ref, tolerance: float = TOLERANCE, window: int = WINDOW) -> np.ndarray:
+def settling_step(y, y_ref, tolerance: float = TOLERANCE, window: int = WINDOW, absolute: float = 0.0
+                  ) -> np.ndarray:
     """First t with ``window`` consecutive in-band samples from t on; -1 if none. Shape (n_runs,)."""
-    inside = within_band(y, y_ref, tolerance)
+    inside = within_band(y, y_ref, tolerance, absolute)
     n = inside.shape[0] - window + 1
     if n <= 0:
         return np.full(inside.shape[1:], UNSETTLED)
@@ -48,6 +60,17 @@ def settling_step(y, y_ref, tolerance: float = TOLERANCE, window: int = WINDOW) 
     for lag in range(window):
         run &= inside[lag:lag + n]
     return np.where(run.any(axis=0), run.argmax(axis=0), UNSETTLED)
+
+
+def step_settling_steps(y, y_ref, tolerance: float = TOLERANCE, absolute: float = 0.0) -> np.ndarray:
+    """After each change of a stepped y_ref (and from step 0), the control steps until the
+    output settles at the new level, before the next change: ``(levels, n_runs)``, -1 where
+    it does not."""
+    y_ref = np.asarray(y_ref, dtype=float)
+    starts = [0, *(np.flatnonzero(np.diff(y_ref)) + 1)]
+    ends = [*starts[1:], len(y_ref)]
+    return np.stack([settling_step(np.asarray(y)[a:b], y_ref[a:b], tolerance, absolute=absolute)
+                     for a, b in zip(starts, ends)])
 
 
 def is_tracking(y_ref) -> bool:

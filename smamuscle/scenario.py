@@ -31,6 +31,7 @@ import numpy as np
 from . import reference as references
 from .control import Policy
 from .estimate import Estimator
+from .joint_control import Limb
 from .markov import AgentModel
 from .params import Param, ParameterError, Parameters
 from .plant import Plant, Sensor
@@ -125,6 +126,7 @@ class PlantBuild:
     plant: Plant
     model: AgentModel
     unit_variance: UnitVariance = None
+    limb: Limb | None = None        # a joint's moment arm and gravity (the joint controller's feed-forward)
 
 
 @dataclass(frozen=True)
@@ -144,11 +146,13 @@ class PlantRecipe:
 @dataclass(frozen=True)
 class ControllerRecipe:
     """A controller: its parameters, and build(agent model, n_units, parameters, r_j) →
-    (estimator, policy)."""
+    (estimator, policy); a controller of a joint (``needs_limb``) also gets ``limb=`` the
+    plant's :class:`~smamuscle.joint_control.Limb`."""
 
     name: str
     parameters: tuple[Param, ...]
-    build: Callable[[AgentModel, int, Parameters, UnitVariance], tuple[Estimator, Policy]]
+    build: Callable[..., tuple[Estimator, Policy]]
+    needs_limb: bool = False
 
 
 @dataclass(frozen=True)
@@ -187,7 +191,25 @@ def _staircase(p: Parameters) -> tuple[Reference, int | None]:
     return references.staircase(p.y_ref_start, rise, p.staircase_levels, p.level_steps), steps
 
 
+def _angle_sine_parameters(y_ref: Param) -> tuple[Param, ...]:
+    return (Param("amplitude_deg", float, 10.0, "amplitude of the sine of joint angles", unit="deg", minimum=0.0,
+                  maximum=25.0),
+            Param("frequency_Hz", float, 0.1, "frequency of the sine", unit="Hz", above=0.0, maximum=10.0),
+            Param("sine_cycles", float, 3.0, "periods of the sine simulated", above=0.0, maximum=1000.0))
+
+
+def _angle_sine(p: Parameters) -> tuple[Reference, int | None]:
+    period_steps = 1.0 / (p.frequency_Hz * p.control_period_s)
+    if period_steps < 2:
+        raise ParameterError(f"parameter frequency_Hz={p.frequency_Hz:g} is above the Nyquist frequency "
+                             f"{0.5 / p.control_period_s:g} Hz of the {p.control_period_s:g} s control period; "
+                             "lower it or shorten control_period_s")
+    return references.Sine(0.0, p.amplitude_deg, period_steps), max(1, round(p.sine_cycles * period_steps))
+
+
 CONSTANT = ReferenceRecipe("constant", _constant_parameters, _constant)
+#: θ_ref(t) = amplitude_deg sin(2π frequency_Hz t), for a joint (its plant has control_period_s)
+ANGLE_SINE = ReferenceRecipe("angle sine", _angle_sine_parameters, _angle_sine)
 STAIRCASE = ReferenceRecipe("staircase", _staircase_parameters, _staircase)
 
 
@@ -204,7 +226,12 @@ def compose(name: str, description: str, plant: PlantRecipe, controller: Control
 
     def build(p: Parameters) -> Setup:
         built = plant.build(p)
-        estimator, policy = controller.build(built.model, p.n_units, p, built.unit_variance)
+        if controller.needs_limb != (built.limb is not None):
+            raise ValueError(f"scenario {name!r}: controller {controller.name!r} " + (
+                f"moves a joint, and plant {plant.name!r} has none" if controller.needs_limb
+                else f"tracks one bundle, and plant {plant.name!r} is a joint of two"))
+        extra = {"limb": built.limb} if controller.needs_limb else {}
+        estimator, policy = controller.build(built.model, p.n_units, p, built.unit_variance, **extra)
         profile, steps = reference.build(p)
         if steps is not None:
             return Setup(built.plant, estimator, policy, profile, steps)

@@ -22,9 +22,9 @@ from importlib import metadata as importlib_metadata
 import numpy as np
 
 from . import metrics
-from .control import Policy
+from .control import Policy, decide
 from .errors import PhysicsError
-from .estimate import Estimator, EstimatorState, dead_fraction
+from .estimate import Estimator, EstimatorState, OutputEstimator, dead_fraction
 from .markov import AgentModel
 from .plant import WEAR, MeteredPlant, Plant, run_seeds
 from .trace import Trace
@@ -57,7 +57,9 @@ class Step:
 
     @functools.cached_property
     def estimated_output(self) -> np.ndarray:
-        """H[0]·N̂ ``(n_active,)``: the estimator's view of y."""
+        """H[0]·N̂ ``(n_active,)``: the estimator's view of y (its own, if it has one)."""
+        if isinstance(self.estimator, OutputEstimator):
+            return self.estimator.estimated_output(self.estimate)
         return (self.estimate.counts * np.asarray(self.model.force_row, dtype=float)).sum(axis=-1)
 
     @functools.cached_property
@@ -141,7 +143,8 @@ class Stepper:
             raise PhysicsError(f"the plant's output is not finite at step {t} in run position {bad}")
         state = self.estimator.step(state, y, self._previous)
         reference = float(self.y_ref[t])
-        inside = metrics.within_band(y_true[None], np.array([reference]))[0]
+        relative, absolute = metrics.band(self.plant.output_unit)
+        inside = metrics.within_band(y_true[None], np.array([reference]), relative, absolute)[0]
         self._streak = np.where(inside, self._streak + 1, 0)
         newly = (self._streak >= metrics.WINDOW) & (settled_at[active] == metrics.UNSETTLED)
         settled_at = settled_at.copy()
@@ -165,7 +168,7 @@ def closed_loop(plant: Plant, estimator: Estimator, policy: Policy, y_ref: np.nd
     sample: Sample | None = stepper.reset(seeds)
     while sample is not None:
         settled_at = sample.settled_at
-        sample = stepper.step(policy.choose(sample.estimate.counts, np.full(len(sample.active), sample.y_ref)))
+        sample = stepper.step(decide(policy, sample.estimate, np.full(len(sample.active), sample.y_ref)))
     return settled_at
 
 

@@ -67,8 +67,19 @@ class Trace:
     def n_runs(self) -> int:
         return self.y.shape[1]
 
+    @property
+    def band(self) -> tuple[float, float]:
+        """The settling band (relative, absolute) of the output's unit (:func:`metrics.band`)."""
+        return metrics.band(self.metadata.get("output_unit"))
+
     def settling_step(self) -> np.ndarray:
-        return metrics.settling_step(self.true_output, self.y_ref)
+        relative, absolute = self.band
+        return metrics.settling_step(self.true_output, self.y_ref, relative, absolute=absolute)
+
+    def step_settling_steps(self) -> np.ndarray:
+        """``(levels, n_runs)``: the settling step after each change of y_ref (-1: none)."""
+        relative, absolute = self.band
+        return metrics.step_settling_steps(self.true_output, self.y_ref, relative, absolute)
 
     def overshoot(self) -> np.ndarray:
         return metrics.overshoot(self.true_output, self.y_ref)

@@ -23,8 +23,12 @@ per-state variance r_j of eq 17. Every setting is a typed parameter
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
+import mujoco
+
+from ..joint_control import Limb
 from ..params import Param, ParameterError, Parameters
 from ..scenario import (
     LATENCY_PERIODS,
@@ -38,10 +42,10 @@ from ..scenario import (
     check_reachable,
     sensor,
 )
-from . import mjcf
+from . import joint, mjcf
 from .calibrate import cached_calibration
 from .faults import FaultSchedule
-from .plant import OUTPUTS, PhysicsPlant, Rig
+from .plant import OUTPUTS, SCENES, PhysicsPlant, Rig
 from .wire import WIRE_PARAMETER, ZERO_CELSIUS_K, Variability, load_wire
 
 
@@ -82,8 +86,9 @@ RIGS = {
     "isotonic": RigDefaults("position", {"control_period_s": 0.6, "hold_temperature_C": 70.0,
                                          "physics_step_s": 0.001}),
     "spring": RigDefaults("force", {"control_period_s": 0.6, "hold_temperature_C": 70.0, "physics_step_s": 0.005}),
+    "joint": RigDefaults("angle", {"physics_step_s": 0.004}),
 }
-assert set(RIGS) == set(mjcf.SCENES), "every scene needs a rig"
+assert set(RIGS) == set(SCENES), "every scene needs a rig"
 
 #: the parameters that set up the physics (and so enter the calibration); the defaults
 #: are :class:`Rig`'s, the isometric rig's
@@ -171,18 +176,46 @@ def _plant_parameters(scene: str) -> tuple[Param, ...]:
 
 
 def _build(scene: str, p: Parameters) -> PlantBuild:
-    """The plant, and the calibrated model and r_j (eq 17: the manufacturing spread) its controller is given."""
+    """The plant, and the calibrated model and r_j (eq 17: the manufacturing spread) its controller is
+    given. A joint's bundles are calibrated on the isometric load cell with the joint's wire, drive
+    and periods (their own output, the angle, is no unit's), and its limb is handed over too."""
     the_rig = rig(scene, p)
-    cal = cached_calibration(the_rig).for_units(p.n_units)
+    bench = dataclasses.replace(the_rig, scene="isometric", output="force") if scene == joint.SCENE else the_rig
+    cal = cached_calibration(bench).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
-    check_reachable(p, units.force_row)
+    if scene == joint.SCENE:
+        check_angles(p)
+    else:
+        check_reachable(p, units.force_row)
     faults = FaultSchedule(dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss,
                            stuck_on_fraction=p.stuck_on_fraction, ambient_step_C=p.ambient_step_C,
                            ambient_step_at=p.ambient_step_at, load_step_kg=p.get("load_step_kg") or 0.0,
                            load_step_at=p.get("load_step_at") or 0)
     plant = PhysicsPlant(agent_model=units, n_units=p.n_units, rig=the_rig, sensor=sensor(p, p.latency_periods),
                          n_threads=p.n_threads, faults=faults, fascicles=min(p.fascicles, p.n_units))
-    return PlantBuild(plant, units, tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance))
+    variance = tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance)
+    return PlantBuild(plant, units, variance, limb_of(plant.bundle.model) if scene == joint.SCENE else None)
+
+
+#: the joint angles a reference may ask for: inside the ±25° limits, where either bundle,
+#: heated against the cold other, turns the link by ~21° (models/README.md)
+REACH_DEG = 20.0
+
+
+def check_angles(p: Parameters) -> None:
+    """Refuse a joint reference beyond :data:`REACH_DEG`."""
+    for name in ("y_ref", "y_ref_start", "amplitude_deg"):
+        value = p.get(name)
+        if value is not None and abs(value) > REACH_DEG:
+            raise ParameterError(f"parameter {name}={value:g} deg is out of the joint's reach: the bundles turn "
+                                 f"the link by at most ±{REACH_DEG:g}° (its limits are ±25°); choose |{name}| <= "
+                                 f"{REACH_DEG:g}")
+
+
+def limb_of(model: mujoco.MjModel) -> Limb:
+    """The joint's moment arm (the pulley's radius) and its gravity torque level, from the model."""
+    pulley = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, joint.PULLEY)
+    return Limb(float(model.geom_size[pulley][0]), joint.gravity_torque_N_m(model, 0.0))
 
 
 def _recipe(scene: str, y_ref: Param) -> PlantRecipe:
@@ -199,3 +232,5 @@ ISOMETRIC = _recipe("isometric", Y_REF.replace(default=47.8, unit="N", help="the
                     "the paper's 30 units of the default rig's calibrated 1.592 N unit force)"))
 ISOTONIC = _recipe("isotonic", Y_REF.replace(default=3.5, unit="mm", help="the reference lift of the load"))
 SPRING = _recipe("spring", Y_REF.replace(default=44.0, unit="N", help="the reference load-cell force"))
+JOINT = _recipe("joint", Y_REF.replace(default=15.0, unit="deg", minimum=-REACH_DEG, maximum=REACH_DEG,
+                                       help="the reference joint angle (+ = flexion)"))

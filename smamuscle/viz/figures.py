@@ -59,8 +59,11 @@ def trace_figure(trace, title: str | None = None):
         top.step(t, trace.estimated_output[:, 0], where="post", ls=":", color="C2", label="estimate H·N̂")
     top.step(t, trace.y_ref, where="post", color="k", ls="--", lw=1, label="y_ref")
     if not trace.is_tracking:
-        top.fill_between(t, (1 - metrics.TOLERANCE) * trace.y_ref, (1 + metrics.TOLERANCE) * trace.y_ref,
-                         step="post", color="k", alpha=0.1, label="±2 % of y_ref")
+        relative, absolute = trace.band
+        half = relative * np.abs(trace.y_ref) + absolute
+        top.fill_between(t, trace.y_ref - half, trace.y_ref + half, step="post", color="k", alpha=0.1,
+                         label=f"±{absolute:g} {trace.metadata.get('output_unit')}" if absolute
+                         else f"±{relative:.0%} of y_ref")
         settling = int(trace.settling_step()[0])
         if settling >= 0:
             top.axvline(settling, color="C3", lw=1, label=f"settled at step {settling}")

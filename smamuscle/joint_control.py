@@ -1,0 +1,171 @@
+"""Control of a joint moved by two antagonistic bundles (docs/design.md, "The joint controller").
+
+A link on a hinge is pulled one way by a flexor and the other by an extensor, each a
+bundle of ``n_units`` recruited units. The controller measures the joint angle θ and
+broadcasts one transition matrix to each bundle, side by side (the plant's bundle layout,
+:class:`~smamuscle.plant.Plant`).
+
+It is a cascade:
+
+- outer, the angle: each period it sets how many units each bundle should have
+  recruited, k_flexor = N (c + a⁺), k_extensor = N (c + a⁻), clipped to [0, N], with the
+  co-contraction c both bundles hold (the joint's stiffness) and the activation
+  a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ): the gravity torque at the reference over
+  the moment arm r, in units of the bundle's full calibrated pull N F_c (feed-forward),
+  plus the angle gain g per degree of error (feedback); a⁺ = max(a, 0), a⁻ = max(−a, 0);
+- inner, per bundle, the paper's recruitment: the K-step look-ahead (eq 26-28) on the
+  bundle's calibrated refractory model, in units of one contracted unit, steers the
+  predicted count of contracted units to k; the count N̂ is the Kalman filter's (eq 18)
+  prediction through the broadcasts, one filter per bundle.
+
+Why the bundles track counts and not their load cells: the link ties the two pulls.
+At rest the torque balance fixes F_flexor − F_extensor = τ_g(θ) / r whatever the
+controller asks, and the cold antagonist yields on its detwinning plateau at a force
+that hardly depends on how many units pull against it. A load cell therefore tells
+neither the recruited count nor the angle, and two force references whose difference is
+not τ_g / r have no equilibrium (the force loops wind up); what sets the angle is how
+many units each side has recruited, which is what this controller commands.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .control import Policy
+from .estimate import Estimator, EstimatorState
+from .markov import AgentModel
+
+@dataclass(frozen=True)
+class Limb:
+    """What the controller knows of the limb: the bundles' moment arm r and the gravity
+    torque τ_g(θ) = τ_0 cos θ of a link level at θ = 0 (τ_0 = m g r_c)."""
+
+    moment_arm_m: float
+    level_gravity_torque_N_m: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.moment_arm_m) and self.moment_arm_m > 0):
+            raise ValueError(f"Limb: moment_arm_m must be a finite number > 0, got {self.moment_arm_m!r}")
+        if not math.isfinite(self.level_gravity_torque_N_m):
+            raise ValueError(f"Limb: level_gravity_torque_N_m must be finite, got {self.level_gravity_torque_N_m!r}")
+
+    def gravity_torque_N_m(self, angle_deg) -> np.ndarray:
+        """τ_0 cos θ: the torque the flexor must hold at ``angle_deg`` (+ = flexion)."""
+        return self.level_gravity_torque_N_m * np.cos(np.radians(angle_deg))
+
+
+@dataclass(frozen=True)
+class JointState(EstimatorState):
+    """The estimate of both bundles and the last measured angle.
+
+    ``counts`` ``(n_runs, bundles · m)`` and ``covariance`` (block diagonal) lay the
+    bundles side by side; ``bundles`` holds each bundle's own estimator state;
+    ``angle_deg`` ``(n_runs,)`` is the last angle measured (kept through a dropped sample).
+    """
+
+    bundles: tuple[EstimatorState, ...] = ()
+    angle_deg: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, bundles: tuple[EstimatorState, ...], angle_deg: np.ndarray) -> JointState:
+        counts = np.concatenate([b.counts for b in bundles], axis=1)
+        covariance = None
+        if all(b.covariance is not None for b in bundles):
+            m, n_runs = bundles[0].counts.shape[1], counts.shape[0]
+            covariance = np.zeros((n_runs, len(bundles) * m, len(bundles) * m))
+            for i, b in enumerate(bundles):
+                covariance[:, i * m:(i + 1) * m, i * m:(i + 1) * m] = b.covariance
+        return cls(counts, covariance, None, bundles=bundles, angle_deg=angle_deg)
+
+    def take(self, runs: np.ndarray) -> JointState:
+        return JointState.of(tuple(b.take(runs) for b in self.bundles), self.angle_deg[runs])
+
+
+@dataclass(frozen=True)
+class JointEstimator:
+    """One ``bundle`` estimator per bundle, run on predictions alone (the load cells do not
+    tell the count, see the module docstring), and the measured angle."""
+
+    bundle: Estimator
+    n_bundles: int = 2
+
+    @property
+    def model(self) -> AgentModel:
+        return self.bundle.model
+
+    def initial(self, n_runs: int) -> JointState:
+        return JointState.of(tuple(self.bundle.initial(n_runs) for _ in range(self.n_bundles)), np.zeros(n_runs))
+
+    def step(self, state: EstimatorState, y: np.ndarray, broadcast_prev: np.ndarray | None) -> JointState:
+        """Predict every bundle through its own part of u(t − 1) (eq 18); keep the angle ``y``
+        (deg; the last one where it is missing)."""
+        if not isinstance(state, JointState):
+            raise TypeError("JointEstimator.step needs the JointState of its initial() or last step()")
+        unmeasured = np.full(len(y), np.nan)
+        n_params = len(self.model.parameter_names)
+        bundles = tuple(self.bundle.step(part, unmeasured, None if broadcast_prev is None else
+                                         broadcast_prev[:, b * n_params:(b + 1) * n_params])
+                        for b, part in enumerate(state.bundles))
+        return JointState.of(bundles, np.where(np.isnan(y), state.angle_deg, y))
+
+    def estimated_output(self, state: EstimatorState) -> np.ndarray:
+        """The controller's view of the angle: the last one measured."""
+        if not isinstance(state, JointState):
+            raise TypeError("JointEstimator.estimated_output needs a JointState")
+        return state.angle_deg
+
+
+@dataclass(frozen=True)
+class JointPolicy:
+    """The cascade of the module docstring: ``bundle`` is the recruitment policy (in units
+    of one contracted unit) of each of ``n_bundles`` bundles of ``n_units``; the flexor
+    first. ``unit_force_N`` is F_c, one contracted unit's calibrated pull."""
+
+    bundle: Policy
+    n_units: int
+    limb: Limb
+    unit_force_N: float
+    co_contraction: float = 0.3
+    angle_gain_per_deg: float = 0.1
+
+    def __post_init__(self):
+        if not 0.0 <= self.co_contraction <= 1.0:
+            raise ValueError(f"co_contraction must be a fraction in [0, 1], got {self.co_contraction!r}")
+        if not (math.isfinite(self.angle_gain_per_deg) and self.angle_gain_per_deg >= 0):
+            raise ValueError(f"angle_gain_per_deg must be a finite number >= 0, got {self.angle_gain_per_deg!r}")
+        if not (math.isfinite(self.unit_force_N) and self.unit_force_N > 0):
+            raise ValueError(f"unit_force_N must be a finite number > 0, got {self.unit_force_N!r}")
+
+    @property
+    def model(self) -> AgentModel:
+        return self.bundle.model
+
+    def activation(self, angle_deg: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        """a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ), ``(n_runs,)``."""
+        y_ref = np.asarray(y_ref, dtype=float)
+        full_pull_N_m = self.limb.moment_arm_m * self.n_units * self.unit_force_N
+        return self.limb.gravity_torque_N_m(y_ref) / full_pull_N_m + self.angle_gain_per_deg * (y_ref - angle_deg)
+
+    def targets(self, angle_deg: np.ndarray, y_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The counts k_flexor, k_extensor each bundle should have recruited ``(n_runs,)``."""
+        a = self.activation(angle_deg, y_ref)
+        return tuple(self.n_units * np.clip(self.co_contraction + np.maximum(side, 0.0), 0.0, 1.0)
+                     for side in (a, -a))
+
+    def choose_from(self, state: EstimatorState, y_ref: np.ndarray) -> np.ndarray:
+        """The broadcasts of both bundles ``(n_runs, 2 · n_params)`` from the estimate and θ_ref."""
+        if not isinstance(state, JointState):
+            raise TypeError("JointPolicy needs the JointState of a JointEstimator (the measured angle)")
+        m = self.model.n_states
+        return np.concatenate([self.bundle.choose(state.counts[:, b * m:(b + 1) * m], target)
+                               for b, target in enumerate(self.targets(state.angle_deg, y_ref))], axis=1)
+
+    def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        raise TypeError("JointPolicy chooses from the whole estimate, the measured angle included: call "
+                        "choose_from(state, y_ref) (smamuscle.control.decide does)")
+
+    def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
+        """Not modelled: the cascade predicts counts, not the angle (NaN)."""
+        return np.full(len(counts), np.nan)
