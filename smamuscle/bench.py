@@ -121,6 +121,18 @@ class Bench:
         return Row("sma_kalman_single_run", f"sma-kalman, one N = 50 run ({simulated:.0f} s simulated)", one, "s",
                    ratio=simulated / one, ratio_text=f"real-time factor {simulated / one:.1f}x")
 
+    def physics_joint_single_run(self) -> Row:
+        sc = catalog.load("sma-joint-step")
+        setup = sc.setup()
+        one = _timed(lambda: simulate(sc, seed=0, setup=setup))
+        simulated = setup.n_steps * _period_s(setup.plant)
+        return Row("physics_joint_single_run", f"sma-joint-step, one run of 2 x 20 wires ({simulated:.0f} s "
+                   "simulated)", one, "s", ratio=simulated / one, ratio_text=f"real-time factor {simulated / one:.1f}x")
+
+    def physics_joint_montecarlo(self) -> Row:
+        wall = _timed(lambda: montecarlo(catalog.load("sma-joint-step"), self.physics_runs))
+        return Row("physics_joint_mc_1000", f"sma-joint-step Monte Carlo, {self.physics_runs} runs", wall, "s")
+
     def recording_overhead(self) -> Row:
         """Wall time of one recorded sma-kalman run (to a temporary .rrd) vs the same run unrecorded."""
         from .viz.streams import record_run
@@ -265,6 +277,8 @@ ROWS = {
                                                                     "sma-isotonic-staircase"),
     "sma_kalman_mc_1000": Bench.sma_kalman_montecarlo,
     "sma_kalman_single_run": Bench.sma_kalman_single_run,
+    "physics_joint_single_run": Bench.physics_joint_single_run,
+    "physics_joint_mc_1000": Bench.physics_joint_montecarlo,
     "recording_overhead": Bench.recording_overhead,
     "physics_fascicles_1e4": Bench.physics_fascicles,
     "sma_kalman_mc_10000": Bench.sma_kalman_montecarlo_10000,
@@ -327,6 +341,7 @@ ROW_SECONDS = {
     "markov_per_agent_1e6": 9.9, "markov_aggregate_flat": 2.6, "paper_mc_two_state_10k": 75.0,
     "paper_mc_kalman_10k": 70.0, "paper_mc_both_10k": 145.0, "physics_closed_loop": 12.0,
     "physics_closed_loop_isotonic": 125.0, "sma_kalman_mc_1000": 4.5, "sma_kalman_single_run": 0.4,
+    "physics_joint_single_run": 12.0, "physics_joint_mc_1000": 180.0,
     "recording_overhead": 5.0, "physics_fascicles_1e4": 7.4, "sma_kalman_mc_10000": 38.0, "dask_overhead": 487.0,
     "step_cost_per_agent_50": 1.0, "step_cost_per_agent_500": 2.2, "step_cost_per_agent_5k": 5.5,
     "step_cost_per_agent_50k": 4.8, "step_cost_per_agent_1e6": 5.7, "step_cost_aggregate_50": 1.0,

@@ -491,6 +491,7 @@ def cmd_run(args) -> int:
         _write_json(args.json, {"scenario": scenario.name, "seed": args.seed, "run": args.run_index,
                                 "reference": "tracking" if trace.is_tracking else "constant",
                                 "settling_step": settling, "overshoot": over, "rms_error": rms,
+                                "step_settling_s": _step_settling_s(trace, setup),
                                 "output_unit": trace.metadata["output_unit"],
                                 "parameters": trace.metadata["parameters"],
                                 "y": trace.true_output[:, 0].tolist(), "y_measured": trace.y[:, 0].tolist(),
@@ -511,6 +512,16 @@ def cmd_run(args) -> int:
     if rating and wear_json["peak_stress_MPa"] > rating[1]:
         _warn_over_rated_stress(f"the peak wire stress {wear_json['peak_stress_MPa']:.0f} MPa exceeds", *rating)
     return 0
+
+
+def _step_settling_s(trace, setup) -> list | None:
+    """After each level of a stepped reference, the seconds to settle in the output's band
+    (null: not within the level); null for another reference or a plant without a period."""
+    from .reference import Steps
+    period = trace.metadata.get("control_period_s")
+    if not isinstance(setup.reference, Steps) or period is None:
+        return None
+    return [None if k < 0 else float(k * period) for k in trace.step_settling_steps()[:, 0]]
 
 
 def _warn_over_rated_stress(what: str, wire: str | None, rated_MPa: float | None) -> None:

@@ -29,13 +29,14 @@ many units each side has recruited, which is what this controller commands.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .control import Policy
 from .estimate import Estimator, EstimatorState
 from .markov import AgentModel
+
 
 @dataclass(frozen=True)
 class Limb:
@@ -66,7 +67,7 @@ class JointState(EstimatorState):
     """
 
     bundles: tuple[EstimatorState, ...] = ()
-    angle_deg: np.ndarray | None = None
+    angle_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def of(cls, bundles: tuple[EstimatorState, ...], angle_deg: np.ndarray) -> JointState:

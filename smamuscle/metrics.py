@@ -73,6 +73,21 @@ def step_settling_steps(y, y_ref, tolerance: float = TOLERANCE, absolute: float 
                      for a, b in zip(starts, ends)])
 
 
+def sine_response(y, y_ref, period_steps: float, skip_steps: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Gain |Y|/|Y_ref| and phase ∠Y − ∠Y_ref (deg) of ``y (n_steps, n_runs)`` at the frequency
+    of a sine ``y_ref`` of ``period_steps``, from steps ``skip_steps`` on: the least-squares fit
+    of a mean, a sine and a cosine at that frequency to each (the first Fourier coefficient).
+    Shapes ``(n_runs,)``; a phase of −90° is a lag of a quarter period."""
+    y = np.asarray(y, dtype=float)[skip_steps:]
+    y_ref = np.asarray(y_ref, dtype=float)[skip_steps:]
+    phase = 2 * np.pi * (np.arange(len(y_ref)) + skip_steps) / period_steps
+    basis = np.stack([np.ones_like(phase), np.sin(phase), np.cos(phase)], axis=1)
+    (_, s_ref, c_ref), *_ = np.linalg.lstsq(basis, y_ref, rcond=None)
+    (_, s, c), *_ = np.linalg.lstsq(basis, y.reshape(len(y), -1), rcond=None)
+    reference, response = complex(s_ref, c_ref), s + 1j * c
+    return np.abs(response) / abs(reference), np.degrees(np.angle(response / reference))
+
+
 def is_tracking(y_ref) -> bool:
     """True when the reference changes over time (a staircase, a ramp, a sine)."""
     y_ref = np.asarray(y_ref, dtype=float)

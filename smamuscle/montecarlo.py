@@ -1,8 +1,9 @@
 """Monte Carlo campaigns: many seeded runs of one scenario, summarised.
 
 Run k of a campaign with seed S is the same run as ``simulate(scenario, S, [k])``,
-whatever the batch size: runs are simulated in batches of ``batch_size`` and each
-run retires as soon as it has settled, so only what the statistics need is kept
+whatever the batch size: runs are simulated in batches of ``batch_size`` and, under a
+constant reference, each run retires as soon as it has settled (under a tracking one,
+a staircase or a sine, every run goes on to the horizon), so only what the statistics need is kept
 (settling step and peak excess over y_ref per run, not every covariance of every
 run). The overshoot reported is therefore the overshoot *before settling*, and so are a
 physics plant's energy and wear (:func:`smamuscle.simulate.wear`).
@@ -221,12 +222,13 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
     setup = scenario.setup() if setup is None else setup
     n_steps = n_steps or setup.horizon
     y_ref = setup.reference_values(n_steps)
+    tracking = metrics.is_tracking(y_ref)         # a run settled on one level of a staircase goes on
     started = time.perf_counter()
     parts = []
     with ProgressBar(n_runs, "runs", enabled=progress) as bar:
         for first in range(0, n_runs, batch_size):
             runs = np.arange(first, min(first + batch_size, n_runs))
-            parts.append(run_batch(setup, y_ref, seed, runs, observers=(bar.retirements(),)))
+            parts.append(run_batch(setup, y_ref, seed, runs, retire=not tracking, observers=(bar.retirements(),)))
             bar.set_done(int(runs[-1]) + 1)
     result = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     nis, dead = result["nis_mean"], result["dead_fraction"]

@@ -113,6 +113,21 @@ class PhysicalPlant(Plant, Protocol):
 
 
 @runtime_checkable
+class SensedPlant(Protocol):
+    """A plant with named sensors and named bundles (the physics plant): what recorders show
+    beside the controlled output, e.g. a joint's angle and both bundles' pulls."""
+
+    @property
+    def bundle_names(self) -> tuple[str, ...]:
+        """The bundles, in the order of the broadcast's and the counts' blocks."""
+        ...
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """Every named sensor now, ``(n_runs,)`` each."""
+        ...
+
+
+@runtime_checkable
 class MeteredPlant(Protocol):
     """A plant that meters the energy and wear of its runs (the physics plant)."""
 

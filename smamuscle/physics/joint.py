@@ -25,6 +25,8 @@ INSTALLED_STRAIN = 0.02
 #: the bundles, in the order of their tendons, broadcasts and force outputs
 BUNDLES = ("flexor", "extensor")
 JOINT, ANGLE_SENSOR, PULLEY = "elbow", "joint_angle", "pulley"
+#: what recordings draw: the fixed upper arm (the anchor) and the moving link (the hook)
+DRAWN_GEOMS = ("upper_arm_geom", "link_geom")
 
 
 def build_joint_spec(n_units: int = 20, wire_length_m: float = 0.1, *, fascicles: int | None = None,

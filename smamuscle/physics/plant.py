@@ -356,11 +356,12 @@ class PhysicsPlant:
             raise ValueError(f"n_threads must be an integer >= 1 (the number of cores to use), "
                              f"got {self.n_threads!r}")
         bundle, step_kg = self.bundle, self.faults.load_step_kg
-        if step_kg and self.rig.scene != "isotonic":
-            raise ValueError(f"load_step_kg needs the isotonic rig's hanging load; scene {self.rig.scene!r} has none")
-        if step_kg and bundle.model.body_mass[bundle.index.load_body_id] + step_kg <= 0:
+        if step_kg and self.rig.scene not in ("isotonic", joint.SCENE):
+            raise ValueError(f"load_step_kg needs the isotonic rig's hanging load or the joint's link; scene "
+                             f"{self.rig.scene!r} has neither")
+        if step_kg and bundle.model.body_mass[self._load_body] + step_kg <= 0:
             raise ValueError(f"load_step_kg={step_kg:g} would leave no load "
-                             f"({bundle.model.body_mass[bundle.index.load_body_id]:.3g} kg)")
+                             f"({bundle.model.body_mass[self._load_body]:.3g} kg)")
         if self.rig.output == "position" and bundle.index.position_sensor_adr < 0:
             raise ValueError(f"output 'position' needs a load slide; scene {self.rig.scene!r} has none "
                              "(use output='force', or the isotonic or spring scene)")
@@ -523,19 +524,35 @@ class PhysicsPlant:
                 "hook_position": self.period_data("xpos")[:, hook],
                 "hook_quat": self.period_data("xquat")[:, hook]}
 
+    @property
+    def bundle_names(self) -> tuple[str, ...]:
+        return self.bundle.names
+
     def bundle_static(self) -> dict:
-        """Geometry that never moves: the anchor plate, the hook's box, wire radius, colour range."""
+        """Geometry that never moves: the anchor (the bench's plate, the joint's upper arm), the
+        box of the part the wires pull (the hook; the link, ``hook_box_center`` in its frame),
+        the joint's pulley on it (``pulley_radius_m``, ``pulley_half_length_m``, its axis the
+        frame's y), wire radius, colour range."""
         m, index, wire = self.bundle.model, self.bundle.index, self.rig.wire
-        if index.plate_geom_id < 0 or index.hook_geom_id < 0:
-            raise ValueError(f"scene {self.rig.scene!r} has no anchor plate and hook to draw; recordings draw the "
-                             "bench scenes' bundle only")
+        is_joint = self.rig.scene == joint.SCENE
+        plate, hook = ((mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name) for name in joint.DRAWN_GEOMS)
+                       if is_joint else (index.plate_geom_id, index.hook_geom_id))
+        if plate < 0 or hook < 0:
+            raise ValueError(f"scene {self.rig.scene!r} has no anchor and hook to draw; recordings draw the "
+                             "bench scenes' bundle and the joint")
         data = mujoco.MjData(m)
         mujoco.mj_forward(m, data)
-        plate, hook = index.plate_geom_id, index.hook_geom_id
-        return {"anchor_position": data.geom_xpos[plate].copy(), "anchor_box_half_size": m.geom_size[plate].copy(),
-                "hook_box_half_size": m.geom_size[hook].copy(),
-                "wire_radius_m": float(np.mean(wire.diameter_m)) / 2,
-                "temperature_range_C": (wire.ambient_temperature_K - ZERO_CELSIUS_K, self.rig.hold_temperature_C)}
+        static = {"anchor_position": data.geom_xpos[plate].copy(), "anchor_box_half_size": m.geom_size[plate].copy(),
+                  "hook_box_half_size": m.geom_size[hook].copy(), "hook_box_center": np.zeros(3),
+                  "wire_radius_m": float(np.mean(wire.diameter_m)) / 2,
+                  "temperature_range_C": (wire.ambient_temperature_K - ZERO_CELSIUS_K, self.rig.hold_temperature_C)}
+        if is_joint:                         # the link, a capsule along its x axis, drawn as its bounding box
+            radius, half_length = m.geom_size[hook][:2]
+            pulley = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, joint.PULLEY)
+            static.update(hook_box_half_size=np.array([half_length + radius, radius, radius]),
+                          hook_box_center=m.geom_pos[hook].copy(), pulley_radius_m=float(m.geom_size[pulley][0]),
+                          pulley_half_length_m=float(m.geom_size[pulley][1]))
+        return static
 
     # --- internals ----------------------------------------------------------------
 
@@ -591,9 +608,18 @@ class PhysicsPlant:
         for k in WEAR:
             run.wear[k][run.ids] = np.concatenate([p[k] for p in parts])
 
+    @functools.cached_property
+    def _load_body(self) -> int:
+        """The body a load step adds to: the isotonic rig's hanging load, or the joint's link (its
+        mass at the link's centre, so the torque grows by Δm g r_c cos θ)."""
+        if self.rig.scene != joint.SCENE:
+            return self.bundle.index.load_body_id
+        model = self.bundle.model
+        return int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint.JOINT)])
+
     def _change_load(self, step_kg: float) -> None:
-        """Add ``step_kg`` to the hanging load of every run (MuJoCo's per-simulation mass)."""
-        load = self.bundle.index.load_body_id
+        """Add ``step_kg`` to the load of every run (MuJoCo's per-simulation mass)."""
+        load = self._load_body
         for shard in self.shards.shards:
             mass = shard.batch.expand("body_mass")
             if np.any(mass[:, load] + step_kg <= 0):

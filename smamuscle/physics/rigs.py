@@ -42,7 +42,7 @@ from ..scenario import (
     check_reachable,
     sensor,
 )
-from . import joint, mjcf
+from . import joint
 from .calibrate import cached_calibration
 from .faults import FaultSchedule
 from .plant import OUTPUTS, SCENES, PhysicsPlant, Rig
@@ -130,9 +130,10 @@ PHYSICS_FAULTS = (
     Param("ambient_step_at", int, 0, "the control step the ambient changes at", unit="control steps",
           minimum=0, maximum=10**6),
 )
-#: the isotonic rig's only
+#: the isotonic rig's and the joint's only
 LOAD_FAULTS = (
-    Param("load_step_kg", float, 0.0, "mass added to the hanging load at step load_step_at (negative: "
+    Param("load_step_kg", float, 0.0, "mass added to the hanging load (the joint: to the link, at its centre "
+          "of mass) at step load_step_at (negative: "
           "removed)", unit="kg", minimum=-2.9, maximum=10.0),
     Param("load_step_at", int, 0, "the control step the load changes at", unit="control steps", minimum=0,
           maximum=10**6),
@@ -172,7 +173,7 @@ def _plant_parameters(scene: str) -> tuple[Param, ...]:
     unit = RIGS[scene].unit
     return (N_UNITS.replace(maximum=MAX_UNITS), SENSOR_NOISE_SD.replace(unit=unit),
             *(f.replace(unit=unit) if f.unit else f for f in SENSOR_FAULTS), *UNIT_FAULTS, *PHYSICS_FAULTS,
-            *(LOAD_FAULTS if scene == "isotonic" else ()), *RUN_PARAMETERS, *rig_parameters(scene).specs)
+            *(LOAD_FAULTS if scene in ("isotonic", "joint") else ()), *RUN_PARAMETERS, *rig_parameters(scene).specs)
 
 
 def _build(scene: str, p: Parameters) -> PlantBuild:

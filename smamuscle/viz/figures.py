@@ -5,9 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import metrics
-
-OUTPUT_LABELS = {"N": "load-cell force (N)", "mm": "lift (mm)"}
+OUTPUT_LABELS = {"N": "load-cell force (N)", "mm": "lift (mm)", "deg": "joint angle (deg)"}
 
 
 def _pyplot():
@@ -63,7 +61,7 @@ def trace_figure(trace, title: str | None = None):
         half = relative * np.abs(trace.y_ref) + absolute
         top.fill_between(t, trace.y_ref - half, trace.y_ref + half, step="post", color="k", alpha=0.1,
                          label=f"±{absolute:g} {trace.metadata.get('output_unit')}" if absolute
-                         else f"±{relative:.0%} of y_ref")
+                         else f"±{100 * relative:g} % of y_ref")
         settling = int(trace.settling_step()[0])
         if settling >= 0:
             top.axvline(settling, color="C3", lw=1, label=f"settled at step {settling}")

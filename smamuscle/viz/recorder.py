@@ -18,12 +18,16 @@ Entity paths (under an optional prefix such as ``examples/run_0``)::
     force/{measured,reference,estimate,predicted,true}   y, y_ref, H[0]·N̂, c·A(u)·N̂, true y
     filter/{nis,dead_fraction}                       Kalman NIS; estimated dead fraction (if estimated)
     counts/{true,estimated}                          BarChart per step
-    state/true/<plant state>, state/estimated/<model state>  ([N̂, N̂−2σ, N̂+2σ])
+    state/true/<plant state>, state/estimated/<model state>  ([N̂, N̂−2σ, N̂+2σ]); with
+                                                     several bundles <bundle>/<state>
+    outputs/<sensor>                                 plant.outputs() (SensedPlant: every
+                                                     load cell, the lift or the joint angle)
     broadcast/<parameter>
     units/{temperature_C,martensite_fraction,tension_N}      plant.unit_signals()
     units/power_W                                    the same, if the plant offers it (physics)
     units/fsm/unit_<i>                               StateChange, plant.unit_states()
     bundle/{anchor,hook,wires}                       plant.bundle_static()/bundle_geometry()
+    bundle/hook/pulley                               the joint's pulley, turning with its link
     log                                              TextLog (INFO summary, ERROR on failure)
 
 ``c`` is the policy's output row (H[0] one-step, H*[0] K-step, eq 26-28): the loop's own
@@ -40,7 +44,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..plant import PhysicalPlant
+from ..plant import PhysicalPlant, SensedPlant
 from ..simulate import versions
 
 APP_ID = "smamuscle"
@@ -132,6 +136,8 @@ class Recorder:
             states = step.plant.unit_states()
             if states is not None:
                 row["states"] = states[i].copy()
+        if self._sensed:
+            row["outputs"] = np.array([values[i] for values in step.plant.outputs().values()], dtype=float)
         if self._physical:
             signals, geometry = step.plant.unit_signals(), step.plant.bundle_geometry()
             row.update({k: np.array(signals[k][i], dtype=float) for k in self._signals})
@@ -152,10 +158,17 @@ class Recorder:
         self._heater = np.asarray(units.heater_mask)
         self._has_states = plant.unit_states() is not None
         self._physical = isinstance(plant, PhysicalPlant)
+        self._sensed = isinstance(plant, SensedPlant)
+        self.sensors = list(plant.outputs()) if self._sensed else []
+        bundles = list(plant.bundle_names) if self._sensed else []
+        self.plant_state_paths = _per_bundle(self.plant_states, step.counts.shape[-1], bundles)
+        self.model_state_paths = _per_bundle(self.model_states, step.estimate.counts.shape[-1], bundles)
+        self.parameter_paths = _per_bundle(self.parameters, step.broadcast.shape[-1], bundles)
         offered = plant.unit_signals() if self._physical else {}
         self._signals = SIGNALS + tuple(k for k in OPTIONAL_SIGNALS if k in offered)
         self._filtered = step.estimate.nis is not None
-        self.n_units = int(plant.n_units)
+        states = plant.unit_states()                     # every bundle's units, side by side
+        self.n_units = int(plant.n_units if states is None else states.shape[1])
         self._digits = len(str(max(self.n_units - 1, 1)))
         self.stream.send_property("plant", _property_values(
             {"output_unit": unit, "control_period_s": self.period_s, "plant_states": self.plant_states,
@@ -165,13 +178,15 @@ class Recorder:
                                            ("estimate", "H·N̂"), ("predicted", "c·A(u)·N̂"), ("true", "true y"))):
             log(self.path("force", name), rr.SeriesLines(names=[f"{label} ({unit})"], colors=[_rgba(k)]),
                 static=True)
-        for k, name in enumerate(self.parameters):
+        for k, name in enumerate(self.parameter_paths):
             log(self.path("broadcast", name), rr.SeriesLines(names=[name], colors=[_rgba(k)]), static=True)
-        for k, name in enumerate(self.model_states):
+        for k, name in enumerate(self.model_state_paths):
             log(self.path("state", "estimated", name), rr.SeriesLines(
                 names=[f"{name} estimate", "−2σ", "+2σ"], widths=[2.0, 1.0, 1.0],
                 colors=np.array([_rgba(k), _rgba(k, 90), _rgba(k, 90)], dtype=np.uint32)), static=True)
-        for name in self.plant_states:
+        for name in self.sensors:
+            log(self.path("outputs", name), rr.SeriesLines(names=[name]), static=True)
+        for name in self.plant_state_paths:
             log(self.path("state", "true", name),
                 rr.SeriesLines(names=[f"{name} true"], colors=[0x333333FF]), static=True)
         for name, k in (("true", 7), ("estimated", 0)):
@@ -205,8 +220,14 @@ class Recorder:
         log(self.path("bundle", "anchor"), rr.Boxes3D(centers=[static["anchor_position"]],
                                                       half_sizes=[static["anchor_box_half_size"]],
                                                       colors=[0x888888FF]), static=True)
-        log(self.path("bundle", "hook"), rr.Boxes3D(half_sizes=[static["hook_box_half_size"]],
+        log(self.path("bundle", "hook"), rr.Boxes3D(centers=[static.get("hook_box_center", np.zeros(3))],
+                                                    half_sizes=[static["hook_box_half_size"]],
                                                     colors=[0xBBBB44FF]), static=True)
+        if "pulley_radius_m" in static:                 # a cylinder along the link frame's y, the hinge axis
+            log(self.path("bundle", "hook", "pulley"), rr.Cylinders3D(
+                lengths=[2 * static["pulley_half_length_m"]], radii=[static["pulley_radius_m"]],
+                rotation_axis_angles=[rr.RotationAxisAngle(axis=[1.0, 0.0, 0.0], degrees=90.0)],
+                colors=[0xC09A4CFF]), static=True)
 
     def flush(self) -> None:
         """Send the buffered rows (one ``send_columns`` per entity)."""
@@ -221,12 +242,14 @@ class Recorder:
                              ("estimate", stack["estimated_output"]), ("predicted", stack["prediction"]),
                              ("true", stack["y_true"])):
             self._send(("force", name), index, rr.Scalars.columns(scalars=values))
-        for k, name in enumerate(self.parameters):
+        for k, name in enumerate(self.parameter_paths):
             self._send(("broadcast", name), index, rr.Scalars.columns(scalars=u[:, k]))
-        for k, name in enumerate(self.plant_states):
+        for k, name in enumerate(self.plant_state_paths):
             self._send(("state", "true", name), index, rr.Scalars.columns(scalars=stack["counts"][:, k]))
+        for k, name in enumerate(self.sensors):
+            self._send(("outputs", name), index, rr.Scalars.columns(scalars=stack["outputs"][:, k]))
         sigma = 2.0 * np.sqrt(np.maximum(stack["variance"], 0.0)) if "variance" in stack else None
-        for k, name in enumerate(self.model_states):
+        for k, name in enumerate(self.model_state_paths):
             values = est[:, k] if sigma is None else np.column_stack(
                 [est[:, k], est[:, k] - sigma[:, k], est[:, k] + sigma[:, k]])
             self._send(("state", "estimated", name), index, rr.Scalars.columns(scalars=values))
@@ -328,7 +351,7 @@ class Recorder:
             row_shares=[3, 2, 2, 1], name="closed loop")
         estimates = rrb.Grid(*[rrb.TimeSeriesView(
             origin=p("state"), contents=[f"$origin/estimated/{s}", f"$origin/true/{s}"], name=s)
-            for s in self.model_states], name="estimates ±2σ")
+            for s in self.model_state_paths], name="estimates ±2σ")
         tabs = [estimates]
         if self._filtered:
             tabs.append(rrb.TimeSeriesView(origin=p("filter"), name="filter (NIS, dead fraction)"))
@@ -338,8 +361,20 @@ class Recorder:
             tabs.append(rrb.Vertical(*[rrb.TimeSeriesView(origin=p("units", k), name=k)
                                        for k in self._signals], name="unit signals"))
             tabs.append(rrb.Spatial3DView(origin=p("bundle"), name="bundle"))
+        if self._sensed:
+            tabs.append(rrb.TimeSeriesView(origin=p("outputs"), name="sensors"))
         return rrb.Horizontal(closed_loop, rrb.Tabs(*tabs), column_shares=[1, 1],
                               name=self.prefix or "run")
+
+
+def _per_bundle(states: list[str], width: int, bundles: list[str]) -> list[str]:
+    """The entity names of ``width`` count columns of ``states``: the states themselves, or
+    ``<bundle>/<state>`` when the columns hold several bundles side by side."""
+    if width == len(states):
+        return list(states)
+    blocks = width // len(states)
+    names = bundles if len(bundles) == blocks else [f"bundle_{b}" for b in range(blocks)]
+    return [f"{b}/{s}" for b in names for s in states]
 
 
 def _bar_column(values: np.ndarray) -> rr.ComponentColumn:

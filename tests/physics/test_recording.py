@@ -64,3 +64,33 @@ def test_rerun_verifies_the_file(recorded):
     rerun = Path(sys.executable).parent / "rerun"
     result = subprocess.run([str(rerun), "rrd", "verify", str(recorded[0])], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_the_joint_recording_shows_the_link_both_bundles_and_their_states(tmp_path):
+    """The angle against its reference, both load cells, each bundle's states under its own
+    name, all 2 x 50 wires, and the pulley turning with the link (its transform the hinge's)."""
+    sc = catalog.load("sma-joint-step")
+    path = tmp_path / "joint.rrd"
+    seen = []
+    stream = streams.Stream("sma-joint-step", path=path)
+    recorder = record.Recorder(stream.rec, sc, 0)
+    trace = simulate(sc, seed=0, n_steps=4, observers=(
+        recorder, lambda step: seen.append((step.plant.outputs(), step.plant.bundle_geometry()))))
+    recorder.finish(trace)
+    stream.close()
+    found = read(path)
+    np.testing.assert_array_equal(scalars(found, "/force/true")[:, 0], trace.y_true[:, 0])
+    np.testing.assert_array_equal(scalars(found, "/outputs/angle_deg")[:, 0], trace.y_true[:, 0])
+    for name in ("flexor_N", "extensor_N"):
+        np.testing.assert_array_equal(scalars(found, f"/outputs/{name}")[:, 0], [o[name][0] for o, _ in seen])
+    m = len(trace.metadata["plant_states"])
+    for b, bundle in enumerate(("flexor", "extensor")):
+        for k, state in enumerate(trace.metadata["plant_states"]):
+            np.testing.assert_array_equal(scalars(found, f"/state/true/{bundle}/{state}")[:, 0],
+                                          trace.counts[:, 0, b * m + k])
+        assert f"/broadcast/{bundle}/p_RC" in found and f"/state/estimated/{bundle}/C" in found
+    assert len([p for p in found if p.startswith("/units/fsm/")]) == 100
+    assert np.array(found["/bundle/wires"]["rows"]["LineStrips3D:strips"]).shape[1] == 100
+    np.testing.assert_allclose(np.array(found["/bundle/hook"]["rows"]["Transform3D:translation"])[:, 0],
+                               [g["hook_position"][0] for _, g in seen], atol=1e-7)
+    assert "Cylinders3D:radii" in found["/bundle/hook/pulley"]["static"]

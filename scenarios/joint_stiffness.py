@@ -1,0 +1,91 @@
+"""The joint's stiffness against co_contraction: the deflection under a torque step.
+
+    python scenarios/joint_stiffness.py [--co-contractions 0,0.1,0.2,0.3,0.5] [--mass-kg 0.05]
+                                        [--runs 4] [--seed 0] [--set NAME=VALUE ...]
+
+The joint holds 0° (`sma-joint-sine` with amplitude_deg 0). At step `--at` a mass of
+`--mass-kg` joins the link at its centre of mass (the load step, `load_step_kg`), a
+torque step Δτ = Δm g r_c cos θ that turns the link down. The stiffness is Δτ over the
+deflection one control period later, before the controller's new recruits have heated:
+the stiffness of the wires as they are recruited, in N m/rad. The error after the
+controller has answered (the level's last step) is reported beside it. Writes
+out/joint_stiffness.json and out/joint_stiffness.png.
+"""
+import argparse
+import json
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from smamuscle import catalog
+from smamuscle.physics import joint
+from smamuscle.simulate import simulate
+
+CO_CONTRACTIONS = (0.0, 0.1, 0.2, 0.3, 0.5)
+
+
+def stiffness(co_contraction: float, mass_kg: float, at: int, runs: int, seed: int, settings) -> dict:
+    scenario = catalog.load("sma-joint-sine").with_settings(settings).with_parameters(
+        amplitude_deg=0.0, sine_cycles=(at + 10) / 25, co_contraction=co_contraction, load_step_kg=mass_kg,
+        load_step_at=at)
+    setup = scenario.setup()
+    trace = simulate(scenario, seed=seed, runs=range(runs), setup=setup)
+    model = setup.plant.bundle.model
+    link = int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint.JOINT)])
+    level_torque = joint.gravity_torque_N_m(model, 0.0) * mass_kg / model.body_mass[link]   # Δm g r_c
+    angle = trace.true_output                              # the load joins in the period after step `at`
+    before, after = angle[at], angle[at + 1]
+    torque = level_torque * np.cos(np.radians(before))
+    k = torque / np.radians(before - after)
+    return {"co_contraction": co_contraction, "stiffness_N_m_per_rad": float(np.mean(k)),
+            "stiffness_sd": float(np.std(k)), "deflection_deg": float(np.mean(before - after)),
+            "final_error_deg": float(np.mean(np.abs(angle[-1]))), "torque_N_m": float(np.mean(torque)),
+            "stiffnesses": k.tolist()}
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
+    ax.errorbar([r["co_contraction"] for r in rows], [r["stiffness_N_m_per_rad"] for r in rows],
+                yerr=[r["stiffness_sd"] for r in rows], fmt="o-", capsize=3)
+    ax.set_xlabel("co_contraction (fraction of each bundle recruited)")
+    ax.set_ylabel("joint stiffness (N m/rad)")
+    ax.set_title("sma-joint: stiffness one period after a torque step")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--co-contractions", default=",".join(map(str, CO_CONTRACTIONS)))
+    parser.add_argument("--mass-kg", type=float, default=0.05)
+    parser.add_argument("--at", type=int, default=15, help="the control step the mass joins the link")
+    parser.add_argument("--runs", type=int, default=4)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    args = parser.parse_args()
+    try:
+        levels = [float(c) for c in args.co_contractions.split(",")]
+    except ValueError:
+        parser.error(f"--co-contractions must be numbers separated by commas, got {args.co_contractions!r}")
+    if args.runs < 1 or args.seed < 0 or args.at < 1 or not (math.isfinite(args.mass_kg) and args.mass_kg > 0):
+        parser.error("--runs must be >= 1, --seed >= 0, --at >= 1 and --mass-kg > 0")
+    out = Path("out")
+    out.mkdir(exist_ok=True)
+    print("| co_contraction | torque step (N m) | deflection after 1 period (deg) | stiffness (N m/rad) | "
+          "error at the end (deg) |")
+    print("|---|---|---|---|---|")
+    rows = []
+    for c in levels:
+        rows.append(stiffness(c, args.mass_kg, args.at, args.runs, args.seed, args.set))
+        r = rows[-1]
+        print(f"| {c:g} | {r['torque_N_m']:.4f} | {r['deflection_deg']:.2f} | {r['stiffness_N_m_per_rad']:.3g} "
+              f"± {r['stiffness_sd']:.2g} | {r['final_error_deg']:.2f} |", flush=True)
+    (out / "joint_stiffness.json").write_text(json.dumps({"runs": args.runs, "seed": args.seed, "mass_kg": args.mass_kg,
+                                                          "at": args.at, "settings": args.set, "rows": rows}, indent=1))
+    plot(rows, out / "joint_stiffness.png")
+    print("wrote out/joint_stiffness.json and out/joint_stiffness.png")

@@ -1,0 +1,55 @@
+"""The joint scenarios on the physics: the cascade turns the link to the reference, never
+through the limits, the same way whatever the batch, and the CLI reports degrees."""
+import json
+
+import numpy as np
+import pytest
+
+from smamuscle import catalog, cli
+from smamuscle.simulate import simulate
+
+pytestmark = pytest.mark.physics
+LIMIT_DEG = 25.0                                              # models/scene_joint.xml
+
+
+@pytest.fixture(scope="module")
+def first_level():
+    """The first 15° step of sma-joint-step (rest at 0° to -15°), runs 0 and 1."""
+    return simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1), n_steps=25)
+
+
+def test_the_cascade_turns_the_link_to_the_reference_and_holds_it(first_level):
+    """From rest, -15°: the extensor is recruited, the link turns past -12° within 10 s and
+    stays within ±5° of the reference over the level's last 4 s (a broken feedback sign, or no
+    recruitment, leaves it at 0°)."""
+    angle = first_level.y_true
+    assert first_level.metadata["output_unit"] == "deg" and np.all(first_level.y_ref == -15.0)
+    assert np.all(angle.min(axis=0) < -12.0)
+    assert np.all(np.abs(angle[-10:] + 15.0) < 5.0)
+
+
+def test_the_link_never_reaches_its_limits(first_level):
+    assert np.all(np.abs(first_level.y_true) < LIMIT_DEG - 2.0)
+
+
+def test_a_run_is_the_same_alone_and_in_a_batch(first_level):
+    alone = simulate(catalog.load("sma-joint-step"), seed=0, runs=(1,), n_steps=25)
+    np.testing.assert_array_equal(alone.y_true[:, 0], first_level.y_true[:, 1])
+    np.testing.assert_array_equal(alone.broadcast[:, 0], first_level.broadcast[:, 1])
+
+
+def test_the_run_json_reports_the_angle_and_each_step_settling(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    assert cli.main(["run", "sma-joint-step", "--steps", "6", "--set", "level_steps=2", "--json", str(out)]) == 0
+    run = json.loads(out.read_text())
+    assert run["output_unit"] == "deg" and run["reference"] == "tracking"
+    assert len(run["step_settling_s"]) == 3 and run["peak_stress_MPa"] > 0 and run["joule_energy_J"] > 0
+    assert "deg" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("setting, problem", [("co_contraction=2", "co_contraction"),
+                                              ("amplitude_deg=30", "amplitude_deg"),
+                                              ("frequency_Hz=5", "Nyquist")])
+def test_bad_joint_settings_are_refused_with_exit_code_2(setting, problem, capsys):
+    assert cli.main(["run", "sma-joint-sine", "--steps", "2", "--set", setting]) == 2
+    assert problem in capsys.readouterr().err

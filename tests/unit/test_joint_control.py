@@ -1,0 +1,78 @@
+"""The joint's cascade without the physics: targets derived by hand, the estimator's bundle
+layout, the dispatch of the loop, and the absolute settling band of an angle."""
+import numpy as np
+import pytest
+
+from smamuscle import control, controllers, estimate, markov, metrics, paper
+from smamuscle.joint_control import JointEstimator, JointPolicy, JointState, Limb
+from smamuscle.scenario import compose
+
+R, TAU0, N, F_C = 0.005, 0.02 * 9.81 * 0.05, 20, 1.592     # the joint scene's pulley and link, a unit's pull
+COUNTING = controllers.contracted_count_model(markov.refractory(2, 2))
+
+
+def _policy(**settings):
+    return JointPolicy(control.LookAhead(COUNTING, "K-step"), N, Limb(R, TAU0), F_C, **settings)
+
+
+def test_targets_are_the_feed_forward_of_gravity_plus_the_angle_feedback():
+    """a = τ_0 cos θ_ref / (r N F_c) + g (θ_ref − θ); k_flexor = N (c + a⁺), k_extensor = N (c + a⁻)."""
+    policy = _policy(co_contraction=0.3, angle_gain_per_deg=0.1)
+    ff = TAU0 / (R * N * F_C)                                     # 0.0616: the link's weight, level
+    flexor, extensor = policy.targets(np.array([-2.0, 5.0, 0.0]), np.array([0.0, 0.0, 60.0]))
+    np.testing.assert_allclose(flexor, [N * (0.3 + ff + 0.2), N * 0.3, N])     # the last clipped at N
+    np.testing.assert_allclose(extensor, [N * 0.3, N * (0.3 + 0.5 - ff), N * 0.3])
+
+
+def test_the_policy_steers_each_bundle_with_its_own_counts_and_refuses_counts_alone():
+    policy = _policy(co_contraction=0.0, angle_gain_per_deg=0.1)
+    relaxed = np.zeros((1, COUNTING.n_states))
+    relaxed[0, 0] = N
+    state = JointState.of((estimate.EstimatorState(relaxed), estimate.EstimatorState(relaxed)), np.array([-10.0]))
+    u = control.decide(policy, state, np.array([0.0]))           # 10° short: recruit flexors only
+    assert u.shape == (1, 2 * len(COUNTING.parameter_names))
+    flexor, extensor = u[0, :2], u[0, 2:]
+    p_rc = COUNTING.parameter_names.index("p_RC")
+    assert flexor[p_rc] == 1.0 and extensor[p_rc] == 0.0         # a = ff + 1: every flexor, no extensor
+    with pytest.raises(TypeError, match="choose_from"):
+        policy.choose(relaxed, np.array([0.0]))
+
+
+def test_the_estimator_predicts_each_bundle_through_its_own_broadcast_and_keeps_the_angle():
+    model = controllers.contracted_count_model(markov.two_state())
+    joint = JointEstimator(estimate.Kalman(model, N, "estimated"))
+    state = joint.initial(2)
+    assert state.counts.shape == (2, 4) and state.covariance.shape == (2, 4, 4)
+    contract = np.array([[1.0, 0.0, 0.0, 0.0]] * 2)               # (p_c, p_r) of the flexor, then the extensor
+    state = joint.step(state, np.array([3.0, 4.0]), None)
+    state = joint.step(state, np.array([np.nan, 5.0]), contract)
+    np.testing.assert_allclose(state.counts, [[0.0, N, N, 0.0]] * 2, atol=1e-9)
+    np.testing.assert_array_equal(state.angle_deg, [3.0, 5.0])  # a dropped sample keeps the last angle
+    np.testing.assert_array_equal(joint.estimated_output(state), [3.0, 5.0])
+    kept = state.take(np.array([1]))
+    assert kept.counts.shape == (1, 4) and kept.angle_deg.tolist() == [5.0]
+
+
+def test_a_joint_controller_on_a_plant_without_a_limb_is_refused():
+    scenario = compose("joint-on-paper", "", paper.REFRACTORY, controllers.RECIPES["joint"])
+    with pytest.raises(ValueError, match="moves a joint"):
+        scenario.setup()
+
+
+def test_an_angle_settles_in_an_absolute_band_after_every_step():
+    assert metrics.band("deg") == (0.0, 0.5) and metrics.band("N") == (metrics.TOLERANCE, 0.0)
+    y_ref = np.array([0.0] * 5 + [15.0] * 6)
+    y = np.array([0.0, 0.2, 0.4, 0.6, 0.1, 5.0, 14.0, 14.6, 15.4, 14.5, 15.0])[:, None]
+    # level 0: in band from t = 0 (0, 0.2, 0.4); level 15: 14.6, 15.4, 14.5 from its step 2
+    np.testing.assert_array_equal(metrics.step_settling_steps(y, y_ref, 0.0, 0.5)[:, 0], [0, 2])
+    np.testing.assert_array_equal(metrics.step_settling_steps(y, y_ref, 0.0, 0.45)[:, 0], [0, -1])
+
+
+def test_the_sine_response_is_the_gain_and_phase_put_in():
+    """y = 0.5 sin(ωt − 60°) + 2 against y_ref = sin(ωt): gain 0.5, phase −60°, whatever the offset."""
+    period, t = 25.0, np.arange(100)
+    y_ref = np.sin(2 * np.pi * t / period)
+    y = np.stack([0.5 * np.sin(2 * np.pi * t / period - np.radians(60)) + 2.0, y_ref], axis=1)
+    gain, phase = metrics.sine_response(y, y_ref, period, skip_steps=25)
+    np.testing.assert_allclose(gain, [0.5, 1.0], rtol=1e-9)
+    np.testing.assert_allclose(phase, [-60.0, 0.0], atol=1e-9)
