@@ -108,8 +108,10 @@ class PhysicalPlant(Plant, Protocol):
         ``(n_runs, 3)``, ``hook_quat`` ``(n_runs, 4)`` (w, x, y, z)."""
 
     def bundle_static(self) -> dict:
-        """Geometry that never moves: ``anchor_position``, ``anchor_box_half_size``,
-        ``hook_box_half_size``, ``wire_radius_m``, ``temperature_range_C``."""
+        """Geometry that never moves: ``wire_radius_m``, ``temperature_range_C`` and, where
+        there is an anchor and a hook to draw, ``anchor_position``, ``anchor_box_half_size``,
+        ``hook_box_half_size`` (optionally ``hook_box_center``, ``pulley_radius_m``,
+        ``pulley_half_length_m``)."""
 
 
 @runtime_checkable

@@ -179,6 +179,9 @@ class UserScene:
     def __str__(self) -> str:
         return f"{self.name} (bundles {', '.join(self.bundles)})"
 
+    def __repr__(self) -> str:                   # what errors name: the model, not its fields
+        return f"'{self}'"
+
 
 def _tendons_per_bundle(indices, names, n_units: int, fascicles: int) -> int:
     """The tendons of each bundle, the same for all, and no more than its ``n_units`` wires."""

@@ -131,12 +131,13 @@ class Rig:
         if not isinstance(self.scene, UserScene) and self.scene not in SCENES:
             raise ValueError(f"unknown scene {self.scene!r}; valid scenes: {', '.join(SCENES)}, or a "
                              "physics.bundle.UserScene of a model of your own")
-        if isinstance(self.scene, UserScene) and self.output != "force":
-            raise ValueError(f"a user scene's output is its first bundle's load cell (output 'force'), got "
+        if isinstance(self.scene, UserScene) and self.output not in ("force", "angle"):
+            raise ValueError(f"a user scene's output is its first bundle's load cell (output 'force') or its joint "
+                             f"angle (output 'angle', a jointpos sensor named {joint.ANGLE_SENSOR!r}), got "
                              f"{self.output!r}; read the other sensors from PhysicsPlant.outputs()")
         if self.output not in OUTPUTS:
             raise ValueError(f"output must be one of {', '.join(map(repr, OUTPUTS))}, got {self.output!r}")
-        if (self.output == "angle") != (self.scene == joint.SCENE):
+        if isinstance(self.scene, str) and (self.output == "angle") != (self.scene == joint.SCENE):
             raise ValueError(f"output 'angle' is the joint scene's, and the joint's output is its angle; "
                              f"got output {self.output!r} in scene {self.scene!r}")
         for name in ("control_period_s", "physics_step_s"):
@@ -362,6 +363,10 @@ class PhysicsPlant:
         if step_kg and bundle.model.body_mass[self._load_body] + step_kg <= 0:
             raise ValueError(f"load_step_kg={step_kg:g} would leave no load "
                              f"({bundle.model.body_mass[self._load_body]:.3g} kg)")
+        if self.rig.output == "angle" and self._angle_adr < 0:
+            raise ValueError(f"output 'angle' needs a jointpos sensor named {joint.ANGLE_SENSOR!r} on the driven "
+                             f"joint; {self.rig.scene} has none (add <jointpos name=\"{joint.ANGLE_SENSOR}\" "
+                             "joint=\"...\"/> to its <sensor>)")
         if self.rig.output == "position" and bundle.index.position_sensor_adr < 0:
             raise ValueError(f"output 'position' needs a load slide; scene {self.rig.scene!r} has none "
                              "(use output='force', or the isotonic or spring scene)")
@@ -529,23 +534,22 @@ class PhysicsPlant:
         return self.bundle.names
 
     def bundle_static(self) -> dict:
-        """Geometry that never moves: the anchor (the bench's plate, the joint's upper arm), the
-        box of the part the wires pull (the hook; the link, ``hook_box_center`` in its frame),
-        the joint's pulley on it (``pulley_radius_m``, ``pulley_half_length_m``, its axis the
-        frame's y), wire radius, colour range."""
+        """Geometry that never moves: wire radius, colour range and, in the built-in scenes, the
+        anchor (the bench's plate, the joint's upper arm), the box of the part the wires pull
+        (the hook; the link, ``hook_box_center`` in its frame) and the joint's pulley on it
+        (``pulley_radius_m``, ``pulley_half_length_m``, its axis the frame's y)."""
         m, index, wire = self.bundle.model, self.bundle.index, self.rig.wire
         is_joint = self.rig.scene == joint.SCENE
         plate, hook = ((mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name) for name in joint.DRAWN_GEOMS)
                        if is_joint else (index.plate_geom_id, index.hook_geom_id))
-        if plate < 0 or hook < 0:
-            raise ValueError(f"scene {self.rig.scene!r} has no anchor and hook to draw; recordings draw the "
-                             "bench scenes' bundle and the joint")
+        static = {"wire_radius_m": float(np.mean(wire.diameter_m)) / 2,
+                  "temperature_range_C": (wire.ambient_temperature_K - ZERO_CELSIUS_K, self.rig.hold_temperature_C)}
+        if plate < 0 or hook < 0:                  # a user's model: its wires only
+            return static
         data = mujoco.MjData(m)
         mujoco.mj_forward(m, data)
-        static = {"anchor_position": data.geom_xpos[plate].copy(), "anchor_box_half_size": m.geom_size[plate].copy(),
-                  "hook_box_half_size": m.geom_size[hook].copy(), "hook_box_center": np.zeros(3),
-                  "wire_radius_m": float(np.mean(wire.diameter_m)) / 2,
-                  "temperature_range_C": (wire.ambient_temperature_K - ZERO_CELSIUS_K, self.rig.hold_temperature_C)}
+        static.update(anchor_position=data.geom_xpos[plate].copy(), anchor_box_half_size=m.geom_size[plate].copy(),
+                      hook_box_half_size=m.geom_size[hook].copy(), hook_box_center=np.zeros(3))
         if is_joint:                         # the link, a capsule along its x axis, drawn as its bounding box
             radius, half_length = m.geom_size[hook][:2]
             pulley = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, joint.PULLEY)

@@ -27,6 +27,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import mujoco
+import numpy as np
 
 from ..joint_control import Limb
 from ..params import Param, ParameterError, Parameters
@@ -42,11 +43,12 @@ from ..scenario import (
     check_reachable,
     sensor,
 )
-from . import joint
+from . import joint, mjcf
+from .bundle import UserScene
 from .calibrate import cached_calibration
 from .faults import FaultSchedule
 from .plant import OUTPUTS, SCENES, PhysicsPlant, Rig
-from .wire import WIRE_PARAMETER, ZERO_CELSIUS_K, Variability, load_wire
+from .wire import WIRE_PARAMETER, ZERO_CELSIUS_K, Variability, WireParams, load_wire
 
 
 @dataclass(frozen=True)
@@ -176,15 +178,39 @@ def _plant_parameters(scene: str) -> tuple[Param, ...]:
             *(LOAD_FAULTS if scene in ("isotonic", "joint") else ()), *RUN_PARAMETERS, *rig_parameters(scene).specs)
 
 
-def _build(scene: str, p: Parameters) -> PlantBuild:
+@dataclass(frozen=True)
+class UserJoint:
+    """A joint of the user's own model (:func:`user_joint`): the scene, what its controller knows
+    of the limb, and the strain its wires are installed at in the model's rest pose."""
+
+    scene: UserScene
+    limb: Limb
+    pre_strain: float = joint.INSTALLED_STRAIN
+
+    def wire(self, wire: WireParams, physics_step_s: float) -> WireParams:
+        """``wire`` cut to the length of its path at the model's rest pose (the mean over the wires,
+        to 0.1 µm, so that a model drawn to a round length shares that wire's calibration)."""
+        model = self.scene.compiled(physics_step_s)
+        rest = np.concatenate([mjcf.BundleIndex.from_model(model, b).rest_length_m for b in self.scene.bundles])
+        return wire.replace(length_m=round(float(np.mean(rest)), 7))
+
+
+def _build(scene: str, p: Parameters, user: UserJoint | None = None) -> PlantBuild:
     """The plant, and the calibrated model and r_j (eq 17: the manufacturing spread) its controller is
-    given. A joint's bundles are calibrated on the isometric load cell with the joint's wire, drive
-    and periods (their own output, the angle, is no unit's), and its limb is handed over too."""
+    given. A joint's bundles (the built-in one's, or ``user``'s) are calibrated on the isometric load
+    cell with the joint's wire, drive and periods (their own output, the angle, is no unit's), and
+    its limb is handed over too."""
     the_rig = rig(scene, p)
-    bench = dataclasses.replace(the_rig, scene="isometric", output="force") if scene == joint.SCENE else the_rig
+    is_joint = scene == joint.SCENE
+    if user is not None:
+        wire = user.wire(the_rig.wire, p.physics_step_s)
+        the_rig = dataclasses.replace(the_rig, wire=wire)
+    bench = dataclasses.replace(the_rig, scene="isometric", output="force") if is_joint else the_rig
+    if user is not None:
+        the_rig = dataclasses.replace(the_rig, scene=user.scene, wire=the_rig.wire.replace(pre_strain=user.pre_strain))
     cal = cached_calibration(bench).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
-    if scene == joint.SCENE:
+    if is_joint:
         check_angles(p)
     else:
         check_reachable(p, units.force_row)
@@ -195,7 +221,24 @@ def _build(scene: str, p: Parameters) -> PlantBuild:
     plant = PhysicsPlant(agent_model=units, n_units=p.n_units, rig=the_rig, sensor=sensor(p, p.latency_periods),
                          n_threads=p.n_threads, faults=faults, fascicles=min(p.fascicles, p.n_units))
     variance = tuple(v * cal.unit_output ** 2 for v in cal.force_row_variance)
-    return PlantBuild(plant, units, variance, limb_of(plant.bundle.model) if scene == joint.SCENE else None)
+    limb = (user.limb if user else limb_of(plant.bundle.model)) if is_joint else None
+    return PlantBuild(plant, units, variance, limb)
+
+
+def user_joint(scene: UserScene, limb: Limb, pre_strain: float = joint.INSTALLED_STRAIN) -> PlantRecipe:
+    """The joint plant recipe of a model of your own: ``scene`` (a
+    :class:`~smamuscle.physics.bundle.UserScene` whose first bundle flexes the joint and
+    whose second extends it, with a jointpos sensor ``joint_angle``), its ``limb`` (moment
+    arm, gravity torque), the wires cut to their paths at the model's rest pose and installed
+    at ``pre_strain``; the joint's parameters and defaults. Compose it with the ``joint``
+    controller (:func:`smamuscle.scenario.compose`)."""
+    if len(scene.bundles) != 2:
+        raise ValueError(f"a joint needs two bundles, the flexor then the extensor; {scene} has {len(scene.bundles)}")
+    if not 0.0 <= pre_strain < 0.08:
+        raise ValueError(f"pre_strain must be a strain in [0, 0.08), got {pre_strain!r}")
+    user = UserJoint(scene, limb, pre_strain)
+    return PlantRecipe(scene.name, _plant_parameters(joint.SCENE), JOINT.y_ref, lambda p: _build(joint.SCENE, p, user),
+                       ISOMETRIC_STEPS, MONTECARLO_STEPS)
 
 
 #: the joint angles a reference may ask for: inside the ±25° limits, where either bundle,

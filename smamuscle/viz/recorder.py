@@ -217,12 +217,13 @@ class Recorder:
         log(self.path("bundle"), rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo z up
         log(self.path("bundle", "wires"), rr.LineStrips3D.from_fields(radii=[float(static["wire_radius_m"])]),
             static=True)
-        log(self.path("bundle", "anchor"), rr.Boxes3D(centers=[static["anchor_position"]],
-                                                      half_sizes=[static["anchor_box_half_size"]],
-                                                      colors=[0x888888FF]), static=True)
-        log(self.path("bundle", "hook"), rr.Boxes3D(centers=[static.get("hook_box_center", np.zeros(3))],
-                                                    half_sizes=[static["hook_box_half_size"]],
-                                                    colors=[0xBBBB44FF]), static=True)
+        if "anchor_position" in static:                 # a user's model has its wires drawn only
+            log(self.path("bundle", "anchor"), rr.Boxes3D(centers=[static["anchor_position"]],
+                                                          half_sizes=[static["anchor_box_half_size"]],
+                                                          colors=[0x888888FF]), static=True)
+            log(self.path("bundle", "hook"), rr.Boxes3D(centers=[static.get("hook_box_center", np.zeros(3))],
+                                                        half_sizes=[static["hook_box_half_size"]],
+                                                        colors=[0xBBBB44FF]), static=True)
         if "pulley_radius_m" in static:                 # a cylinder along the link frame's y, the hinge axis
             log(self.path("bundle", "hook", "pulley"), rr.Cylinders3D(
                 lengths=[2 * static["pulley_half_length_m"]], radii=[static["pulley_radius_m"]],

@@ -208,3 +208,6 @@ def test_the_physics_plant_heats_a_bundle_in_a_model_written_here():
     lift = plant.period_data("qpos")[0, 0] - rest
     assert 2e-3 < lift < 4.5e-3, lift
     np.testing.assert_allclose(plant.outputs()["lifter_N"], 9.81, rtol=2e-3)
+    with pytest.raises(ValueError, match="output 'angle' needs a jointpos sensor named 'joint_angle'"):
+        PhysicsPlant(agent_model=markov.two_state(), n_units=20, rig=Rig(scene, "angle", control_period_s=0.5,
+                                                                         physics_step_s=0.001))

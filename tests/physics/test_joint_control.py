@@ -53,3 +53,20 @@ def test_the_run_json_reports_the_angle_and_each_step_settling(tmp_path, capsys)
 def test_bad_joint_settings_are_refused_with_exit_code_2(setting, problem, capsys):
     assert cli.main(["run", "sma-joint-sine", "--steps", "2", "--set", setting]) == 2
     assert problem in capsys.readouterr().err
+
+
+def test_the_two_link_arm_of_the_users_own_tracks_its_elbow_angle():
+    """scenarios/two_link_arm.py: bundles attached to a model written in the script, the elbow's
+    jointpos sensor as the output, the wires cut to their 0.1 m paths."""
+    from pathlib import Path
+
+    from smamuscle.physics.bundle import UserScene
+
+    scenario = catalog.load(str(Path(__file__).parents[2] / "scenarios" / "two_link_arm.py"))
+    setup = scenario.setup()
+    rig = setup.plant.rig
+    assert isinstance(rig.scene, UserScene) and rig.scene.name == "two-link arm" and rig.output == "angle"
+    assert rig.wire.length_m == 0.1 and rig.wire.pre_strain == 0.02
+    trace = simulate(scenario, seed=0, runs=(0,), n_steps=6, setup=setup)
+    assert trace.metadata["output_unit"] == "deg" and trace.counts.shape[-1] == 2 * len(trace.metadata["plant_states"])
+    assert 2.0 < trace.y_true[-1, 0] < 12.0                  # the sine's rise, 6 steps in (7.1° at 2.4 s)

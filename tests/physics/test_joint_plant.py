@@ -107,8 +107,9 @@ def test_a_broadcast_of_the_wrong_width_is_refused_by_name():
     bench.reset(run_seeds(0, [0]))
     with pytest.raises(ValueError, match=r"must be \(runs, bundles · parameters\) = \(1, 2\)"):
         bench.advance(np.array([[1.0, 0.0, 0.0, 1.0]]))      # once silently cut to its first two columns
-    with pytest.raises(ValueError, match="no anchor plate and hook to draw"):
-        plant.bundle_static()
+    static = plant.bundle_static()             # the joint is drawn: its upper arm, the link's box, the pulley
+    assert static["pulley_radius_m"] == R and static["hook_box_half_size"][0] == pytest.approx(0.046 + 0.004)
+    np.testing.assert_allclose(static["hook_box_center"], [0.054, 0.0, 0.0], atol=1e-12)
 
 
 def test_energy_over_a_flex_and_extend_cycle_balances():
@@ -173,8 +174,12 @@ def test_the_joint_as_a_user_scene_runs_like_the_built_in_joint():
             np.testing.assert_array_equal(a[name], b[name])
     np.testing.assert_array_equal(mine.true_output(), mine.outputs()["flexor_N"])
     assert "my joint" in str(mine.rig.as_dict()["scene"]) and len(mine.rig.as_dict()["scene"]["sha256"]) == 64
+    angle = PhysicsPlant(agent_model=markov.two_state(), n_units=6, n_threads=1,
+                         rig=Rig(scene, "angle", wire=wire, control_period_s=0.4, physics_step_s=0.002))
+    _drive(angle, schedule[:2])
+    np.testing.assert_array_equal(angle.true_output(), angle.outputs()["angle_deg"])
     with pytest.raises(ValueError, match="a user scene's output is its first bundle's load cell"):
-        Rig(scene, "angle")
+        Rig(scene, "position")
     with pytest.raises(ValueError, match="each bundle has 6 tendons: n_units=4 wires must be at least"):
         PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(scene, "force", control_period_s=0.4,
                                                                          physics_step_s=0.002))
