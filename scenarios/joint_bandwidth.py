@@ -15,8 +15,6 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
-
 from smamuscle import catalog, metrics
 from smamuscle.simulate import simulate
 
@@ -40,7 +38,8 @@ def minus_3dB_Hz(rows: list[dict]) -> float | None:
     for below, above in zip(rows, rows[1:]):
         if below["gain_dB"] >= -3.0 > above["gain_dB"]:
             x = (-3.0 - below["gain_dB"]) / (above["gain_dB"] - below["gain_dB"])
-            return float(np.exp(np.log(below["frequency_Hz"]) + x * np.log(above["frequency_Hz"] / below["frequency_Hz"])))
+            low, high = below["frequency_Hz"], above["frequency_Hz"]
+            return float(low * (high / low) ** x)
     return None
 
 

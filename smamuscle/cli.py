@@ -565,9 +565,13 @@ def cmd_montecarlo(args) -> int:
     o = result.overshoot_statistics
     print(f"  overshoot before settling: mean {_percent(o['mean'])}, p90 {_percent(o['p90'])}, "
           f"max {_percent(o['max'])}")
+    r, unit = result.rms_error_statistics, result.metadata.get("output_unit", "")
+    if r is not None:
+        print(f"  RMS error: mean {r['mean']:.4g} {unit}, p90 {r['p90']:.4g} {unit}, max {r['max']:.4g} {unit}")
     w = result.wear_statistics
     if w["joule_energy_J"] is not None:
-        print(f"  up to settling: Joule energy mean {w['joule_energy_J']['mean']:.4g} J, heater on "
+        span = "over the horizon" if result.tracking else "up to settling"
+        print(f"  {span}: Joule energy mean {w['joule_energy_J']['mean']:.4g} J, heater on "
               f"{_percent(w['heater_on_fraction']['mean'])}, peak stress max {w['peak_stress_MPa']['max']:.4g} MPa")
     if args.rrd:
         _print_viewing_advice(args.rrd)

@@ -87,6 +87,10 @@ DEFINITIONS = {
                         "WireParams.rated_stress_Pa; MPa); null without physics",
     "runs_over_rated_stress": "physics plant: the runs whose peak_stress_MPa exceeds rated_stress_MPa; "
                               "null without physics",
+    "rms_error": "sqrt(mean_t (y - y_ref)^2) of each run over the steps it ran (to its retirement, or the "
+                 "horizon), in the output's unit; mean, p90, max over the runs",
+    "tracking": "whether y_ref changes over time (a staircase, a sine): then no run retires, every run goes "
+                "to the horizon, and the settling band is the output's (2 % of y_ref; ±0.5° for an angle)",
 }
 
 
@@ -110,6 +114,13 @@ class MonteCarloResult:
     wear: dict | None = None    # (runs,) arrays of smamuscle.plant.WEAR up to retirement; None without physics
     rated_stress_MPa: float | None = None     # the wire's rated stress (MPa); None without physics
     wire_name: str | None = None
+    rms_errors: np.ndarray | None = None      # (runs,) each run's RMS error over the steps it ran
+    tracking: bool = False                    # a tracking reference: no run retired before the horizon
+
+    @property
+    def rms_error_statistics(self) -> dict | None:
+        """Mean, p90 and max of the runs' RMS errors (output units), or None."""
+        return None if self.rms_errors is None else _mean_p90_max(self.rms_errors)
 
     @property
     def dead_fraction_statistics(self) -> dict | None:
@@ -171,9 +182,11 @@ class MonteCarloResult:
                 "description": self.metadata.get("description"), "parameters": self.metadata.get("parameters"),
                 "settling_step": self.settling_statistics, "histogram": self.histogram,
                 "overshoot_before_settling": self.overshoot_statistics, "nis": self.nis_statistics,
-                "dead_fraction_estimate": self.dead_fraction_statistics, **self.wear_statistics,
+                "dead_fraction_estimate": self.dead_fraction_statistics,
+                "rms_error": self.rms_error_statistics, "tracking": self.tracking, **self.wear_statistics,
                 "rated_stress_MPa": self.rated_stress_MPa, "runs_over_rated_stress": self.runs_over_rated_stress,
                 "settling_steps": self.settling_steps.tolist(), "overshoots": self.overshoots.tolist(),
+                "rms_errors": None if self.rms_errors is None else self.rms_errors.tolist(),
                 "wall_time_s": float(self.wall_time_s)}
         return head | {k: v for k, v in self.metadata.items() if k not in head and k != "runs"}
 
@@ -239,7 +252,8 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
                             run_metadata(scenario, setup, seed, []),
                             _read_only(nis) if np.isfinite(nis).any() else None,
                             _read_only(dead) if np.isfinite(dead).all() else None,
-                            {k: _read_only(result[k]) for k in WEAR} if physical else None, rated, wire)
+                            {k: _read_only(result[k]) for k in WEAR} if physical else None, rated, wire,
+                            _read_only(result["rms_error"]), tracking)
 
 
 def _mean_p90_max(values: np.ndarray) -> dict:
