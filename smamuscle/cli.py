@@ -559,12 +559,13 @@ def cmd_montecarlo(args) -> int:
     s = result.settling_statistics
     print(f"{scenario.name}: {args.runs} runs, seed {args.seed}, horizon {result.horizon_steps} steps, "
           f"{result.wall_time_s:.2f} s")
-    print(f"  settling step: median {_fmt(s['median'], 'g')}, mean {_fmt(s['mean'])}, "
-          f"p90 {_fmt(s['p90'], '.4g')}, p99 {_fmt(s['p99'], '.4g')}, max {_fmt(s['max'], 'd')}, "
-          f"unsettled {s['unsettled']}")
-    o = result.overshoot_statistics
-    print(f"  overshoot before settling: mean {_percent(o['mean'])}, p90 {_percent(o['p90'])}, "
-          f"max {_percent(o['max'])}")
+    if not result.tracking:                   # a reference that moves is judged by its RMS error
+        print(f"  settling step: median {_fmt(s['median'], 'g')}, mean {_fmt(s['mean'])}, "
+              f"p90 {_fmt(s['p90'], '.4g')}, p99 {_fmt(s['p99'], '.4g')}, max {_fmt(s['max'], 'd')}, "
+              f"unsettled {s['unsettled']}")
+        o = result.overshoot_statistics
+        print(f"  overshoot before settling: mean {_percent(o['mean'])}, p90 {_percent(o['p90'])}, "
+              f"max {_percent(o['max'])}")
     r, unit = result.rms_error_statistics, result.metadata.get("output_unit", "")
     if r is not None:
         print(f"  RMS error: mean {r['mean']:.4g} {unit}, p90 {r['p90']:.4g} {unit}, max {r['max']:.4g} {unit}")

@@ -183,3 +183,21 @@ def test_the_joint_as_a_user_scene_runs_like_the_built_in_joint():
     with pytest.raises(ValueError, match="each bundle has 6 tendons: n_units=4 wires must be at least"):
         PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(scene, "force", control_period_s=0.4,
                                                                          physics_step_s=0.002))
+
+
+def test_the_flexors_load_cell_does_not_tell_how_many_units_pull():
+    """Why the joint controller commands counts (docs/design.md): heated against the cold
+    extensor, 5 of 20 flexor units and all 20 pull with nearly the same force, the
+    extensor's detwinning plateau plus the link's weight over r, yet turn the link
+    differently; 2 units barely move it."""
+    plant = _plant()
+    plant.reset(run_seeds(0, [0, 1, 2]))
+    p_contract = np.array([2 / 20, 5 / 20, 1.0])
+    for period in range(8):                       # one draw of the count, then held
+        heat = p_contract if period == 0 else np.zeros(3)
+        plant.advance(np.column_stack([heat, np.zeros(3), np.zeros(3), np.ones(3)]))
+    contracted = plant.counts()[:, 1]
+    force, angle = plant.outputs()["flexor_N"], plant.outputs()["angle_deg"]
+    assert contracted[0] < contracted[1] < contracted[2] == 20
+    assert abs(force[2] - force[1]) < 0.05 * force[2] and angle[2] - angle[1] > 0.5
+    assert angle[0] < 2.0 < 15.0 < angle[1]

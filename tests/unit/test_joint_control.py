@@ -76,3 +76,20 @@ def test_the_sine_response_is_the_gain_and_phase_put_in():
     gain, phase = metrics.sine_response(y, y_ref, period, skip_steps=25)
     np.testing.assert_allclose(gain, [0.5, 1.0], rtol=1e-9)
     np.testing.assert_allclose(phase, [-60.0, 0.0], atol=1e-9)
+
+
+def test_a_tracking_monte_carlo_runs_every_run_to_the_horizon_and_keeps_its_rms_error():
+    """A run settled on the first level of a staircase goes on (it once retired there, and its
+    RMS error covered the first level only): each run's RMS equals simulate's over the horizon."""
+    from smamuscle.montecarlo import montecarlo
+    from smamuscle.scenario import STAIRCASE
+    from smamuscle.simulate import simulate
+
+    stairs = compose("stairs", "", paper.REFRACTORY, controllers.RECIPES["kalman"], STAIRCASE).with_parameters(
+        y_ref_start=10.0, y_ref=30.0, staircase_levels=3, level_steps=15)
+    result = montecarlo(stairs, 6, seed=2)
+    assert result.tracking and result.horizon_steps == 45
+    np.testing.assert_allclose(result.rms_errors, simulate(stairs, seed=2, runs=range(6)).rms_error(), rtol=1e-12)
+    assert result.to_json()["rms_error"]["max"] == pytest.approx(result.rms_errors.max())
+    constant = montecarlo(compose("flat", "", paper.REFRACTORY, controllers.RECIPES["kalman"]), 6, seed=2)
+    assert not constant.tracking and constant.rms_errors is not None
