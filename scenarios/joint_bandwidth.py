@@ -4,7 +4,9 @@
                                         [--set NAME=VALUE ...]
 
 Each frequency is a run of `sma-joint-sine` (amplitude_deg 10 unless --set) of
-`--cycles` periods; the first period is a transient and is skipped. The gain and phase
+`--cycles` periods; the first period is a transient and is skipped. The controller does
+not preview the reference here (preview_steps 0 unless --set): this is the closed loop's
+own response, not a planned trajectory's. The gain and phase
 are the first Fourier coefficient of the angle over the reference
 (smamuscle.metrics.sine_response), averaged over the runs (the gain in dB of the mean
 gain). The -3 dB frequency is where the gain first falls below 1/sqrt(2), interpolated in
@@ -23,8 +25,8 @@ FREQUENCIES_HZ = (0.05, 0.1, 0.2, 0.3, 0.5, 0.8)
 
 def response(frequency_Hz: float, runs: int, seed: int, cycles: float, settings) -> dict:
     """Gain and phase of ``runs`` runs of the sine at ``frequency_Hz``."""
-    scenario = catalog.load("sma-joint-sine").with_settings(settings).with_parameters(
-        frequency_Hz=frequency_Hz, sine_cycles=cycles)
+    scenario = catalog.load("sma-joint-sine").with_parameters(preview_steps=0).with_settings(settings)
+    scenario = scenario.with_parameters(frequency_Hz=frequency_Hz, sine_cycles=cycles)
     trace = simulate(scenario, seed=seed, runs=range(runs))
     period_steps = 1.0 / (frequency_Hz * trace.metadata["control_period_s"])
     gain, phase = metrics.sine_response(trace.true_output, trace.y_ref, period_steps, math.ceil(period_steps))

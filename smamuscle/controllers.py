@@ -53,6 +53,9 @@ JOINT_PARAMETERS = (
     Param("angle_gain_per_deg", float, 0.1, "the joint controller's feedback: fraction of a bundle's units "
           "recruited (and of the antagonist's released) per degree of angle error", unit="1/deg", minimum=0.0,
           maximum=10.0),
+    Param("preview_steps", int, 0, "control steps the joint controller looks ahead on the reference, a "
+          "planned trajectory known in advance: its feed-forward and error aim there, which makes up for the "
+          "wires' heating delay", unit="control steps", minimum=0, maximum=100),
     PROCESS_NOISE,
 )
 
@@ -149,7 +152,7 @@ def joint(model, n_units, p, unit_variance, *, limb) -> tuple[Estimator, Policy]
     q = known_broadcast_loss(p)
     bundle = estimate.Kalman(counting, n_units, p.process_noise, broadcast_loss=q)
     policy = joint_control.JointPolicy(control.LookAhead(counting, "K-step", q), n_units, limb, max(model.force_row),
-                                       p.co_contraction, p.angle_gain_per_deg)
+                                       p.co_contraction, p.angle_gain_per_deg, p.preview_steps)
     return joint_control.JointEstimator(bundle), policy
 
 

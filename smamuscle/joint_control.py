@@ -13,6 +13,9 @@ It is a cascade:
   a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ): the gravity torque at the reference over
   the moment arm r, in units of the bundle's full calibrated pull N F_c (feed-forward),
   plus the angle gain g per degree of error (feedback); a⁺ = max(a, 0), a⁻ = max(−a, 0);
+  With ``preview_steps`` L > 0 θ_ref is the reference L steps ahead (a planned trajectory
+  known in advance, :class:`~smamuscle.control.StatePolicy`), which makes up for the wires'
+  heating delay;
 - inner, per bundle, the paper's recruitment: the K-step look-ahead (eq 26-28) on the
   bundle's calibrated refractory model, in units of one contracted unit, steers the
   predicted count of contracted units to k; the count N̂ is the Kalman filter's (eq 18)
@@ -130,6 +133,7 @@ class JointPolicy:
     unit_force_N: float
     co_contraction: float = 0.3
     angle_gain_per_deg: float = 0.1
+    preview_steps: int = 0
 
     def __post_init__(self):
         if not 0.0 <= self.co_contraction <= 1.0:

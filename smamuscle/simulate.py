@@ -168,7 +168,7 @@ def closed_loop(plant: Plant, estimator: Estimator, policy: Policy, y_ref: np.nd
     sample: Sample | None = stepper.reset(seeds)
     while sample is not None:
         settled_at = sample.settled_at
-        sample = stepper.step(decide(policy, sample.estimate, np.full(len(sample.active), sample.y_ref)))
+        sample = stepper.step(decide(policy, sample.estimate, stepper.y_ref, sample.t))
     return settled_at
 
 

@@ -29,7 +29,7 @@ def test_the_policy_steers_each_bundle_with_its_own_counts_and_refuses_counts_al
     relaxed = np.zeros((1, COUNTING.n_states))
     relaxed[0, 0] = N
     state = JointState.of((estimate.EstimatorState(relaxed), estimate.EstimatorState(relaxed)), np.array([-10.0]))
-    u = control.decide(policy, state, np.array([0.0]))           # 10° short: recruit flexors only
+    u = control.decide(policy, state, np.array([0.0]), t=0)      # 10° short: recruit flexors only
     assert u.shape == (1, 2 * len(COUNTING.parameter_names))
     flexor, extensor = u[0, :2], u[0, 2:]
     p_rc = COUNTING.parameter_names.index("p_RC")
@@ -93,3 +93,17 @@ def test_a_tracking_monte_carlo_runs_every_run_to_the_horizon_and_keeps_its_rms_
     assert result.to_json()["rms_error"]["max"] == pytest.approx(result.rms_errors.max())
     constant = montecarlo(compose("flat", "", paper.REFRACTORY, controllers.RECIPES["kalman"]), 6, seed=2)
     assert not constant.tracking and constant.rms_errors is not None
+
+
+def test_a_previewing_policy_aims_at_the_reference_ahead_and_at_its_end_past_it():
+    policy = _policy(co_contraction=0.0, angle_gain_per_deg=0.05, preview_steps=2)
+    relaxed = np.zeros((1, COUNTING.n_states))
+    relaxed[0, 0] = N
+    state = JointState.of((estimate.EstimatorState(relaxed),) * 2, np.array([0.0]))
+    profile = np.array([0.0, 0.0, 8.0, 12.0])
+    np.testing.assert_array_equal(control.decide(policy, state, profile, t=0),
+                                  policy.choose_from(state, np.array([8.0])))
+    np.testing.assert_array_equal(control.decide(policy, state, profile, t=3),
+                                  policy.choose_from(state, np.array([12.0])))
+    assert not np.array_equal(control.decide(policy, state, profile, t=0), control.decide(
+        _policy(co_contraction=0.0, angle_gain_per_deg=0.05), state, profile, t=0))
