@@ -70,3 +70,21 @@ def test_the_two_link_arm_of_the_users_own_tracks_its_elbow_angle():
     trace = simulate(scenario, seed=0, runs=(0,), n_steps=6, setup=setup)
     assert trace.metadata["output_unit"] == "deg" and trace.counts.shape[-1] == 2 * len(trace.metadata["plant_states"])
     assert 2.0 < trace.y_true[-1, 0] < 12.0                  # the sine's rise, 6 steps in (7.1° at 2.4 s)
+
+
+def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_by_hand():
+    """scenarios/joint_stiffness.py at co_contraction 0: a 50 g mass on the link (Δτ = Δm g r_c)
+    deflects it by Δτ / K one period later, before the controller answers, with
+    K = r² · 100 wires · E_M A / L = 0.005² · 100 · 28 GPa · π (50 µm)² / 0.1 m = 5.50 N m/rad,
+    the cold wires' elasticity on both sides of the pulley."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[2] / "scenarios" / "joint_stiffness.py"
+    spec = importlib.util.spec_from_file_location("joint_stiffness", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    row = script.stiffness(0.0, 0.05, at=15, runs=1, seed=0, settings=[])
+    by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1
+    assert row["torque_N_m"] == pytest.approx(0.05 * 9.81 * 0.05, rel=1e-3)
+    assert row["stiffness_N_m_per_rad"] == pytest.approx(by_hand, rel=0.05)
