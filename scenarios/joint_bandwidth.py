@@ -15,7 +15,10 @@ log frequency. Writes out/joint_bandwidth.json and out/joint_bandwidth.png (the 
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
+
+import numpy as np
 
 from smamuscle import catalog, metrics
 from smamuscle.simulate import simulate
@@ -82,13 +85,16 @@ if __name__ == "__main__":
         parser.error("--runs must be >= 1, --seed >= 0, --cycles >= 2 and --frequencies rising")
     out = Path("out")
     out.mkdir(exist_ok=True)
-    print("| frequency (Hz) | gain (dB) | phase (deg) | RMS error (deg) |")
-    print("|---|---|---|---|")
     rows = []
     for f in frequencies:
         rows.append(response(f, args.runs, args.seed, args.cycles, args.set))
-        r = rows[-1]
-        print(f"| {f:g} | {r['gain_dB']:.2f} | {r['phase_deg']:.0f} | {r['rms_error_deg']:.2f} |", flush=True)
+        print(f"{f:g} Hz done", file=sys.stderr, flush=True)
+    unwrapped = np.degrees(np.unwrap(np.radians([r["phase_deg"] for r in rows])))    # a lag past 180° stays a lag
+    print("| frequency (Hz) | gain (dB) | phase (deg) | RMS error (deg) |")
+    print("|---|---|---|---|")
+    for r, phase in zip(rows, unwrapped):
+        r["phase_deg"] = float(phase)
+        print(f"| {r['frequency_Hz']:g} | {r['gain_dB']:.2f} | {phase:.0f} | {r['rms_error_deg']:.2f} |")
     corner = minus_3dB_Hz(rows)
     print(f"-3 dB frequency: {f'{corner:.3f} Hz' if corner else 'not within the sweep'}")
     (out / "joint_bandwidth.json").write_text(json.dumps({"runs": args.runs, "seed": args.seed, "settings": args.set,

@@ -88,3 +88,13 @@ def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_by_hand():
     by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1
     assert row["torque_N_m"] == pytest.approx(0.05 * 9.81 * 0.05, rel=1e-3)
     assert row["stiffness_N_m_per_rad"] == pytest.approx(by_hand, rel=0.05)
+
+
+def test_the_readmes_ten_lines_are_the_two_link_arm_script():
+    from pathlib import Path
+
+    root = Path(__file__).parents[2]
+    readme, script = (root / "README.md").read_text(), (root / "scenarios" / "two_link_arm.py").read_text()
+    block = readme.split("This is its heart:\n\n```python\n", 1)[1].split("```", 1)[0]
+    lines = block.strip().splitlines()
+    assert len(lines) <= 10 and all(line in script.splitlines() for line in lines)

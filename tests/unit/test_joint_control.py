@@ -107,3 +107,16 @@ def test_a_previewing_policy_aims_at_the_reference_ahead_and_at_its_end_past_it(
                                   policy.choose_from(state, np.array([12.0])))
     assert not np.array_equal(control.decide(policy, state, profile, t=0), control.decide(
         _policy(co_contraction=0.0, angle_gain_per_deg=0.05), state, profile, t=0))
+
+
+def test_the_bandwidth_script_interpolates_the_minus_3dB_crossing_in_log_frequency():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[2] / "scenarios" / "joint_bandwidth.py"
+    spec = importlib.util.spec_from_file_location("joint_bandwidth", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    rows = [{"frequency_Hz": f, "gain_dB": g} for f, g in ((0.1, 0.0), (0.2, -1.0), (0.4, -5.0))]
+    assert script.minus_3dB_Hz(rows) == pytest.approx(0.2 * 2 ** 0.5, rel=1e-12)     # halfway in log f
+    assert script.minus_3dB_Hz(rows[:2]) is None
