@@ -127,7 +127,8 @@ class Bench:
         one = _timed(lambda: simulate(sc, seed=0, setup=setup))
         simulated = setup.n_steps * _period_s(setup.plant)
         return Row("physics_joint_single_run", f"sma-joint-step, one run of 2 x {setup.plant.n_units} wires "
-                   f"({simulated:.0f} s simulated)", one, "s", ratio=simulated / one, ratio_text=f"real-time factor {simulated / one:.1f}x")
+                   f"({simulated:.0f} s simulated)", one, "s", ratio=simulated / one,
+                   ratio_text=f"real-time factor {simulated / one:.1f}x")
 
     def physics_joint_montecarlo(self) -> Row:
         wall = _timed(lambda: montecarlo(catalog.load("sma-joint-step"), self.physics_runs))

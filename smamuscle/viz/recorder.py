@@ -213,6 +213,7 @@ class Recorder:
     def _log_bundle_static(self, plant: PhysicalPlant) -> None:
         static = plant.bundle_static()
         self._temperature_range = tuple(static["temperature_range_C"])
+        self._anchor = np.asarray(static["anchor_position"], dtype=float) if "anchor_position" in static else None
         log = self.stream.log
         log(self.path("bundle"), rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo z up
         log(self.path("bundle", "wires"), rr.LineStrips3D.from_fields(radii=[float(static["wire_radius_m"])]),
@@ -358,14 +359,19 @@ class Recorder:
             tabs.append(rrb.TimeSeriesView(origin=p("filter"), name="filter (NIS, dead fraction)"))
         if self._has_states:
             tabs.append(rrb.StateTimelineView(origin=p("units", "fsm"), name="unit states"))
+        limb = self._physical and len(self.model_state_paths) > len(self.model_states)   # several bundles: a joint
         if self._physical:
             tabs.append(rrb.Vertical(*[rrb.TimeSeriesView(origin=p("units", k), name=k)
                                        for k in self._signals], name="unit signals"))
-            tabs.append(rrb.Spatial3DView(origin=p("bundle"), name="bundle"))
+            eye = None
+            if limb and self._anchor is not None:        # the joint from its side, as models/scene_joint.xml's camera
+                eye = rrb.EyeControls3D(position=self._anchor + np.array([0.04, -0.17, 0.03]),
+                                        look_target=self._anchor + np.array([0.04, 0.0, 0.0]), eye_up=(0.0, 0.0, 1.0))
+            tabs.append(rrb.Spatial3DView(origin=p("bundle"), name="bundle", eye_controls=eye))
         if self._sensed:
             tabs.append(rrb.TimeSeriesView(origin=p("outputs"), name="sensors"))
-        return rrb.Horizontal(closed_loop, rrb.Tabs(*tabs), column_shares=[1, 1],
-                              name=self.prefix or "run")
+        return rrb.Horizontal(closed_loop, rrb.Tabs(*tabs, active_tab="bundle" if limb else None),
+                              column_shares=[1, 1], name=self.prefix or "run")
 
 
 def _per_bundle(states: list[str], width: int, bundles: list[str]) -> list[str]:
