@@ -6,11 +6,12 @@
 Each frequency is a run of `sma-joint-sine` (amplitude_deg 10 unless --set) of
 `--cycles` periods; the first period is a transient and is skipped. The controller does
 not preview the reference here (preview_steps 0 unless --set): this is the closed loop's
-own response, not a planned trajectory's. The gain and phase
-are the first Fourier coefficient of the angle over the reference
-(smamuscle.metrics.sine_response), averaged over the runs (the gain in dB of the mean
-gain). The -3 dB frequency is where the gain first falls below 1/sqrt(2), interpolated in
-log frequency. Writes out/joint_bandwidth.json and out/joint_bandwidth.png (the Bode plot).
+own response, not a planned trajectory's. The gain and phase are the first Fourier
+coefficient of the angle over the reference (smamuscle.metrics.sine_response); the runs'
+complex responses are averaged (gain and phase of the mean response), and the phase is
+unwrapped across frequencies. The -3 dB frequency is where the gain first falls below
+1/sqrt(2), interpolated in log frequency. Writes out/joint_bandwidth.json and
+out/joint_bandwidth.png (the Bode plot).
 """
 import argparse
 import json
@@ -33,8 +34,9 @@ def response(frequency_Hz: float, runs: int, seed: int, cycles: float, settings)
     trace = simulate(scenario, seed=seed, runs=range(runs))
     period_steps = 1.0 / (frequency_Hz * trace.metadata["control_period_s"])
     gain, phase = metrics.sine_response(trace.true_output, trace.y_ref, period_steps, math.ceil(period_steps))
-    return {"frequency_Hz": frequency_Hz, "gain": float(gain.mean()), "gain_dB": 20 * math.log10(gain.mean()),
-            "phase_deg": float(phase.mean()), "rms_error_deg": float(trace.rms_error().mean()),
+    mean = np.mean(gain * np.exp(1j * np.radians(phase)))      # the runs' mean response, phase wraps included
+    return {"frequency_Hz": frequency_Hz, "gain": float(abs(mean)), "gain_dB": 20 * math.log10(abs(mean)),
+            "phase_deg": float(np.degrees(np.angle(mean))), "rms_error_deg": float(trace.rms_error().mean()),
             "gains": gain.tolist(), "phases_deg": phase.tolist()}
 
 

@@ -3,12 +3,14 @@
     python scenarios/joint_stiffness.py [--co-contractions 0,0.1,0.2,0.3,0.5] [--mass-kg 0.05]
                                         [--runs 4] [--seed 0] [--set NAME=VALUE ...]
 
-The joint holds 0° (`sma-joint-sine` with amplitude_deg 0). At step `--at` a mass of
+The joint holds 0° (`sma-joint-sine` with amplitude_deg 0) and is at rest by step `--at`
+(15, 6 s; at 2 s it still settles from the first recruitment). Then a mass of
 `--mass-kg` joins the link at its centre of mass (the load step, `load_step_kg`), a
 torque step Δτ = Δm g r_c cos θ that turns the link down. The stiffness is Δτ over the
-deflection one control period later, before the controller's new recruits have heated:
-the stiffness of the wires as they are recruited, in N m/rad. The error after the
-controller has answered (the level's last step) is reported beside it. Writes
+deflection one control period later, before the controller has answered (that period's
+broadcast was chosen before the load): the stiffness of the wires as they are recruited,
+in N m/rad. The error after the controller has answered (the run's last step, 10 steps
+on) is reported beside it. Writes
 out/joint_stiffness.json and out/joint_stiffness.png.
 """
 import argparse
@@ -28,10 +30,9 @@ CO_CONTRACTIONS = (0.0, 0.1, 0.2, 0.3, 0.5)
 
 def stiffness(co_contraction: float, mass_kg: float, at: int, runs: int, seed: int, settings) -> dict:
     scenario = catalog.load("sma-joint-sine").with_settings(settings).with_parameters(
-        amplitude_deg=0.0, sine_cycles=(at + 10) / 25, co_contraction=co_contraction, load_step_kg=mass_kg,
-        load_step_at=at)
+        amplitude_deg=0.0, co_contraction=co_contraction, load_step_kg=mass_kg, load_step_at=at)
     setup = scenario.setup()
-    trace = simulate(scenario, seed=seed, runs=range(runs), setup=setup)
+    trace = simulate(scenario, seed=seed, runs=range(runs), setup=setup, n_steps=at + 10)
     model = setup.plant.bundle.model
     link = int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint.JOINT)])
     level_torque = joint.gravity_torque_N_m(model, 0.0) * mass_kg / model.body_mass[link]   # Δm g r_c

@@ -425,7 +425,8 @@ def _bytes(n: float) -> str:
 
 
 def _states(setup) -> int:
-    return len(setup.plant.agent_model.state_names)
+    """The count columns a trace keeps per step: every bundle's states (a joint has two)."""
+    return int(setup.estimator.initial(1).counts.shape[1])
 
 
 def cmd_list(args) -> int:

@@ -50,13 +50,12 @@ JOINT_PARAMETERS = (
     Param("co_contraction", float, 0.3, "fraction of each bundle's units the joint controller keeps recruited "
           "at zero angle error: both bundles pull against each other, which stiffens the joint", minimum=0.0,
           maximum=1.0),
-    Param("angle_gain_per_deg", float, 0.1, "the joint controller's feedback: fraction of a bundle's units "
-          "recruited (and of the antagonist's released) per degree of angle error", unit="1/deg", minimum=0.0,
-          maximum=10.0),
+    Param("angle_gain_per_deg", float, 0.1, "the joint controller's feedback: fraction of the pulling bundle's "
+          "units recruited per degree of angle error (the antagonist stays at co_contraction)", unit="1/deg",
+          minimum=0.0, maximum=10.0),
     Param("preview_steps", int, 0, "control steps the joint controller looks ahead on the reference, a "
           "planned trajectory known in advance: its feed-forward and error aim there, which makes up for the "
           "wires' heating delay", unit="control steps", minimum=0, maximum=100),
-    PROCESS_NOISE,
 )
 
 
@@ -147,10 +146,11 @@ def contracted_count_model(model: markov.AgentModel) -> markov.AgentModel:
 def joint(model, n_units, p, unit_variance, *, limb) -> tuple[Estimator, Policy]:
     """The joint's cascade (:mod:`smamuscle.joint_control`): the angle sets each bundle's count
     of contracted units, which the K-step look-ahead (eq 26-28) steers on the Kalman
-    filter's prediction (eq 18) of that bundle."""
+    filter's prediction (eq 18, Q of eq 20) of that bundle. A known broadcast loss is folded
+    in; a latency is not compensated (the cascade has no model of the angle's motion)."""
     counting = contracted_count_model(model)
     q = known_broadcast_loss(p)
-    bundle = estimate.Kalman(counting, n_units, p.process_noise, broadcast_loss=q)
+    bundle = estimate.Kalman(counting, n_units, "estimated", broadcast_loss=q)     # predictions only: Q, not R
     policy = joint_control.JointPolicy(control.LookAhead(counting, "K-step", q), n_units, limb, max(model.force_row),
                                        p.co_contraction, p.angle_gain_per_deg, p.preview_steps)
     return joint_control.JointEstimator(bundle), policy

@@ -13,10 +13,13 @@ and measures.
   ``observe="estimate"`` also the estimator's N̂(t|t) (m values) and the diagonal of its
   covariance P (m values; zeros for an estimator without one). A dropped sample is NaN.
 - **Action**: the broadcast probabilities, ``Box(0, 1, (n_params,))`` (float64).
-- **Reward**: −|y_true(t) − y_ref(t)| / |y_ref(t)|, from the plant's true output, as the
-  metrics use it (the observation is the measurement).
+  A joint's two bundles each have their own: the action and the estimate are both
+  bundles' side by side (2 n_params and 2 m values).
+- **Reward**: −|y_true(t) − y_ref(t)| / |y_ref(t)| (/ 1 where y_ref is 0), from the plant's
+  true output, as the metrics use it (the observation is the measurement).
 - **Episode end**: terminated when the run has settled (three consecutive true outputs
-  in the 2 % band; ``info["settling_step"]`` is then the paper's settling step);
+  in the output's band, 2 % or ±0.5° for an angle; ``info["settling_step"]`` is then the
+  paper's settling step);
   truncated at the scenario's Monte Carlo horizon (``max_steps`` to change it). A step
   after the end, or before the first reset, raises ``gymnasium.error.ResetNeeded``:
   call ``reset()``.
@@ -56,7 +59,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import catalog, metrics
-from .plant import run_seeds
+from .plant import SensedPlant, run_seeds
 from .simulate import Sample, Stepper
 
 ENV_ID = "smamuscle/Recruitment-v0"
@@ -84,8 +87,9 @@ class _Loop:
             raise ValueError(f"max_steps must be >= 2 (the first step is the reset), got {max_steps!r}")
         self.stepper = Stepper(self.plant, self.estimator, setup.reference_values(self.horizon), observers)
         self._sample: Sample | None = None                # None until the first reset
-        self.n_params = len(self.plant.agent_model.parameter_names)
-        self.m = self.estimator.model.n_states
+        bundles = len(self.plant.bundle_names) if isinstance(self.plant, SensedPlant) else 1   # a joint has two
+        self.n_params = len(self.plant.agent_model.parameter_names) * bundles
+        self.m = self.estimator.model.n_states * bundles
 
     @property
     def sample(self) -> Sample:

@@ -9,10 +9,10 @@ It is a cascade:
 
 - outer, the angle: each period it sets how many units each bundle should have
   recruited, k_flexor = N (c + a⁺), k_extensor = N (c + a⁻), clipped to [0, N], with the
-  co-contraction c both bundles hold (the joint's stiffness) and the activation
-  a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ): the gravity torque at the reference over
+  co-contraction c both bundles hold (which makes the angle follow the counts) and the
+  activation a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ): the gravity torque at the reference over
   the moment arm r, in units of the bundle's full calibrated pull N F_c (feed-forward),
-  plus the angle gain g per degree of error (feedback); a⁺ = max(a, 0), a⁻ = max(−a, 0);
+  plus the angle gain g per degree of error (feedback); a⁺ = max(a, 0), a⁻ = max(−a, 0).
   With ``preview_steps`` L > 0 θ_ref is the reference L steps ahead (a planned trajectory
   known in advance, :class:`~smamuscle.control.StatePolicy`), which makes up for the wires'
   heating delay;
@@ -93,14 +93,13 @@ class JointEstimator:
     tell the count, see the module docstring), and the measured angle."""
 
     bundle: Estimator
-    n_bundles: int = 2
 
     @property
     def model(self) -> AgentModel:
         return self.bundle.model
 
     def initial(self, n_runs: int) -> JointState:
-        return JointState.of(tuple(self.bundle.initial(n_runs) for _ in range(self.n_bundles)), np.zeros(n_runs))
+        return JointState.of((self.bundle.initial(n_runs), self.bundle.initial(n_runs)), np.zeros(n_runs))
 
     def step(self, state: EstimatorState, y: np.ndarray, broadcast_prev: np.ndarray | None) -> JointState:
         """Predict every bundle through its own part of u(t − 1) (eq 18); keep the angle ``y``
@@ -124,8 +123,8 @@ class JointEstimator:
 @dataclass(frozen=True)
 class JointPolicy:
     """The cascade of the module docstring: ``bundle`` is the recruitment policy (in units
-    of one contracted unit) of each of ``n_bundles`` bundles of ``n_units``; the flexor
-    first. ``unit_force_N`` is F_c, one contracted unit's calibrated pull."""
+    of one contracted unit) of each of the two bundles of ``n_units``, the flexor first.
+    ``unit_force_N`` is F_c, one contracted unit's calibrated pull."""
 
     bundle: Policy
     n_units: int
@@ -142,6 +141,9 @@ class JointPolicy:
             raise ValueError(f"angle_gain_per_deg must be a finite number >= 0, got {self.angle_gain_per_deg!r}")
         if not (math.isfinite(self.unit_force_N) and self.unit_force_N > 0):
             raise ValueError(f"unit_force_N must be a finite number > 0, got {self.unit_force_N!r}")
+        if isinstance(self.preview_steps, bool) or int(self.preview_steps) != self.preview_steps \
+                or self.preview_steps < 0:
+            raise ValueError(f"preview_steps must be an integer >= 0, got {self.preview_steps!r}")
 
     @property
     def model(self) -> AgentModel:

@@ -63,10 +63,10 @@ class _LastDeadFraction:
 DEFINITIONS = {
     "horizon_steps": "control steps simulated per run; a run that has not settled by then is unsettled "
                      "(settling step -1)",
-    "settling_step": "first control step t with y(t), y(t+1), y(t+2) all within 2 % of y_ref "
-                     "(Odhner & Asada 2009, Sec. V); statistics over the settled runs",
+    "settling_step": "first control step t with y(t), y(t+1), y(t+2) all within 2 % of y_ref (Odhner & "
+                     "Asada 2009, Sec. V; within ±0.5° for an angle); statistics over the settled runs",
     "overshoot": "max_t (y - y_ref)+ / max_t |y_ref| up to the run's settling (a settled run retires "
-                 "at its settling step + 2), as a fraction of y_ref",
+                 "at its settling step + 2; a tracking run goes to the horizon), as a fraction of y_ref",
     "nis": "the Kalman filter's normalised innovation squared, each run's mean over its steps 1.. up to "
            "settling, then summarised over the runs; about 1 when the filter's model is right",
     "dead_fraction_estimate": "the Kalman filter's online estimate of the dead fraction at each run's last "
@@ -89,8 +89,8 @@ DEFINITIONS = {
                               "null without physics",
     "rms_error": "sqrt(mean_t (y - y_ref)^2) of each run over the steps it ran (to its retirement, or the "
                  "horizon), in the output's unit; mean, p90, max over the runs",
-    "tracking": "whether y_ref changes over time (a staircase, a sine): then no run retires, every run goes "
-                "to the horizon, and the settling band is the output's (2 % of y_ref; ±0.5° for an angle)",
+    "tracking": "whether y_ref changes over time (a staircase, a sine): then no run retires and every "
+                "statistic covers the whole horizon",
 }
 
 

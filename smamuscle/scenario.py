@@ -192,8 +192,8 @@ def _staircase(p: Parameters) -> tuple[Reference, int | None]:
 
 
 def _angle_sine_parameters(y_ref: Param) -> tuple[Param, ...]:
-    return (Param("amplitude_deg", float, 10.0, "amplitude of the sine of joint angles", unit="deg", minimum=0.0,
-                  maximum=25.0),
+    return (Param("amplitude_deg", float, 10.0, "amplitude of the sine of joint angles (at most the joint's "
+                  "reach)", unit="deg", minimum=0.0, maximum=90.0),
             Param("frequency_Hz", float, 0.1, "frequency of the sine", unit="Hz", above=0.0, maximum=10.0),
             Param("sine_cycles", float, 3.0, "periods of the sine simulated", above=0.0, maximum=1000.0))
 

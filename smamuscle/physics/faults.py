@@ -5,7 +5,7 @@ give no force; their FSM and heating go on), missed broadcasts (a unit then keep
 state) and heaters stuck on (the last round(f·N), heated whatever the FSM says).
 Environment faults, each at the start of one control step: a change of the air
 temperature (cooling changes; the wires keep their installation temperature) and a
-mass added to the isotonic load.
+mass added to the isotonic load or to a joint's link.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ class FaultSchedule:
     stuck_on_fraction: float = 0.0  # heaters stuck on (the last round(f·N))
     ambient_step_C: float = 0.0     # a change of the air temperature (K) ...
     ambient_step_at: int = 0        # ... at the start of this control step
-    load_step_kg: float = 0.0       # mass added to the isotonic load (kg; < 0 removes) ...
+    load_step_kg: float = 0.0       # mass added to the isotonic load or a joint's link (kg; < 0 removes) ...
     load_step_at: int = 0           # ... at the start of this control step
 
     def __post_init__(self):

@@ -357,16 +357,16 @@ class PhysicsPlant:
             raise ValueError(f"n_threads must be an integer >= 1 (the number of cores to use), "
                              f"got {self.n_threads!r}")
         bundle, step_kg = self.bundle, self.faults.load_step_kg
-        if step_kg and self.rig.scene not in ("isotonic", joint.SCENE):
-            raise ValueError(f"load_step_kg needs the isotonic rig's hanging load or the joint's link; scene "
-                             f"{self.rig.scene!r} has neither")
-        if step_kg and bundle.model.body_mass[self._load_body] + step_kg <= 0:
-            raise ValueError(f"load_step_kg={step_kg:g} would leave no load "
-                             f"({bundle.model.body_mass[self._load_body]:.3g} kg)")
         if self.rig.output == "angle" and self._angle_adr < 0:
             raise ValueError(f"output 'angle' needs a jointpos sensor named {joint.ANGLE_SENSOR!r} on the driven "
                              f"joint; {self.rig.scene} has none (add <jointpos name=\"{joint.ANGLE_SENSOR}\" "
                              "joint=\"...\"/> to its <sensor>)")
+        if step_kg and self.rig.scene != "isotonic" and self.rig.output != "angle":
+            raise ValueError(f"load_step_kg needs the isotonic rig's hanging load or a joint's link; scene "
+                             f"{self.rig.scene!r} has neither")
+        if step_kg and bundle.model.body_mass[self._load_body] + step_kg <= 0:
+            raise ValueError(f"load_step_kg={step_kg:g} would leave no load "
+                             f"({bundle.model.body_mass[self._load_body]:.3g} kg)")
         if self.rig.output == "position" and bundle.index.position_sensor_adr < 0:
             raise ValueError(f"output 'position' needs a load slide; scene {self.rig.scene!r} has none "
                              "(use output='force', or the isotonic or spring scene)")
@@ -614,12 +614,14 @@ class PhysicsPlant:
 
     @functools.cached_property
     def _load_body(self) -> int:
-        """The body a load step adds to: the isotonic rig's hanging load, or the joint's link (its
-        mass at the link's centre, so the torque grows by Δm g r_c cos θ)."""
-        if self.rig.scene != joint.SCENE:
+        """The body a load step adds to: the isotonic rig's hanging load, or a joint's link, the
+        body of the joint its angle sensor measures (the mass at the link's centre, so the
+        torque grows by Δm g r_c cos θ)."""
+        if self.rig.output != "angle":
             return self.bundle.index.load_body_id
         model = self.bundle.model
-        return int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint.JOINT)])
+        sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, joint.ANGLE_SENSOR)
+        return int(model.jnt_bodyid[model.sensor_objid[sensor]])
 
     def _change_load(self, step_kg: float) -> None:
         """Add ``step_kg`` to the load of every run (MuJoCo's per-simulation mass)."""

@@ -1,4 +1,5 @@
-"""The physics plants: the paper's policies closed around the SMA physics, in three rigs.
+"""The physics plants: the paper's policies closed around the SMA physics, in three rigs, and
+the joint (a link turned by two bundles) for the joint controller.
 
 Isometric (``sma-two-state``, ``sma-kalman``, …): N = 50 Flexinol 0.100 mm LT (70 °C)
 wires (:class:`~smamuscle.physics.wire.WireParams`), installed at 0.35 % and trained in
@@ -83,6 +84,9 @@ class RigDefaults:
 #:   delay states (K = 3), 27.5 N relaxed to 52.6 N contracted. Staircase 28-44 N.
 #: Staircases rise, because SMA hysteresis makes both rigs sticky downward (a wire that
 #: has transformed under load gives its stroke back only in the M band, 26 K lower).
+#: joint: output ``"angle"``, the hinge in deg; two bundles of n_units over a 5 mm pulley
+#:   (models/README.md); the isometric rig's drive, period and hold; step 4 ms (stable
+#:   limit 4.2 ms at N = 50; the 1 ms step changes a closed-loop sine by < 0.4°).
 RIGS = {
     "isometric": RigDefaults("force", {}),
     "isotonic": RigDefaults("position", {"control_period_s": 0.6, "hold_temperature_C": 70.0,
@@ -202,12 +206,11 @@ def _build(scene: str, p: Parameters, user: UserJoint | None = None) -> PlantBui
     its limb is handed over too."""
     the_rig = rig(scene, p)
     is_joint = scene == joint.SCENE
-    if user is not None:
-        wire = user.wire(the_rig.wire, p.physics_step_s)
-        the_rig = dataclasses.replace(the_rig, wire=wire)
     bench = dataclasses.replace(the_rig, scene="isometric", output="force") if is_joint else the_rig
-    if user is not None:
-        the_rig = dataclasses.replace(the_rig, scene=user.scene, wire=the_rig.wire.replace(pre_strain=user.pre_strain))
+    if user is not None:                               # its wires cut to their paths, installed stretched
+        wire = user.wire(the_rig.wire, p.physics_step_s)
+        bench = dataclasses.replace(bench, wire=wire)
+        the_rig = dataclasses.replace(the_rig, scene=user.scene, wire=wire.replace(pre_strain=user.pre_strain))
     cal = cached_calibration(bench).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
     if is_joint:

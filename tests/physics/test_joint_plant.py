@@ -189,7 +189,7 @@ def test_the_flexors_load_cell_does_not_tell_how_many_units_pull():
     """Why the joint controller commands counts (docs/design.md): heated against the cold
     extensor, 5 of 20 flexor units and all 20 pull with nearly the same force, the
     extensor's detwinning plateau plus the link's weight over r, yet turn the link
-    differently; 2 units barely move it."""
+    differently; the one unit drawn at p = 0.1 barely moves it."""
     plant = _plant()
     plant.reset(run_seeds(0, [0, 1, 2]))
     p_contract = np.array([2 / 20, 5 / 20, 1.0])

@@ -81,6 +81,7 @@ def test_the_joint_recording_shows_the_link_both_bundles_and_their_states(tmp_pa
     found = read(path)
     np.testing.assert_array_equal(scalars(found, "/force/true")[:, 0], trace.y_true[:, 0])
     np.testing.assert_array_equal(scalars(found, "/outputs/angle_deg")[:, 0], trace.y_true[:, 0])
+    np.testing.assert_array_equal(scalars(found, "/force/estimate")[:, 0], trace.y[:, 0])    # its view: the angle
     for name in ("flexor_N", "extensor_N"):
         np.testing.assert_array_equal(scalars(found, f"/outputs/{name}")[:, 0], [o[name][0] for o, _ in seen])
     m = len(trace.metadata["plant_states"])
