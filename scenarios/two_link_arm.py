@@ -6,8 +6,8 @@ The arm lies flat on a table (its hinges vertical, so gravity loads neither): a 
 shoulder and an elbow with a 5 mm pulley. attach_bundle puts a flexor and an extensor of
 50 wires each between sites of the upper arm and the forearm, over and under the pulley;
 the wires are cut to their paths in this pose (0.1 m) and installed at 2 % strain. The
-upper arm moves too, so the fastest mode is faster than the built-in joint's: the physics
-step is 2 ms. The
+upper arm moves too, so the fastest mode is faster than the built-in joint's (2/ω = 2.85
+ms); the physics step is the joint's converged 1 ms. The
 joint controller (docs/design.md, "The joint controller") makes the elbow angle (the
 jointpos sensor `joint_angle`) track a sine, with every parameter of `sma-joint-sine`
 (`smamuscle params scenarios/two_link_arm.py`).
@@ -58,4 +58,4 @@ arm = UserScene.of(spec, flexor, extensor, name="two-link arm")
 plant = rigs.user_joint(arm, Limb(moment_arm_m=0.005, level_gravity_torque_N_m=0.0))    # flat: no gravity torque
 SCENARIO = compose("two-link-arm", "the elbow of a two-link planar arm of the user's, turned by SMA bundles, "
                    "tracks a sine", plant, controllers.RECIPES["joint"], ANGLE_SINE, preview_steps=2,
-                   physics_step_s=0.002)        # the moving upper arm: a faster mode (701 rad/s), 2/ω = 2.85 ms
+                   physics_step_s=0.001)        # the joint's converged step (its fastest mode: 701 rad/s)

@@ -15,11 +15,13 @@ every control period:
   This is the hardest case for a step: the whole bundle transforms in the same steps.
 
 A step passes a pattern when the output stays within :data:`TOLERANCE` of that pattern's
-reference: 0.5 % of the reference's largest force (force output) or 0.01 mm (lift); a
-step passes when it passes every pattern. The default of a scene is the largest candidate that passes,
+reference: 0.5 % of the reference's largest force (force output), 0.01 mm (lift) or 0.1°
+(a joint's angle, a fifth of its ±0.5° settling band); a step passes when it passes every
+pattern. A joint drives both bundles: the extensor gets its own random draws, and heats
+while the flexor cools in ``together``. The default of a scene is the largest candidate that passes,
 all smaller candidates passing too, and keeps a 10 % margin to the stable limit (2/ω of
-the scene's fastest mode, computed for nominal wires: stiffer units and guide friction
-eat into it).
+the scene's fastest mode with the scenarios' 50 units, computed for nominal wires: stiffer
+units and guide friction eat into it).
 
     python -m smamuscle.physics.convergence       # every candidate step, then the README's table
 """
@@ -38,8 +40,10 @@ CANDIDATE_STEPS_S = (0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 0.01, 0.015, 0.02
 #: the fraction of the stable limit a default may use
 STABLE_MARGIN = 0.9
 #: output unit -> (tolerance, relative to the largest |output| of the reference?)
-TOLERANCE = {"N": (0.005, True), "mm": (0.01, False)}
+TOLERANCE = {"N": (0.005, True), "mm": (0.01, False), "deg": (0.1, False)}
 N_UNITS, N_PERIODS, SEED = 8, 12, 2009
+#: the bundle the stable limit is computed for: the scenarios' default n_units
+DEFAULT_UNITS = 50
 #: the study's open-loop schedules (see the module docstring)
 PATTERNS = ("random", "together")
 #: control periods the ``together`` pattern heats every unit, then keeps all off: one more
@@ -49,12 +53,14 @@ TOGETHER_PERIODS = 3
 AGENT_MODEL = markov.refractory()
 
 
-def schedule(pattern: str) -> np.ndarray:
-    """The broadcasts ``(N_PERIODS, 2)``, (p_RC, p_CR), of one of :data:`PATTERNS`."""
+def schedule(pattern: str, bundle: int = 0) -> np.ndarray:
+    """The broadcasts ``(N_PERIODS, 2)``, (p_RC, p_CR), of one of :data:`PATTERNS` to bundle
+    ``bundle``: a joint's extensor (bundle 1) gets its own draws, or, ``together``, heats
+    while the flexor cools, so that every unit of both bundles switches at once."""
     if pattern == "random":
-        return np.random.default_rng(SEED).uniform(0.0, 0.6, size=(N_PERIODS, 2))
+        return np.random.default_rng(SEED + bundle).uniform(0.0, 0.6, size=(N_PERIODS, 2))
     if pattern == "together":
-        heated = (np.arange(N_PERIODS) // TOGETHER_PERIODS) % 2 == 0
+        heated = (np.arange(N_PERIODS) // TOGETHER_PERIODS + bundle) % 2 == 0
         return np.where(heated[:, None], [1.0, 0.0], [0.0, 1.0])
     raise ValueError(f"unknown pattern {pattern!r}; valid patterns: {', '.join(PATTERNS)}")
 
@@ -66,7 +72,8 @@ def trace(scene: str, physics_step_s: float, patterns=PATTERNS) -> dict[str, np.
     the_rig = rig(scene, rig_parameters(scene).with_values(physics_step_s=physics_step_s))
     plant = PhysicsPlant(agent_model=AGENT_MODEL, n_units=N_UNITS, rig=the_rig, n_threads=1)
     plant.reset(run_seeds(SEED, [0] * len(patterns)))
-    commands = np.stack([schedule(p) for p in patterns], axis=1)        # (N_PERIODS, patterns, 2)
+    bundles = range(len(plant.bundle_names))
+    commands = np.stack([np.concatenate([schedule(p, b) for b in bundles], axis=1) for p in patterns], axis=1)
     rows = []
     for command in commands:
         plant.advance(command)
@@ -99,12 +106,14 @@ def _dividing(scene: str) -> list[float]:
 
 
 def _unit(scene: str) -> str:
-    return "mm" if RIGS[scene].output == "position" else "N"
+    return RIGS[scene].unit
 
 
 def stable_limit_s(scene: str) -> float:
+    """2/ω of the scene's fastest mode with its scenarios' default bundle (N = 50: the bench
+    rigs' limit does not depend on N, the joint's falls as 1/√N, its link being fixed)."""
     the_rig = rig(scene, rig_parameters(scene).with_values(physics_step_s=REFERENCE_STEP_S))
-    return PhysicsPlant(agent_model=AGENT_MODEL, n_units=N_UNITS, rig=the_rig).bundle.stable_step_s
+    return PhysicsPlant(agent_model=AGENT_MODEL, n_units=DEFAULT_UNITS, rig=the_rig).bundle.stable_step_s
 
 
 def study(scene: str, echo=None) -> list[dict]:

@@ -85,14 +85,15 @@ class RigDefaults:
 #: Staircases rise, because SMA hysteresis makes both rigs sticky downward (a wire that
 #: has transformed under load gives its stroke back only in the M band, 26 K lower).
 #: joint: output ``"angle"``, the hinge in deg; two bundles of n_units over a 5 mm pulley
-#:   (models/README.md); the isometric rig's drive, period and hold; step 4 ms (stable
-#:   limit 4.2 ms at N = 50; the 1 ms step changes a closed-loop sine by < 0.4°).
+#:   (models/README.md); the isometric rig's drive, period and hold; step 1 ms: 2 ms
+#:   misses the 0.1° tolerance when every unit of both bundles switches at once (stable
+#:   limit 4.3 ms at N = 50).
 RIGS = {
     "isometric": RigDefaults("force", {}),
     "isotonic": RigDefaults("position", {"control_period_s": 0.6, "hold_temperature_C": 70.0,
                                          "physics_step_s": 0.001}),
     "spring": RigDefaults("force", {"control_period_s": 0.6, "hold_temperature_C": 70.0, "physics_step_s": 0.005}),
-    "joint": RigDefaults("angle", {"physics_step_s": 0.004}),
+    "joint": RigDefaults("angle", {"physics_step_s": 0.001}),
 }
 assert set(RIGS) == set(SCENES), "every scene needs a rig"
 
