@@ -342,7 +342,7 @@ ROW_SECONDS = {
     "markov_per_agent_1e6": 9.9, "markov_aggregate_flat": 2.6, "paper_mc_two_state_10k": 75.0,
     "paper_mc_kalman_10k": 70.0, "paper_mc_both_10k": 145.0, "physics_closed_loop": 12.0,
     "physics_closed_loop_isotonic": 125.0, "sma_kalman_mc_1000": 4.5, "sma_kalman_single_run": 0.4,
-    "physics_joint_single_run": 17.0, "physics_joint_mc_1000": 1240.0,   # alone, at a 0.07 s probe: 9.3 s, 680 s
+    "physics_joint_single_run": 45.0, "physics_joint_mc_1000": 2880.0,   # at a 0.10 s probe: 37.5 s, 2,401 s
     "recording_overhead": 5.0, "physics_fascicles_1e4": 7.4, "sma_kalman_mc_10000": 38.0, "dask_overhead": 487.0,
     "step_cost_per_agent_50": 1.0, "step_cost_per_agent_500": 2.2, "step_cost_per_agent_5k": 5.5,
     "step_cost_per_agent_50k": 4.8, "step_cost_per_agent_1e6": 5.7, "step_cost_aggregate_50": 1.0,
