@@ -76,8 +76,9 @@ def test_describe_is_json_ready():
 @pytest.mark.parametrize("name", catalog.names())
 def test_every_scenario_declares_the_common_parameters_with_help(name):
     p = catalog.load(name).parameters
-    assert {"n_units", "y_ref", "sensor_noise_sd"} <= set(p)
-    assert p.spec("sensor_noise_sd").unit == p.spec("y_ref").unit
+    reference = "y_ref" if "y_ref" in p else "amplitude_deg"        # a sine of angles: its amplitude
+    assert {"n_units", reference, "sensor_noise_sd"} <= set(p)
+    assert p.spec("sensor_noise_sd").unit == p.spec(reference).unit
     if "kalman" in name or "staircase" in name:
         assert p.spec("process_noise").choices == ("estimated", "bound")
     if name.startswith("sma-"):
