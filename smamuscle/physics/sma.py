@@ -487,35 +487,51 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
         taut = stressed > 0.0
         return c.L_c + 0.5 * work[r] * (s0[r] + np.maximum(stressed, 0.0)), np.maximum(stressed, 0.0), taut * rate[r]
 
-    def moves(m, r=slice(None)):
-        """Each class's move at |Δξ| = m of the wires r, signed, and d|mean move|/dm."""
+    def progress_at(m, r=slice(None)):
+        """Each class's band progress w after loss(m) at |Δξ| = m of the wires r, ½ sin π z, d loss/dm."""
         L_m, stressed, d_stress = heat(m, r)
         loss = L_m * m + np.abs(stressed - s0[r]) * inv_C[r]
         d_loss = L_m + 0.5 * work[r] * d_stress * m + np.abs(d_stress) * inv_C[r]
         w, half_sin = _progress((band[r] - loss[:, None]) * per_K[r])
-        start = before[r]
-        move = np.where(h[r], np.minimum(1.0 - w - start, 0.0), np.maximum(w - start, 0.0))
-        inside = (move != 0.0) & (w > 0.0) & (w < 1.0)
-        return move, (np.pi * half_sin * per_K[r] * inside).mean(axis=1) * d_loss
+        return w, half_sin, d_loss
 
-    move, d_total = moves(np.zeros_like(xi0))
-    low, high = np.zeros_like(xi0), np.abs(move.mean(axis=1))
+    # |move_k| = max(w_k − w⁰_k, 0), with w⁰_k the progress class k moves beyond (1 − ξ_k heating, ξ_k cooling)
+    threshold, n_classes, wire_per_K = np.where(h, 1.0 - before, before), before.shape[1], per_K[:, 0]
+
+    def moved(m, r=slice(None)):
+        """|mean move(m)| of the wires r, and how fast it falls as m grows (−d|mean move|/dm ≥ 0)."""
+        w, half_sin, d_loss = progress_at(m, r)
+        w -= threshold[r]
+        np.maximum(w, 0.0, out=w)
+        half_sin *= w > 0.0                       # a class at its bound (½ sin = 0 there) or left behind
+        slope = np.add.reduce(half_sin, axis=1)
+        slope *= np.pi / n_classes
+        slope *= wire_per_K[r]
+        slope *= d_loss
+        return np.add.reduce(w, axis=1) / n_classes, slope
+
+    total, d_total = moved(np.zeros_like(xi0))
+    low, high = np.zeros_like(xi0), total
     m = high / (1.0 + d_total)                    # the linear step
     live = np.flatnonzero(high > 0.0)
     for _ in range(ROOT_STEPS):                   # Newton on f(m) = m − |mean move(m)|, rising
         if not live.size:
             break
         here = m[live]
-        move, d_total = moves(here, live)
-        f = here - np.abs(move.mean(axis=1))
+        total, d_total = moved(here, live)
+        f = here - total
         below = f < 0.0
         lo, hi = np.where(below, here, low[live]), np.where(below, high[live], here)
         newton = here - f / (1.0 + d_total)
-        newton = np.where((newton > lo) & (newton < hi), newton, 0.5 * (lo + hi))
-        done = (np.abs(f) <= ROOT_TOLERANCE) | (hi - lo <= ROOT_TOLERANCE)
-        m[live], low[live], high[live] = np.where(done, here, newton), lo, hi
+        inside = (newton > lo) & (newton < hi)
+        stop = (np.abs(f) <= ROOT_TOLERANCE) | (hi - lo <= ROOT_TOLERANCE)
+        done = stop | (inside & (np.abs(newton - here) <= ROOT_TOLERANCE))    # a Newton step this short lands
+        newton = np.where(inside, newton, 0.5 * (lo + hi))
+        m[live], low[live], high[live] = np.where(stop, here, newton), lo, hi
         live = live[~done]
-    after = np.clip(before + moves(m)[0], 0.0, 1.0)
+    w = progress_at(m)[0]                         # the signed moves at the root
+    moves = np.where(h, np.minimum(1.0 - w - before, 0.0), np.maximum(w - before, 0.0))
+    after = np.clip(before + moves, 0.0, 1.0)
     xi_new = after.mean(axis=1) if rows is not None else after[:, 0]
     dxi = xi_new - xi0
     T_new = T1 + heat(np.abs(dxi))[0] * dxi        # latent heat and work, applied exactly
