@@ -46,10 +46,13 @@ class BundleGeometry:
     def build(cls, scene: str | UserScene, wire: WireParams, n_units: int, *, physics_step_s: float,
               fascicles: int = 0) -> BundleGeometry:
         """The bundles of ``n_units`` wires each in ``scene``: a bench rig (one, ``muscle``),
-        the joint (the flexor and the extensor) or a :class:`UserScene`. The built-in scenes
-        get one tendon per wire up to :data:`~smamuscle.physics.mjcf.FASCICLES_AUTO` wires,
-        else that many fascicles (or ``fascicles`` if set), contiguous groups of wires whose
-        sizes differ by at most one; a user's bundles have the tendons they were attached with."""
+        the joint (the flexor and the extensor) or a :class:`UserScene`. The bench rigs, whose
+        wires lie side by side, get one tendon per wire up to
+        :data:`~smamuscle.physics.mjcf.FASCICLES_AUTO` wires, else that many fascicles; the
+        joint, whose wires share one path (the same sites and pulley), one tendon a bundle,
+        which carries them exactly. ``fascicles``, if set, overrides both: contiguous groups
+        of wires whose sizes differ by at most one. A user's bundles have the tendons they
+        were attached with."""
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
@@ -58,7 +61,7 @@ class BundleGeometry:
         if isinstance(scene, UserScene):
             model, names = scene.compiled(physics_step_s), scene.bundles
         elif scene == joint.SCENE:      # antagonists, installed stretched at angle 0
-            model, _ = joint.build_joint_model(n_units, length, fascicles=tendons_wanted, wire=wire,
+            model, _ = joint.build_joint_model(n_units, length, fascicles=int(fascicles) or 1, wire=wire,
                                                timestep_s=physics_step_s)
             names, wire = joint.BUNDLES, wire.replace(pre_strain=joint.INSTALLED_STRAIN)
         else:

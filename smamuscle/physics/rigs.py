@@ -152,8 +152,8 @@ RUN_PARAMETERS = (
     Param("n_threads", int, 2, "threads that step the runs (results do not depend on it)", minimum=1,
           maximum=64),
     Param("fascicles", int, 0, "MuJoCo tendons the wires are grouped into, each a fascicle of parallel "
-          "wires that keep their own thermal and phase state (0: one tendon per wire up to 100 wires, "
-          "then 100 fascicles)", minimum=0, maximum=MAX_UNITS),
+          "wires that keep their own thermal and phase state (0: a bench rig gets one tendon per wire up "
+          "to 100 wires, then 100 fascicles; the joint, whose wires share one path, one per bundle)", minimum=0, maximum=MAX_UNITS),
 )
 def rig_parameters(scene: str) -> Parameters:
     """The physics parameters of ``scene``'s rig, with its defaults (what ``calibrate`` takes)."""

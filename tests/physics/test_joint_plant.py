@@ -162,7 +162,7 @@ def test_the_joint_as_a_user_scene_runs_like_the_built_in_joint():
     from smamuscle.physics.bundle import UserScene
     from smamuscle.physics.wire import WireParams
 
-    spec, handles = joint.build_joint_spec(6)
+    spec, handles = joint.build_joint_spec(6, fascicles=1)          # the built-in joint's one tendon a bundle
     scene = UserScene.of(spec, handles["flexor"], handles["extensor"], name="my joint")
     wire = WireParams().replace(pre_strain=joint.INSTALLED_STRAIN)      # what the built-in joint installs
     mine = PhysicsPlant(agent_model=markov.two_state(), n_units=6, n_threads=1,
@@ -180,9 +180,24 @@ def test_the_joint_as_a_user_scene_runs_like_the_built_in_joint():
     np.testing.assert_array_equal(angle.true_output(), angle.outputs()["angle_deg"])
     with pytest.raises(ValueError, match="a user scene's output is its first bundle's load cell"):
         Rig(scene, "position")
+    spec, handles = joint.build_joint_spec(6)                       # a tendon per wire
+    per_wire = UserScene.of(spec, handles["flexor"], handles["extensor"], name="per wire")
     with pytest.raises(ValueError, match="each bundle has 6 tendons: n_units=4 wires must be at least"):
-        PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(scene, "force", control_period_s=0.4,
+        PhysicsPlant(agent_model=markov.two_state(), n_units=4, rig=Rig(per_wire, "force", control_period_s=0.4,
                                                                          physics_step_s=0.002))
+
+
+def test_one_tendon_a_bundle_carries_the_joints_wires_as_a_tendon_each_does():
+    """The joint's wires share one path, so by default each bundle is one MuJoCo tendon; a
+    tendon per wire moves the link the same, to rounding, while a random half of the units
+    switch every period."""
+    lumped, per_wire = _plant(), _plant(fascicles=20)
+    assert lumped.bundle.n_tendons == 2 and per_wire.bundle.n_tendons == 40
+    half = [[0.5, 0.5, 0.5, 0.5]] * 6
+    for a, b in zip(_drive(lumped, [FLEX] * 3 + half), _drive(per_wire, [FLEX] * 3 + half)):
+        np.testing.assert_allclose(a["angle_deg"], b["angle_deg"], rtol=0, atol=1e-9)
+        for name in ("flexor_N", "extensor_N"):
+            np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-9)
 
 
 def test_the_flexors_load_cell_does_not_tell_how_many_units_pull():
