@@ -348,7 +348,7 @@ class PhysicsPlant:
     sensor: Sensor = Sensor()
     n_threads: int = 2
     faults: FaultSchedule = FaultSchedule()
-    fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: mjcf.FASCICLES_AUTO)
+    fascicles: int = 0              # MuJoCo tendons the wires are grouped into (0: automatic, BundleGeometry.build)
     _runs: _Runs | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):

@@ -153,7 +153,8 @@ RUN_PARAMETERS = (
           maximum=64),
     Param("fascicles", int, 0, "MuJoCo tendons the wires are grouped into, each a fascicle of parallel "
           "wires that keep their own thermal and phase state (0: a bench rig gets one tendon per wire up "
-          "to 100 wires, then 100 fascicles; the joint, whose wires share one path, one per bundle)", minimum=0, maximum=MAX_UNITS),
+          "to 100 wires, then 100 fascicles; the joint, whose wires share one path, one per bundle)",
+          minimum=0, maximum=MAX_UNITS),
 )
 def rig_parameters(scene: str) -> Parameters:
     """The physics parameters of ``scene``'s rig, with its defaults (what ``calibrate`` takes)."""
