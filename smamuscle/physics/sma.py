@@ -529,9 +529,8 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
         newton = np.where(inside, newton, 0.5 * (lo + hi))
         m[live], low[live], high[live] = np.where(stop, here, newton), lo, hi
         live = live[~done]
-    w = progress_at(m)[0]                         # the signed moves at the root
-    moves = np.where(h, np.minimum(1.0 - w - before, 0.0), np.maximum(w - before, 0.0))
-    after = np.clip(before + moves, 0.0, 1.0)
+    gap = np.maximum(progress_at(m)[0] - threshold, 0.0)      # |move_k| at the root
+    after = np.clip(before + np.where(h, -gap, gap), 0.0, 1.0)  # heating lowers ξ_k, cooling raises it
     xi_new = after.mean(axis=1) if rows is not None else after[:, 0]
     dxi = xi_new - xi0
     T_new = T1 + heat(np.abs(dxi))[0] * dxi        # latent heat and work, applied exactly
