@@ -216,8 +216,9 @@ def major_loop_strain(params: WireParams, stresses_Pa, temperatures_K) -> np.nda
     T = np.asarray(temperatures_K, dtype=np.float64)[:, None]
     stress = np.asarray(stresses_Pa, dtype=np.float64)[None, :]
     heating = (np.arange(T.shape[0]) <= np.argmax(T[:, 0]))[:, None]
-    x = (T - stress * c.inv_CA - c.a_s)[..., None] - k.heating
-    y = (c.m_s - T + stress * c.inv_CM)[..., None] + k.cooling
+    heating_k, cooling_k = sma._offsets(k, np.maximum(stress, 0.0))
+    x = (T - stress * c.inv_CA - c.a_s)[..., None] - heating_k
+    y = (c.m_s - T + stress * c.inv_CM)[..., None] + cooling_k
     xi = np.where(heating, 1.0 - sma._progress(x * c.gA)[0].mean(axis=-1), sma._progress(y * c.gM)[0].mean(axis=-1))
     return sma.strain_for_stress(params, stress, T, xi, sma.oriented_share(params, stress) * xi)
 
@@ -227,7 +228,7 @@ def transformation_span_C(params: WireParams, stresses_MPa) -> tuple[float, floa
     each way (eq P): a cycle from below the second to above the first is a major loop."""
     stress = np.asarray(stresses_MPa, dtype=np.float64)
     _, a_f, _, m_f = (np.asarray(t) for t in params.zero_stress_temperatures_K())
-    heating, cooling = params.class_offsets_K()
+    heating, cooling = params.class_offsets_K(stress.max() * 1e6)[0], params.class_offsets_K(stress.min() * 1e6)[1]
     top_af = np.max(a_f) + heating.max() + stress.max() * 1e6 / params.clausius_austenite_Pa_K - ZERO_CELSIUS_K
     low_mf = np.min(m_f) + cooling.min() + stress.min() * 1e6 / params.clausius_martensite_Pa_K - ZERO_CELSIUS_K
     return float(top_af), float(low_mf)

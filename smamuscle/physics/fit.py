@@ -7,16 +7,13 @@ Measured loops → features → parameters:
    one line naming the file and line (:class:`DataError`).
 2. The features of each loop are its E3097 crossings (:mod:`e3097`: where the normalised
    strain passes 0.9 / 0.5 / 0.1 on heating and 0.1 / 0.5 / 0.9 on cooling) and its stroke.
-3. :func:`fit_wire` finds the model's parameters whose virtual cycle
-   (:func:`datasheet.thermal_cycle_rows`) reproduces those features in least squares:
-   the band ends A_s, A_f, M_s, M_f, the slopes C_A, C_M and ε_L (max_recoverable_strain).
-   Eq P's cosine band is linear in its parameters: heating crosses x = L at
-   T = A_s⁰ + σ/C_A + (A_f⁰ − A_s⁰) arccos(2L − 1)/π, cooling at
-   T = M_s⁰ + σ/C_M − (M_s⁰ − M_f⁰) arccos(1 − 2L)/π (:func:`design`). That matrix, with
-   bounds that keep the wire valid (M_s⁰ < A_s⁰, C_A ≤ C_M), gives the first estimate and
-   the Gauss–Newton steps on the virtual cycle's residuals (its elastic and thermal
-   strains move the crossings slightly). A new kinetics or constitutive law changes
-   :func:`design` and :func:`wire_from` only.
+3. :func:`fit_wire` finds the model's parameters (:data:`PARAMETERS`) whose major loops
+   (:func:`datasheet.major_loop_strain`, the virtual cycle of `wire test` in closed form)
+   reproduce those features in least squares: the band ends A_s, A_f, M_s, M_f, the
+   slopes C_A, C_M, the class spreads and their growth with stress, ε_L and σ_f, from a
+   few starts, each with the growth free and held at 0 (docs/physics.md §3, fitting a
+   wire). A new kinetics or constitutive law changes :func:`wire_from` and
+   :func:`parameters_of` only.
 
 Not fitted (not determined by loops with a free strain offset per file): the moduli, the
 thermal expansion, the detwinning band, and everything thermal; they keep ``base``'s.
@@ -26,7 +23,6 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -44,7 +40,8 @@ MIN_GAP_K = 0.5
 #: the fields a fit sets (the rest keep the base wire's values and sources)
 FITTED_FIELDS = ("austenite_start_K", "austenite_finish_K", "martensite_start_K", "martensite_finish_K",
                  "clausius_austenite_Pa_K", "clausius_martensite_Pa_K", "transition_spread_low_K",
-                 "transition_spread_high_K", "max_recoverable_strain", "detwinning_finish_Pa")
+                 "transition_spread_high_K", "transition_spread_low_growth_K_Pa",
+                 "transition_spread_high_growth_K_Pa", "max_recoverable_strain", "detwinning_finish_Pa")
 
 
 class DataError(ValueError):
@@ -175,19 +172,21 @@ def features(heating: dict, cooling: dict) -> np.ndarray:
 #: the parameters the fit moves, in order, with their units (°C at zero stress, K, K/MPa, %, MPa)
 PARAMETERS = ("M_s⁰ (°C)", "A_s⁰ − M_s⁰ beyond the narrowest class (K)", "A band (K)", "M band (K)",
               "1/C_M (K/MPa)", "1/C_A − 1/C_M (K/MPa)", "spread below (K)", "spread above (K)", "ε_L (%)",
-              "σ_f (MPa)")
-LOWER = np.array([-np.inf, MIN_GAP_K, 1.0, 1.0, 1e-3, -0.05, 0.0, 0.0, 0.5, -np.inf])
-UPPER = np.array([np.inf, np.inf, 80.0, 80.0, 1.0, 0.5, 40.0, 40.0, 8.0, 400.0])
+              "σ_f (MPa)", "spread below, growth (K/MPa)", "spread above, growth (K/MPa)")
+LOWER = np.array([-np.inf, MIN_GAP_K, 1.0, 1.0, 1e-3, -0.05, 0.0, 0.0, 0.5, -np.inf, 0.0, 0.0])
+UPPER = np.array([np.inf, np.inf, 80.0, 80.0, 1.0, 0.5, 40.0, 40.0, 8.0, 400.0, 0.5, 0.5])
+#: the last GROWTHS parameters (the spreads' growth with stress) are released last (:func:`fit_wire`)
+GROWTHS = 2
 #: the parameters' typical scales (the optimiser's steps)
-SCALE = np.array([5.0, 5.0, 5.0, 5.0, 0.02, 0.01, 2.0, 2.0, 0.5, 20.0])
+SCALE = np.array([5.0, 5.0, 5.0, 5.0, 0.02, 0.01, 2.0, 2.0, 0.5, 20.0, 0.01, 0.01])
 #: a stroke residual of 0.1 % strain weighs as much as 1 K at a crossing
 STROKE_WEIGHT = 1000.0
 
 
 def wire_from(p, base: WireParams, sources: dict | None = None) -> WireParams:
     """``base`` with the fitted parameters ``p`` (:data:`PARAMETERS`): the band ends at its
-    transformation stress, C_A, C_M, the class spreads, ε_L and σ_f."""
-    m_s0, gap, band_a, band_m, k_m, dk, low, high, strain_percent, sigma_f = p
+    transformation stress, C_A, C_M, the class spreads and their growth, ε_L and σ_f."""
+    m_s0, gap, band_a, band_m, k_m, dk, low, high, strain_percent, sigma_f, low_growth, high_growth = p
     k_a, sigma_r = k_m + dk, base.transformation_stress_Pa / 1e6
     narrowest = base.replace(transition_spread_low_K=low, transition_spread_high_K=high).class_offsets_K()
     a_s0 = m_s0 + gap - float(np.min(narrowest[0] - narrowest[1]))
@@ -195,7 +194,9 @@ def wire_from(p, base: WireParams, sources: dict | None = None) -> WireParams:
     return base.replace(austenite_start_K=a_s, austenite_finish_K=a_s + band_a, martensite_start_K=m_s,
                         martensite_finish_K=m_s - band_m, clausius_austenite_Pa_K=1e6 / k_a,
                         clausius_martensite_Pa_K=1e6 / k_m, transition_spread_low_K=low,
-                        transition_spread_high_K=high, max_recoverable_strain=strain_percent / 100,
+                        transition_spread_high_K=high, transition_spread_low_growth_K_Pa=low_growth / 1e6,
+                        transition_spread_high_growth_K_Pa=high_growth / 1e6,
+                        max_recoverable_strain=strain_percent / 100,
                         detwinning_finish_Pa=sigma_f * 1e6,
                         sources={**base.sources, **(sources or {})})
 
@@ -207,7 +208,8 @@ def parameters_of(wire: WireParams) -> np.ndarray:
     k_a, k_m = 1e6 / wire.clausius_austenite_Pa_K, 1e6 / wire.clausius_martensite_Pa_K
     return np.array([m_s0, a_s0 - m_s0 + float(np.min(heating - cooling)), a_f0 - a_s0, m_s0 - m_f0, k_m, k_a - k_m,
                      wire.transition_spread_low_K, wire.transition_spread_high_K,
-                     100 * wire.max_recoverable_strain, wire.detwinning_finish_Pa / 1e6])
+                     100 * wire.max_recoverable_strain, wire.detwinning_finish_Pa / 1e6,
+                     1e6 * wire.transition_spread_low_growth_K_Pa, 1e6 * wire.transition_spread_high_growth_K_Pa])
 
 
 def cycle_range_C(wire: WireParams, stresses_MPa, low_C: float, high_C: float) -> tuple[float, float]:
@@ -252,11 +254,19 @@ def fit_wire(loops, base: WireParams | None = None) -> Fit:
             return np.full(measured.size, 1e3)
         return ((loop_features(wire, stresses, low, high) - measured) * weights).ravel()
 
-    best: Any = None
-    for start in _starts(measured, stresses, base):     # the crossings have local minima: a few starts
-        found = least_squares(misses, start, bounds=(LOWER, UPPER), x_scale=SCALE, diff_step=1e-3)
-        if best is None or found.cost < best.cost:
-            best = found
+    def solve(fun, start):
+        n = len(start)
+        return least_squares(fun, start, bounds=(LOWER[:n], UPPER[:n]), x_scale=SCALE[:n], diff_step=1e-3)
+
+    def fixed(q):                                  # spreads of one length at every stress
+        return misses(np.r_[q, np.zeros(GROWTHS)])
+
+    # the crossings have local minima: a few starts, each with the spreads' growth free and
+    # without it; the best without it is then released too, so growth never fits worse
+    starts = list(_starts(measured, stresses, base))
+    simplest = min((solve(fixed, start[:-GROWTHS]) for start in starts), key=lambda found: found.cost)
+    best = min((solve(misses, start) for start in [*starts, np.r_[simplest.x, np.zeros(GROWTHS)]]),
+               key=lambda found: found.cost)
     wire = wire_from(best.x, base, _sources(base, loops))
     rows = virtual_rows(wire, stresses, low, high)
     return Fit(wire, tuple(residual(m, r) for m, r in zip(loops, rows)), ())
@@ -274,7 +284,7 @@ def _starts(measured, stresses, base: WireParams):
     for band, low, high in itertools.product((0.3, 0.6), (0.2, 0.45), (0.1, 0.3)):
         yield np.clip([m_s0, max(a_s0 - m_s0, MIN_GAP_K + 1), band * span_a, band * span_m, k_m, k_a - k_m,
                        low * span_a, high * span_a, 100 * np.mean(measured[:, 6]),
-                       min(base.detwinning_finish_Pa / 1e6, 0.8 * min(stresses))], LOWER, UPPER)
+                       min(base.detwinning_finish_Pa / 1e6, 0.8 * min(stresses)), 0.0, 0.0], LOWER, UPPER)
 
 
 def residual(loop: Measured, row: dict) -> Residual:

@@ -157,7 +157,9 @@ def trained_detwinned_fraction(params: WireParams, strain, n_steps: int = 400):
     trained in place), quasi-static. Heating to austenite erases η; cooling then follows
     the M curve ξ = ξ_M(T − σ⁺/C_M), and the martensite formed is oriented by the stress
     it forms under, dη/dξ = g(σ⁺) (eq D), with σ from eq C at the curve's temperature;
-    last, the cold wire reaches ambient and orients further if its stress requires."""
+    last, the cold wire reaches ambient and orients further if its stress requires. The
+    curve's classes sit at their zero-stress offsets: spreads that grow with stress move η
+    by 3e-5 against a simulated cycle (tests/physics/test_sma_model.py)."""
     p = params
     _, _, m_s, m_f = (np.asarray(t, dtype=float) for t in p.zero_stress_temperatures_K())
 
@@ -252,11 +254,22 @@ def _kinetics(params: WireParams) -> SimpleNamespace:
     k = _KINETICS.get(params)
     if k is None:
         heating, cooling = params.class_offsets_K()
+        slope = params.class_offset_slopes_K_Pa()          # the offsets' growth with σ⁺, K/Pa
         a_s, _, m_s, _ = params.zero_stress_temperatures_K()
         k = _KINETICS[params] = SimpleNamespace(
             n=heating.size, heating=heating, cooling=cooling, first_heating=float(heating.min()),
-            last_cooling=float(cooling.max()), a_s_first=a_s + heating.min(), m_s_first=m_s + cooling.max())
+            last_cooling=float(cooling.max()), a_s_first=a_s + heating.min(), m_s_first=m_s + cooling.max(),
+            grows=bool(np.any(slope)), slope=slope, min_slope=float(slope.min()), max_slope=float(slope.max()))
     return k
+
+
+def _offsets(k, s_plus):
+    """The classes' (heating, cooling) offsets at the stress σ⁺ ``s_plus`` (the last axis
+    the classes'; :meth:`WireParams.class_offsets_K`)."""
+    if not k.grows:
+        return k.heating, k.cooling
+    shift = np.expand_dims(s_plus, -1) * k.slope
+    return k.heating + shift, k.cooling + shift
 
 
 def _classes(state: SMAState, n: int) -> np.ndarray:
@@ -362,12 +375,13 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     #    x − A_s⁰ > 0 (A band) or M_s⁰ − y > 0 (M band), the band fractions z without 1/width
     sigma = _stress(c, strain, np.subtract(T_new, c.T_ref, out=tmp), xi, eta)
     s_plus = np.maximum(sigma, 0.0)
-    #    of its first class to transform each way (eq P)
+    #    of its first class to transform each way (eq P; a class offset that grows with σ⁺
+    #    at most by the least (heating) or the most (cooling) slope of any class)
     k = _kinetics(params)
-    z_A = np.multiply(s_plus, -c.inv_CA)
+    z_A = np.multiply(s_plus, -(c.inv_CA + k.min_slope))
     z_A += T_new
     z_A -= k.a_s_first
-    z_M = np.multiply(s_plus, c.inv_CM, out=s_plus)
+    z_M = np.multiply(s_plus, c.inv_CM + k.max_slope, out=s_plus)
     z_M -= T_new
     z_M += k.m_s_first
     xi_new, eta_new, classes = xi.copy(), eta.copy(), state.class_fractions
@@ -413,8 +427,9 @@ def step_at_temperature(params: WireParams, state: SMAState, temperature_K, stre
     temperature = np.array(np.broadcast_to(temperature_K, np.broadcast_shapes(
         np.shape(xi0), np.shape(temperature_K), np.shape(stress_Pa))), dtype=np.float64)
     s_plus = np.maximum(stress_Pa, 0.0)
-    x = np.expand_dims(temperature - s_plus * c.inv_CA - c.a_s, -1) - k.heating       # x − A_s⁰ per class
-    y = np.expand_dims(c.m_s - temperature + s_plus * c.inv_CM, -1) + k.cooling       # M_s⁰ − y per class
+    heating, cooling = _offsets(k, s_plus)
+    x = np.expand_dims(temperature - s_plus * c.inv_CA - c.a_s, -1) - heating         # x − A_s⁰ per class
+    y = np.expand_dims(c.m_s - temperature + s_plus * c.inv_CM, -1) + cooling         # M_s⁰ − y per class
     heating_bound = 1.0 - _progress(x * _column(np.asarray(c.gA)))[0]                 # ξ_A(x)
     cooling_bound = _progress(y * _column(np.asarray(c.gM)))[0]                       # ξ_M(y)
     classes = np.clip(_classes(state, k.n), cooling_bound, heating_bound)
@@ -462,6 +477,10 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
     gA, gM = _column(_at(c.gA, xi.shape, at)), _column(_at(c.gM, xi.shape, at))
     x = (z_A.reshape(-1)[at] + k.first_heating)[:, None] - k.heating          # x − A_s⁰ of each class
     y = (z_M.reshape(-1)[at] - k.last_cooling)[:, None] + k.cooling           # M_s⁰ − y of each class
+    if k.grows:                                   # the offsets at σ⁺*, less the bound z_A and z_M used
+        s_column = np.maximum(sig, 0.0)[:, None]
+        x += s_column * (k.min_slope - k.slope)
+        y += s_column * (k.slope - k.max_slope)
     heating = (np.minimum(1.0 - _progress(x * gA)[0] - before, 0.0).sum(axis=1) < 0.0)
     h = heating[:, None]
     band = np.where(h, x, y)                                                  # u* of each class
@@ -487,12 +506,20 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
         taut = stressed > 0.0
         return c.L_c + 0.5 * work[r] * (s0[r] + np.maximum(stressed, 0.0)), np.maximum(stressed, 0.0), taut * rate[r]
 
+    # offsets that grow with σ⁺ move each class's u by (σ⁺(m) − σ⁺*) · this as the step's stress changes
+    offset_rate = np.where(h, -k.slope, k.slope) if k.grows else None
+
     def progress_at(m, r=slice(None)):
-        """Each class's band progress w after loss(m) at |Δξ| = m of the wires r, ½ sin π z, d loss/dm."""
+        """Each class's band progress w after loss(m) at |Δξ| = m of the wires r, ½ sin π z, and
+        d loss/dm (per class, shape (wires, K), where the offsets grow with σ⁺)."""
         L_m, stressed, d_stress = heat(m, r)
         loss = L_m * m + np.abs(stressed - s0[r]) * inv_C[r]
         d_loss = L_m + 0.5 * work[r] * d_stress * m + np.abs(d_stress) * inv_C[r]
-        w, half_sin = _progress((band[r] - loss[:, None]) * per_K[r])
+        u = band[r] - loss[:, None]
+        if offset_rate is not None:
+            u += (stressed - s0[r])[:, None] * offset_rate[r]
+            d_loss = d_loss[:, None] - d_stress[:, None] * offset_rate[r]
+        w, half_sin = _progress(u * per_K[r])
         return w, half_sin, d_loss
 
     # |move_k| = max(w_k − w⁰_k, 0), with w⁰_k the progress class k moves beyond (1 − ξ_k heating, ξ_k cooling)
@@ -504,10 +531,13 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
         w -= threshold[r]
         np.maximum(w, 0.0, out=w)
         half_sin *= w > 0.0                       # a class at its bound (½ sin = 0 there) or left behind
+        if d_loss.ndim == 2:
+            half_sin *= d_loss
         slope = np.add.reduce(half_sin, axis=1)
         slope *= np.pi / n_classes
         slope *= wire_per_K[r]
-        slope *= d_loss
+        if d_loss.ndim == 1:
+            slope *= d_loss
         return np.add.reduce(w, axis=1) / n_classes, slope
 
     total, d_total = moved(np.zeros_like(xi0))

@@ -108,6 +108,9 @@ FILE_FIELDS = {
     "clausius_martensite_Pa_K": FileField("clausius_martensite_MPa_K", "MPa/K", 6, "Phase (eq P)"),
     "transition_spread_low_K": FileField("transition_spread_low_K", "K", 0, "Phase (eq P)"),
     "transition_spread_high_K": FileField("transition_spread_high_K", "K", 0, "Phase (eq P)"),
+    "transition_spread_low_growth_K_Pa": FileField("transition_spread_low_growth_K_MPa", "K/MPa", -6, "Phase (eq P)"),
+    "transition_spread_high_growth_K_Pa": FileField("transition_spread_high_growth_K_MPa", "K/MPa", -6,
+                                                    "Phase (eq P)"),
     "width_spread_K": FileField("width_spread_K", "K", 0, "Phase (eq P)"),
     "modulus_austenite_Pa": FileField("modulus_austenite_GPa", "GPa", 9, "Constitutive (eq C)"),
     "modulus_martensite_Pa": FileField("modulus_martensite_GPa", "GPa", 9, "Constitutive (eq C)"),
@@ -154,6 +157,9 @@ DEFAULT_SOURCES = MappingProxyType({
     "transition_spread_low_K": "choice: tails like those of measured Flexinol isobaric loops [ML] (their HT "
                                "lot fits 13 K); 2 K keeps [D]'s relaxation time within 20 % (4 K: +23 %)",
     "transition_spread_high_K": "choice: the tails above, as below (the [ML] lot fits 9 K)",
+    "transition_spread_low_growth_K_Pa": "choice: tails of one length at every stress ([D] gives one stress; "
+                                         "the [ML] lot's lower tails lengthen: smamuscle wire fit)",
+    "transition_spread_high_growth_K_Pa": "choice: as the tails below",
     "width_spread_K": "choice: rounds inner loops (reversed half-way through heating, ξ starts back after "
                       "23 K of cooling, not 26 K); not measured yet (first-order reversal curves would)",
     "modulus_austenite_Pa": "[EA] ([B]: 67)",
@@ -221,6 +227,11 @@ class WireParams:
             have long tails; wider ones here slow the datasheet's relaxation past 20 %);
             their hysteresis widths scatter by 4 K, which rounds inner loops. All zero:
             one class, the plain cosine bands.
+        transition_spread_low_growth_K_Pa, transition_spread_high_growth_K_Pa : 0, 0 K/Pa
+            (one stress in the datasheet): how fast the two spreads grow with the stress
+            σ⁺ (``class_offsets_K(σ⁺)``), ≥ 0. Each class keeps its hysteresis width; the
+            tails lengthen, as measured Flexinol loops' lower tails do (`smamuscle wire
+            fit` fits both).
     Orientation (eq D)
         detwinning_start_Pa, detwinning_finish_Pa : σ_s = 20, σ_f = 70 MPa. Dynalloy's
             cooling (reset) force is "based on ~70 MPa", so the stroke is complete there;
@@ -268,6 +279,8 @@ class WireParams:
     clausius_martensite_Pa_K: float = 10.3e6
     transition_spread_low_K: float = 2.0
     transition_spread_high_K: float = 2.0
+    transition_spread_low_growth_K_Pa: float = 0.0
+    transition_spread_high_growth_K_Pa: float = 0.0
     width_spread_K: float = 4.0
     modulus_austenite_Pa: float = 75e9
     modulus_martensite_Pa: float = 28e9
@@ -319,6 +332,7 @@ class WireParams:
                 raise ValueError(f"WireParams.{name} must be > 0 (SI units, kelvin); got {getattr(self, name)!r}")
         for name in ("latent_heat_J_kg", "rated_current_A", "transformation_stress_Pa", "detwinning_start_Pa",
                      "transition_spread_low_K", "transition_spread_high_K", "width_spread_K", "rated_stress_Pa",
+                     "transition_spread_low_growth_K_Pa", "transition_spread_high_growth_K_Pa",
                      "thermal_expansion_austenite_per_K", "thermal_expansion_martensite_per_K"):
             if getattr(self, name) < 0:
                 raise ValueError(f"WireParams.{name} must be >= 0; got {getattr(self, name)!r}")
@@ -340,6 +354,13 @@ class WireParams:
                              f"{-np.min(gap):.3g} K) between zero and twice the rated stress "
                              f"({2e-6 * self.rated_stress_Pa:g} MPa); "
                              "widen A_s - M_s, lower width_spread_K, or bring C_A and C_M (clausius_*) closer")
+        steepest = min(1.0 / self.clausius_austenite_Pa_K, 1.0 / self.clausius_martensite_Pa_K)
+        if not steepest + np.min(self.class_offset_slopes_K_Pa()) > 0:          # every class's T rises with σ
+            raise ValueError("WireParams: transition_spread_low_growth_K_Pa "
+                             f"({1e6 * self.transition_spread_low_growth_K_Pa:g} K/MPa) would lower the first classes' "
+                             "transformation temperatures as the stress rises; keep it below "
+                             f"{1e6 * steepest / abs(_lattice()[0].min()):.3g} K/MPa (1/C over the lowest class's "
+                             "quantile)")
         if np.any(a_s <= self.ambient_temperature_K - 50.0):
             raise ValueError("WireParams: the zero-stress A_s is implausibly low; transformation temperatures "
                              "are in kelvin (add 273.15 to °C values)")
@@ -388,26 +409,39 @@ class WireParams:
         return (self.austenite_start_K - da, self.austenite_finish_K - da,
                 self.martensite_start_K - dm, self.martensite_finish_K - dm)
 
-    def class_offsets_K(self) -> tuple[np.ndarray, np.ndarray]:
-        """(heating, cooling) offsets of the transformation classes of eq P, K, each of shape
-        (K,): class k's A band is [A_s, A_f] + heating[k], its M band [M_f, M_s] + cooling[k].
+    def class_offsets_K(self, stress_Pa: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(heating, cooling) offsets of the transformation classes of eq P at the stress σ⁺
+        ``stress_Pa``, K, each of shape (K,): class k's A band is [A_s, A_f] + heating[k],
+        its M band [M_f, M_s] + cooling[k]; :meth:`class_offset_slopes_K_Pa` their rate in σ⁺.
 
         The classes are a Preisach-type discretisation of a two-dimensional distribution
         of hysterons (docs/physics.md §2): a centre shift c (both bands move together; a
         two-piece normal with spreads ``transition_spread_low_K`` below its median and
-        ``transition_spread_high_K`` above) and a width shift d (the A band moves up by
+        ``transition_spread_high_K`` above, each grown by its growth × σ⁺) and a width shift d (the A band moves up by
         d/2, the M band down by d/2; normal, ``width_spread_K``). The K = 8 classes take
         equal shares at the points of a rank-1 lattice of the unit square, (u, v) =
         ((k + ½)/8, ((3k mod 8) + ½)/8), mapped through the quantile functions. With no
         spread there is one class, the band of the fields themselves."""
-        if not (self.transition_spread_low_K or self.transition_spread_high_K or self.width_spread_K):
+        if not self._has_classes():
             return np.zeros(1), np.zeros(1)
-        normal = statistics.NormalDist()
-        z_centre = np.array([normal.inv_cdf((k + 0.5) / CLASSES) for k in range(CLASSES)])
-        z_width = np.array([normal.inv_cdf(((LATTICE * k) % CLASSES + 0.5) / CLASSES) for k in range(CLASSES)])
+        z_centre, z_width = _lattice()
         centre = np.where(z_centre < 0, self.transition_spread_low_K, self.transition_spread_high_K) * z_centre
+        if stress_Pa:
+            centre = centre + stress_Pa * self.class_offset_slopes_K_Pa()
         width = self.width_spread_K * z_width
         return centre + 0.5 * width, centre - 0.5 * width
+
+    def class_offset_slopes_K_Pa(self) -> np.ndarray:
+        """d offset_k / dσ⁺ of every class, K/Pa, the same for both bands (the spreads' growth)."""
+        if not self._has_classes():
+            return np.zeros(1)
+        z_centre = _lattice()[0]
+        return np.where(z_centre < 0, self.transition_spread_low_growth_K_Pa,
+                        self.transition_spread_high_growth_K_Pa) * z_centre
+
+    def _has_classes(self) -> bool:
+        return bool(self.transition_spread_low_K or self.transition_spread_high_K or self.width_spread_K
+                    or self.transition_spread_low_growth_K_Pa or self.transition_spread_high_growth_K_Pa)
 
     def narrowest_gap_K(self, stress_Pa: float = 0.0):
         """min over classes of A_s − M_s at ``stress_Pa`` (per unit): > 0 keeps every class's
@@ -532,6 +566,13 @@ class WireParams:
 
 assert [f.name for f in dataclasses.fields(WireParams) if f.name not in DESCRIPTION_FIELDS] == list(FILE_FIELDS), \
     "every physical WireParams field needs its key and unit in FILE_FIELDS, in the class's order"
+
+
+def _lattice() -> tuple[np.ndarray, np.ndarray]:
+    """The classes' (centre, width) normal quantiles on the rank-1 lattice (:meth:`WireParams.class_offsets_K`)."""
+    normal = statistics.NormalDist()
+    return (np.array([normal.inv_cdf((k + 0.5) / CLASSES) for k in range(CLASSES)]),
+            np.array([normal.inv_cdf(((LATTICE * k) % CLASSES + 0.5) / CLASSES) for k in range(CLASSES)]))
 
 
 def _same(new, old) -> bool:

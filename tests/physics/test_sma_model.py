@@ -354,7 +354,14 @@ def test_thermoelastic_term_is_thermal_expansion():
     assert -0.9e6 < dsigma < -0.7e6
 
 
-def test_trained_orientation_is_what_one_fixed_length_cycle_leaves():
+#: eight classes whose spreads grow with stress (trained_detwinned_fraction takes them at zero stress)
+GROWN = WIRE.replace(convection_W_m2K=145.0, transition_spread_low_growth_K_Pa=0.03e-6,
+                     transition_spread_high_growth_K_Pa=0.01e-6)
+
+
+@pytest.mark.parametrize("P", [P, GROWN], ids=["one class", "spreads grow with stress"])
+def test_trained_orientation_is_what_one_fixed_length_cycle_leaves(P):
+    """To 2e-4 (measured: 1.2e-5 for one class, 2.8e-5 with the grown spreads)."""
     eta = sma.trained_detwinned_fraction(P, P.pre_strain)
     state = sma.initial_state(P, (1,), sma.installed_detwinned_fraction(P, P.pre_strain))
     for k in range(12000):

@@ -101,6 +101,10 @@ def test_a_changed_value_loses_its_source():
     ('name = "x"\nmartensite_start_C = { value = 90.0, unit = "°C" }\n', 2, "M_f < M_s < A_s < A_f"),
     ('name = "x"\ndiameter_mm = { value = -0.1, unit = "mm" }\n', 2, "diameter_m must be > 0"),
     ('name = "x"\ndiameter_mm = { value = nan, unit = "mm" }\n', 2, "diameter_m must be finite"),
+    ('name = "x"\ntransition_spread_low_growth_K_MPa = { value = 0.1, unit = "K/MPa" }\n', 2,
+     "would lower the first classes' transformation temperatures as the stress rises; keep it below 0.0633 K/MPa"),
+    ('name = "x"\ntransition_spread_high_growth_K_MPa = { value = -0.01, unit = "K/MPa" }\n', 2,
+     "transition_spread_high_growth_K_Pa must be >= 0"),
 ])
 def test_a_bad_file_names_the_file_the_line_and_the_fix(tmp_path, text, line, needle):
     path = tmp_path / "bad.toml"

@@ -60,22 +60,31 @@ ORACLE_STRESSES = (100.0, 140.0, 180.0, 220.0)
 ORACLE = {"T50_heating": 88.0, "T50_cooling": 60.0, "C_A": 8.0, "C_M": 9.0, "s": 3.0, "stroke": 0.045}
 
 
-def oracle_loop(stress, step_K=0.25):
-    """Strain = offset + stroke · (1 − logistic((T − T50(σ)) / s)) per branch, T50 = T50(172) + (σ − 172)/C."""
+def oracle_loop(stress, step_K=0.25, lower_tail_growth=0.0):
+    """Strain = offset + stroke · (1 − logistic((T − T50(σ)) / s)) per branch, T50 = T50(172) + (σ − 172)/C;
+    below T50 on heating the scale is s + ``lower_tail_growth`` (σ − 100) (K/MPa): a lower tail
+    that lengthens with stress, as measured Flexinol loops' does."""
     o = ORACLE
     up = np.arange(20.0, 150.0 + step_K / 2, step_K)
     temperature = np.r_[up, up[-2::-1]]
     heating = np.arange(temperature.size) <= up.size - 1
     t50 = np.where(heating, o["T50_heating"] + (stress - 172) / o["C_A"], o["T50_cooling"] + (stress - 172) / o["C_M"])
-    strain = 0.002 + o["stroke"] * (1 - 1 / (1 + np.exp(-(temperature - t50) / o["s"])))
+    scale = np.where(heating & (temperature < t50), o["s"] + lower_tail_growth * (stress - 100.0), o["s"])
+    strain = 0.002 + o["stroke"] * (1 - 1 / (1 + np.exp(-(temperature - t50) / scale)))
     return temperature, strain
 
 
 @pytest.mark.physics
-def test_a_fit_on_two_stresses_predicts_an_independent_oracle_between_them(tmp_path):
-    loops = [fit.read_loop(write_loop(tmp_path / f"oracle_{s:g}.csv", *oracle_loop(s), np.full(1041, s)))
-             for s in ORACLE_STRESSES]
+@pytest.mark.parametrize("lower_tail_growth", [0.0, 0.05])
+def test_a_fit_on_two_stresses_predicts_an_independent_oracle_between_them(tmp_path, lower_tail_growth):
+    """Held out, within the goals (3 K, 0.2 % strain, 2 K); and the two loops it was fitted
+    on within 3 K at every crossing. With a lower heating tail whose logistic scale grows
+    by 0.05 K/MPa, class spreads that keep their length (no growth) left 4.6 K there; with
+    their growth fitted, 2.4 K."""
+    loops = [fit.read_loop(write_loop(tmp_path / f"oracle_{s:g}.csv", *oracle_loop(s, 0.25, lower_tail_growth),
+                                      np.full(1041, s))) for s in ORACLE_STRESSES]
     fitted = fit.fit_wire([loops[0], loops[-1]])
+    assert max(abs(v) for r in fitted.residuals for v in (*r.heating_K.values(), *r.cooling_K.values())) <= 3.0
     held = loops[1:-1]
     rows = fit.virtual_rows(fitted.wire, [m.stress_MPa for m in held], 20.0, 150.0)
     for loop, row in zip(held, rows):

@@ -120,13 +120,36 @@ def test_more_stress_shifts_the_temperatures_by_delta_sigma_over_c(rows):
         assert high["tangent_C"][name] - low["tangent_C"][name] == pytest.approx(100e6 / 10.3e6, abs=0.2)
 
 
+#: the default wire with spreads that grow with stress (the measured lot's are 0.032 and 0 K/MPa)
+GROWN = P.replace(transition_spread_low_growth_K_Pa=0.03e-6, transition_spread_high_growth_K_Pa=0.01e-6)
+
+
 @pytest.mark.physics
-def test_the_furnace_step_is_the_heated_wire_model_without_its_lag():
+@pytest.mark.parametrize("stress", [50.0, 200.0])
+def test_spreads_that_grow_with_stress_are_the_spreads_at_that_stress(stress):
+    """At σ, a wire whose spreads grow by 0.03 and 0.01 K/MPa has the loop of a wire whose
+    spreads are 2 + 0.03 σ and 2 + 0.01 σ K; each class keeps its hysteresis width."""
+    fixed = P.replace(transition_spread_low_K=2.0 + 0.03 * stress, transition_spread_high_K=2.0 + 0.01 * stress)
+    grown_row, fixed_row = (datasheet.thermal_cycle_rows(w, [stress], 10.0, 170.0)[0] for w in (GROWN, fixed))
+    for key in ("heating_C", "cooling_C", "tangent_C"):
+        assert grown_row[key] == pytest.approx(fixed_row[key], abs=1e-9), key
+    assert grown_row["curve"]["strain"] == pytest.approx(fixed_row["curve"]["strain"], abs=1e-12)
+    heating, cooling = GROWN.class_offsets_K(stress * 1e6)
+    assert heating - cooling == pytest.approx(np.subtract(*P.class_offsets_K()), abs=1e-12)
+    assert fixed_row["heating_C"] != pytest.approx(datasheet.thermal_cycle_rows(P, [stress], 10.0, 170.0)[0]
+                                                   ["heating_C"], abs=0.1)        # the growth shows
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("wire", [P, GROWN], ids=["default", "spreads grow with stress"])
+def test_the_furnace_step_is_the_heated_wire_model_without_its_lag(wire):
     """Along the temperatures a Joule-heated wire under the same dead load goes through
     (sma.step, 4 ms), the furnace step (sma.step_at_temperature, exact) finds the same
     phase, up to the heated scheme's lag: the largest difference is 0.0008 at 4 ms, 0.0002
     at 2 ms, below 0.0001 at 1 ms (the implicit phase step; the linear step it replaced
-    lagged by 0.045, 0.020, 0.011)."""
+    lagged by 0.045, 0.020, 0.011). Spreads that grow with stress (their classes moved by
+    σ⁺ in both steps) keep it."""
+    P = wire
     sigma, n, n_on = 172e6, 1750, 625
     heated = furnace = sma.initial_state(P, (1,), sma.oriented_share(P, sigma))
     for k in range(n):
