@@ -703,7 +703,7 @@ def cmd_wire_fit(args) -> int:
         print(f"| {r.path.name} | {r.stress_MPa:.4g} | {heating} | {cooling} | {_signed(r.stroke_percent, 2)} "
               f"| {r.strain_rms_percent:.2f} |")
     print("residuals: measured − fitted model; not fitted (the files' strain offsets are free): moduli, "
-          "thermal expansion, detwinning band, thermal constants")
+          "thermal expansion, detwinning start σ_s, thermal constants")
     for note in result.notes:
         print(f"note: {note}")
     return 0

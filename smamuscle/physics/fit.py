@@ -16,7 +16,7 @@ Measured loops → features → parameters:
    :func:`parameters_of` only.
 
 Not fitted (not determined by loops with a free strain offset per file): the moduli, the
-thermal expansion, the detwinning band, and everything thermal; they keep ``base``'s.
+thermal expansion, the detwinning start σ_s, and everything thermal; they keep ``base``'s.
 """
 from __future__ import annotations
 
@@ -267,7 +267,9 @@ def fit_wire(loops, base: WireParams | None = None) -> Fit:
     simplest = min((solve(fixed, start[:-GROWTHS]) for start in starts), key=lambda found: found.cost)
     best = min((solve(misses, start) for start in [*starts, np.r_[simplest.x, np.zeros(GROWTHS)]]),
                key=lambda found: found.cost)
-    wire = wire_from(best.x, base, _sources(base, loops))
+    # the optimiser keeps strictly inside the bounds: within 1e-6 of its scale of one, a parameter is at it
+    at = np.where(best.x - LOWER <= 1e-6 * SCALE, LOWER, np.where(UPPER - best.x <= 1e-6 * SCALE, UPPER, best.x))
+    wire = wire_from(at, base, _sources(base, loops))
     rows = virtual_rows(wire, stresses, low, high)
     return Fit(wire, tuple(residual(m, r) for m, r in zip(loops, rows)), ())
 

@@ -24,7 +24,8 @@ class k a pair of Liang & Rogers (1990) cosine branches shifted by a_k (A band) 
 
 A class moves only once the state reaches one of its bounds, so return-point memory and
 wiping-out hold class by class, and so for ξ; the classes give the major loop its tails
-and round its inner loops. All spreads zero: one class, the plain cosine bands.
+and round its inner loops. All spreads and their growths zero: one class, the plain cosine bands.
+Spreads that grow with stress move a_k and m_k with σ⁺ (:meth:`WireParams.class_offsets_K`).
 
 Detwinning (Brinson 1993's split, eq D): η ≤ ξ is the stress-oriented (detwinned)
 martensite, the only part that carries the transformation strain ε_L η. Below M_s⁰
@@ -464,7 +465,8 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
     and the work of the transformation strain at the step's mean stress, σ(m) = σ* +
     (dσ/dξ) Δξ the stress at fixed strain, where it opposes the step
     (a slack wire that tightens as it contracts counts from the moment it is taut). Each
-    class k moves to its bound at the end, gap_k(m) = b_k(u* − loss(m)) − ξ_k, clipped so
+    class k moves to its bound at the end, gap_k(m) = b_k(u* − loss(m)) − ξ_k (offsets that
+    grow with σ⁺ move u_k by (σ⁺(m) − σ⁺*) z_k g too, docs/physics.md §4), clipped so
     that it never turns back, and m solves m = |mean_k gap_k(m)|: the right side falls as
     m grows, so the root is bracketed by 0 and |mean gap(0)|, found by ROOT_STEPS Newton
     steps that bisect where they leave the bracket. The classes then take their gaps at

@@ -225,7 +225,7 @@ class WireParams:
             temperatures of the wire's grains scatter below (2 K) and above (2 K) the
             bands above, which gives the major loop its tails (measured Flexinol loops
             have long tails; wider ones here slow the datasheet's relaxation past 20 %);
-            their hysteresis widths scatter by 4 K, which rounds inner loops. All zero:
+            their hysteresis widths scatter by 4 K, which rounds inner loops. All zero (and no growth):
             one class, the plain cosine bands.
         transition_spread_low_growth_K_Pa, transition_spread_high_growth_K_Pa : 0, 0 K/Pa
             (one stress in the datasheet): how fast the two spreads grow with the stress
@@ -354,12 +354,12 @@ class WireParams:
                              f"{-np.min(gap):.3g} K) between zero and twice the rated stress "
                              f"({2e-6 * self.rated_stress_Pa:g} MPa); "
                              "widen A_s - M_s, lower width_spread_K, or bring C_A and C_M (clausius_*) closer")
-        steepest = min(1.0 / self.clausius_austenite_Pa_K, 1.0 / self.clausius_martensite_Pa_K)
-        if not steepest + np.min(self.class_offset_slopes_K_Pa()) > 0:          # every class's T rises with σ
+        slowest = min(1.0 / self.clausius_austenite_Pa_K, 1.0 / self.clausius_martensite_Pa_K)
+        if not slowest + np.min(self.class_offset_slopes_K_Pa()) > 0:          # every class's T rises with σ
             raise ValueError("WireParams: transition_spread_low_growth_K_Pa "
                              f"({1e6 * self.transition_spread_low_growth_K_Pa:g} K/MPa) would lower the first classes' "
                              "transformation temperatures as the stress rises; keep it below "
-                             f"{1e6 * steepest / abs(_lattice()[0].min()):.3g} K/MPa (1/C over the lowest class's "
+                             f"{1e6 * slowest / abs(_lattice()[0].min()):.3g} K/MPa (1/C over the lowest class's "
                              "quantile)")
         if np.any(a_s <= self.ambient_temperature_K - 50.0):
             raise ValueError("WireParams: the zero-stress A_s is implausibly low; transformation temperatures "
@@ -421,12 +421,12 @@ class WireParams:
         d/2, the M band down by d/2; normal, ``width_spread_K``). The K = 8 classes take
         equal shares at the points of a rank-1 lattice of the unit square, (u, v) =
         ((k + ½)/8, ((3k mod 8) + ½)/8), mapped through the quantile functions. With no
-        spread there is one class, the band of the fields themselves."""
+        spread (and no growth) there is one class, the band of the fields themselves."""
         if not self._has_classes():
             return np.zeros(1), np.zeros(1)
         z_centre, z_width = _lattice()
         centre = np.where(z_centre < 0, self.transition_spread_low_K, self.transition_spread_high_K) * z_centre
-        if stress_Pa:
+        if stress_Pa > 0:
             centre = centre + stress_Pa * self.class_offset_slopes_K_Pa()
         width = self.width_spread_K * z_width
         return centre + 0.5 * width, centre - 0.5 * width
