@@ -46,6 +46,7 @@ def test_the_models_own_loops_give_back_its_wire(tmp_path, capsys):
     assert wire.clausius_austenite_Pa_K == pytest.approx(8e6, rel=1e-4)
     assert wire.clausius_martensite_Pa_K == pytest.approx(9e6, rel=1e-4)
     assert wire.max_recoverable_strain == pytest.approx(0.045, abs=1e-5)
+    assert wire.transition_spread_low_growth_K_Pa == wire.transition_spread_high_growth_K_Pa == 0.0   # at the bound
     assert wire.modulus_austenite_Pa == KNOWN.modulus_austenite_Pa                     # not determined: kept
     assert wire.sources["austenite_start_K"].startswith("fitted by smamuscle wire fit to model_100.csv at 100 MPa")
     assert wire.sources["modulus_austenite_Pa"] == KNOWN.sources["modulus_austenite_Pa"]
