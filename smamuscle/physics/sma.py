@@ -376,8 +376,8 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     #    x − A_s⁰ > 0 (A band) or M_s⁰ − y > 0 (M band), the band fractions z without 1/width
     sigma = _stress(c, strain, np.subtract(T_new, c.T_ref, out=tmp), xi, eta)
     s_plus = np.maximum(sigma, 0.0)
-    #    of its first class to transform each way (eq P; a class offset that grows with σ⁺
-    #    at most by the least (heating) or the most (cooling) slope of any class)
+    #    of its first class to transform each way (eq P; offsets that grow with σ⁺ are bounded
+    #    by the least slope of any class on heating and the most on cooling: never too few)
     k = _kinetics(params)
     z_A = np.multiply(s_plus, -(c.inv_CA + k.min_slope))
     z_A += T_new
