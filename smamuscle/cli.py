@@ -685,7 +685,7 @@ def cmd_wire_fit(args) -> int:
     base = _wire(args)
     try:
         loops = [read_loop(path) for path in args.files]
-        result = fit_wire(loops, base)
+        result = fit_wire(loops, base, progress=True)
     except ValueError as problem:                   # bad data, or data the model cannot take
         raise UsageError(f"wire fit: {problem}") from None
     result.wire.write_toml(args.out)               # the file first: a closed stdout must not cost it

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..progress import ProgressBar
 from . import datasheet, e3097
 from .wire import ZERO_CELSIUS_K, WireParams
 
@@ -235,9 +236,10 @@ def loop_features(wire: WireParams, stresses_MPa, low_C: float, high_C: float) -
     return np.array(rows)
 
 
-def fit_wire(loops, base: WireParams | None = None) -> Fit:
+def fit_wire(loops, base: WireParams | None = None, progress: bool = False) -> Fit:
     """The wire whose major loops reproduce the measured crossings and strokes in least
-    squares (module docstring); ValueError with fewer than two stresses 10 % apart."""
+    squares (module docstring); ValueError with fewer than two stresses 10 % apart.
+    ``progress``: a bar of the least-squares fits on a terminal's stderr."""
     base = WireParams() if base is None else base
     stresses = [m.stress_MPa for m in loops]
     if max(stresses) <= (1 + STRESS_TOLERANCE) * min(stresses):
@@ -254,19 +256,22 @@ def fit_wire(loops, base: WireParams | None = None) -> Fit:
             return np.full(measured.size, 1e3)
         return ((loop_features(wire, stresses, low, high) - measured) * weights).ravel()
 
-    def solve(fun, start):
-        n = len(start)
-        return least_squares(fun, start, bounds=(LOWER[:n], UPPER[:n]), x_scale=SCALE[:n], diff_step=1e-3)
-
     def fixed(q):                                  # spreads of one length at every stress
         return misses(np.r_[q, np.zeros(GROWTHS)])
 
     # the crossings have local minima: a few starts, each with the spreads' growth free and
     # without it; the best without it is then released too, so growth never fits worse
     starts = list(_starts(measured, stresses, base))
-    simplest = min((solve(fixed, start[:-GROWTHS]) for start in starts), key=lambda found: found.cost)
-    best = min((solve(misses, start) for start in [*starts, np.r_[simplest.x, np.zeros(GROWTHS)]]),
-               key=lambda found: found.cost)
+    with ProgressBar(2 * len(starts) + 1, "fits", progress, "wire fit") as bar:
+        def solve(fun, start):
+            n = len(start)
+            found = least_squares(fun, start, bounds=(LOWER[:n], UPPER[:n]), x_scale=SCALE[:n], diff_step=1e-3)
+            bar.set_done(bar.done + 1)
+            return found
+
+        simplest = min((solve(fixed, start[:-GROWTHS]) for start in starts), key=lambda found: found.cost)
+        best = min((solve(misses, start) for start in [*starts, np.r_[simplest.x, np.zeros(GROWTHS)]]),
+                   key=lambda found: found.cost)
     # the optimiser keeps strictly inside the bounds: within 1e-6 of its scale of one, a parameter is at it
     at = np.where(best.x - LOWER <= 1e-6 * SCALE, LOWER, np.where(UPPER - best.x <= 1e-6 * SCALE, UPPER, best.x))
     wire = wire_from(at, base, _sources(base, loops))

@@ -1,6 +1,7 @@
 """`smamuscle wire fit` (issue 19, point 3): a wire fitted to measured constant-stress loops.
 The model's own loops give back their wire; an independent closed-form oracle (logistic
 branches, not the model) is predicted at held-out stresses; bad data exits 2 in one line."""
+import io
 import runpy
 import sys
 from pathlib import Path
@@ -36,10 +37,19 @@ def model_loops(tmp_path, stresses=(100.0, 200.0)):
     return paths
 
 
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal, to see the progress bar."""
+
+    def isatty(self):
+        return True
+
+
 @pytest.mark.physics
-def test_the_models_own_loops_give_back_its_wire(tmp_path, capsys):
-    out = tmp_path / "fitted.toml"
+def test_the_models_own_loops_give_back_its_wire(tmp_path, capsys, monkeypatch):
+    out, terminal = tmp_path / "fitted.toml", _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
     assert main(["wire", "fit", *map(str, model_loops(tmp_path)), "--out", str(out)]) == 0
+    assert "wire fit" in terminal.getvalue() and "/17 [" in terminal.getvalue()      # its progress, on a terminal
     wire = WireParams.from_toml(out)
     for name in ("austenite_start_K", "austenite_finish_K", "martensite_start_K", "martensite_finish_K"):
         assert getattr(wire, name) == pytest.approx(getattr(KNOWN, name), abs=0.01), name
