@@ -225,8 +225,8 @@ class WireParams:
             temperatures of the wire's grains scatter below (2 K) and above (2 K) the
             bands above, which gives the major loop its tails (measured Flexinol loops
             have long tails; wider ones here slow the datasheet's relaxation past 20 %);
-            their hysteresis widths scatter by 4 K, which rounds inner loops. All zero (and no growth):
-            one class, the plain cosine bands.
+            their hysteresis widths scatter by 4 K, which rounds inner loops. All zero,
+            and no growth: one class, the plain cosine bands.
         transition_spread_low_growth_K_Pa, transition_spread_high_growth_K_Pa : 0, 0 K/Pa
             (one stress in the datasheet): how fast the two spreads grow with the stress
             σ⁺ (``class_offsets_K(σ⁺)``), ≥ 0. Each class keeps its hysteresis width; the
@@ -417,8 +417,8 @@ class WireParams:
         The classes are a Preisach-type discretisation of a two-dimensional distribution
         of hysterons (docs/physics.md §2): a centre shift c (both bands move together; a
         two-piece normal with spreads ``transition_spread_low_K`` below its median and
-        ``transition_spread_high_K`` above, each grown by its growth × σ⁺) and a width shift d (the A band moves up by
-        d/2, the M band down by d/2; normal, ``width_spread_K``). The K = 8 classes take
+        ``transition_spread_high_K`` above, each grown by its growth × σ⁺) and a width
+        shift d (the A band moves up by d/2, the M band down by d/2; normal, ``width_spread_K``). The K = 8 classes take
         equal shares at the points of a rank-1 lattice of the unit square, (u, v) =
         ((k + ½)/8, ((3k mod 8) + ½)/8), mapped through the quantile functions. With no
         spread (and no growth) there is one class, the band of the fields themselves."""
