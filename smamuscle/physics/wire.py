@@ -45,6 +45,10 @@ ZERO_CELSIUS_K = 273.15
 #: transformation classes of eq P (with a spread) and the lattice generator that pairs their
 #: centre and width quantiles (:meth:`WireParams.class_offsets_K`)
 CLASSES, LATTICE = 8, 3
+#: the classes' centre and width normal quantiles on that lattice, read-only
+Z_CENTRE, Z_WIDTH = (np.array([statistics.NormalDist().inv_cdf((q + 0.5) / CLASSES) for q in order])
+                     for order in (range(CLASSES), ((LATTICE * k) % CLASSES for k in range(CLASSES))))
+Z_CENTRE.flags.writeable = Z_WIDTH.flags.writeable = False
 
 PER_UNIT_FIELDS = ("diameter_m", "length_m", "austenite_start_K", "austenite_finish_K",
                  "martensite_start_K", "martensite_finish_K")
@@ -359,7 +363,7 @@ class WireParams:
             raise ValueError("WireParams: transition_spread_low_growth_K_Pa "
                              f"({1e6 * self.transition_spread_low_growth_K_Pa:g} K/MPa) would lower the first classes' "
                              "transformation temperatures as the stress rises; keep it below "
-                             f"{1e6 * slowest / abs(_lattice()[0].min()):.3g} K/MPa (1/C over the lowest class's "
+                             f"{1e6 * slowest / abs(Z_CENTRE.min()):.3g} K/MPa (1/C over the lowest class's "
                              "quantile)")
         if np.any(a_s <= self.ambient_temperature_K - 50.0):
             raise ValueError("WireParams: the zero-stress A_s is implausibly low; transformation temperatures "
@@ -424,20 +428,18 @@ class WireParams:
         spread (and no growth) there is one class, the band of the fields themselves."""
         if not self._has_classes():
             return np.zeros(1), np.zeros(1)
-        z_centre, z_width = _lattice()
-        centre = np.where(z_centre < 0, self.transition_spread_low_K, self.transition_spread_high_K) * z_centre
+        centre = np.where(Z_CENTRE < 0, self.transition_spread_low_K, self.transition_spread_high_K) * Z_CENTRE
         if stress_Pa > 0:
             centre = centre + stress_Pa * self.class_offset_slopes_K_Pa()
-        width = self.width_spread_K * z_width
+        width = self.width_spread_K * Z_WIDTH
         return centre + 0.5 * width, centre - 0.5 * width
 
     def class_offset_slopes_K_Pa(self) -> np.ndarray:
         """d offset_k / dσ⁺ of every class, K/Pa, the same for both bands (the spreads' growth)."""
         if not self._has_classes():
             return np.zeros(1)
-        z_centre = _lattice()[0]
-        return np.where(z_centre < 0, self.transition_spread_low_growth_K_Pa,
-                        self.transition_spread_high_growth_K_Pa) * z_centre
+        return np.where(Z_CENTRE < 0, self.transition_spread_low_growth_K_Pa,
+                        self.transition_spread_high_growth_K_Pa) * Z_CENTRE
 
     def _has_classes(self) -> bool:
         return bool(self.transition_spread_low_K or self.transition_spread_high_K or self.width_spread_K
@@ -566,13 +568,6 @@ class WireParams:
 
 assert [f.name for f in dataclasses.fields(WireParams) if f.name not in DESCRIPTION_FIELDS] == list(FILE_FIELDS), \
     "every physical WireParams field needs its key and unit in FILE_FIELDS, in the class's order"
-
-
-def _lattice() -> tuple[np.ndarray, np.ndarray]:
-    """The classes' (centre, width) normal quantiles on the rank-1 lattice (:meth:`WireParams.class_offsets_K`)."""
-    normal = statistics.NormalDist()
-    return (np.array([normal.inv_cdf((k + 0.5) / CLASSES) for k in range(CLASSES)]),
-            np.array([normal.inv_cdf(((LATTICE * k) % CLASSES + 0.5) / CLASSES) for k in range(CLASSES)]))
 
 
 def _same(new, old) -> bool:
