@@ -18,8 +18,10 @@ A step passes a pattern when the output stays within :data:`TOLERANCE` of that p
 reference: 0.5 % of the reference's largest force (force output), 0.01 mm (lift) or 0.1°
 (a joint's angle, a fifth of its ±0.5° settling band); a step passes when it passes every
 pattern. A joint drives both bundles: the extensor gets its own random draws, and heats
-while the flexor cools in ``together``. The default of a scene is the largest candidate that passes,
-all smaller candidates passing too, and keeps a 10 % margin to the stable limit (2/ω of
+while the flexor cools in ``together``. The default of a scene is the largest candidate within
+:data:`TOLERANCE_MARGIN` of the tolerance under every pattern, all smaller candidates too (a
+wire other than the default, one fitted to measured loops, may need the rest), and keeps a
+10 % margin to the stable limit (2/ω of
 the scene's fastest mode with the scenarios' 50 units, computed for nominal wires: stiffer
 units and guide friction eat into it).
 
@@ -39,6 +41,8 @@ REFERENCE_STEP_S = 0.0005
 CANDIDATE_STEPS_S = (0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1)
 #: the fraction of the stable limit a default may use
 STABLE_MARGIN = 0.9
+#: the fraction of the tolerance a default may use under each pattern
+TOLERANCE_MARGIN = 0.8
 #: output unit -> (tolerance, relative to the largest |output| of the reference?)
 TOLERANCE = {"N": (0.005, True), "mm": (0.01, False), "deg": (0.1, False)}
 N_UNITS, N_PERIODS, SEED = 8, 12, 2009
@@ -144,12 +148,17 @@ def study(scene: str, echo=None) -> list[dict]:
     return rows
 
 
+def _in_hand(row: dict, pattern: str) -> bool:
+    """Whether ``row``'s step keeps :data:`TOLERANCE_MARGIN` of the tolerance under ``pattern``."""
+    return row["patterns"][pattern]["of_tolerance"] <= TOLERANCE_MARGIN
+
+
 def chosen_step_s(rows: list[dict], pattern: str | None = None) -> float | None:
-    """The largest passing step of a study, all smaller candidates passing too: under every
-    pattern, or under ``pattern`` alone."""
+    """The largest step of a study within :data:`TOLERANCE_MARGIN` of the tolerance, all
+    smaller candidates too: under every pattern, or under ``pattern`` alone."""
     best = None
     for row in rows:
-        if not (row["passes"] if pattern is None else row["patterns"][pattern]["passes"]):
+        if not all(_in_hand(row, p) for p in (PATTERNS if pattern is None else (pattern,))):
             break
         best = row["physics_step_s"]
     return best
@@ -166,7 +175,8 @@ def _cell(row: dict, pattern: str, digits: int) -> str:
     v = row["patterns"][pattern]
     if v["failure"]:
         return "diverged (fails)"
-    share = f"{v['of_tolerance'] * 100:.0f} %{'' if v['passes'] else ', fails'}"
+    verdict = "" if v["of_tolerance"] <= TOLERANCE_MARGIN else ", fails" if not v["passes"] else ", past the margin"
+    share = f"{v['of_tolerance'] * 100:.0f} %{verdict}"
     return f"{v['worst']:#.{digits}g} {row['unit']} ({share})"
 
 
@@ -186,7 +196,7 @@ def summary_line(scene: str, rows: list[dict], limit: float) -> str:
     later = [r for r in rows if chosen is None or r["physics_step_s"] > chosen]
     beyond = [dt for dt in _dividing(scene) if chosen is None or dt > chosen]
     if later:
-        failing = [p for p in PATTERNS if not later[0]["patterns"][p]["passes"]]
+        failing = [p for p in PATTERNS if not _in_hand(later[0], p)]
         next_text = f"{later[0]['physics_step_s'] * 1e3:g} ms: " + ", ".join(
             f"{p} {_cell(later[0], p, 2)}" for p in failing)
     else:

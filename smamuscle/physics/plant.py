@@ -120,7 +120,7 @@ class Rig:
     output: str = "force"
     wire: WireParams = WireParams()
     control_period_s: float = 0.4
-    physics_step_s: float = 0.005
+    physics_step_s: float = 0.01
     heater_current_A: float = 0.2
     hold_temperature_C: float = 90.0
     variability: Variability = Variability()

@@ -70,7 +70,7 @@ class RigDefaults:
 #: control period. The wire is the same in every rig; a loaded rig's bias (weight,
 #: spring preload) stretches and orients the cold wire, so its stroke is the full ε_L.
 #:
-#: isometric: no degree of freedom, so nothing for MuJoCo to integrate: 5 ms steps.
+#: isometric: no degree of freedom, so nothing for MuJoCo to integrate: 10 ms steps.
 #: isotonic: output ``"position"``, the load's lift in mm (the load cell reads the 29.4 N
 #:   weight whatever the wires do). Hold 70 °C, 2 K above the datasheet A_s: a heated
 #:   wire transforms fully only while the weight it shares is light enough (the A band

@@ -51,7 +51,8 @@ Integration scheme, one step of dt (docs/physics.md §4):
 3. Phase: implicit. m = |Δξ| is the root of m = |mean_k move_k(m)|, each class moved to
    its bound after the latent heat, the work at the step's mean stress and the stress
    feedback at fixed strain have moved it back (safeguarded Newton with bisection,
-   ``ROOT_STEPS``, ``ROOT_TOLERANCE``); then T = T* + L Δξ, the heat applied exactly.
+   ``ROOT_STEPS``, ``ROOT_TOLERANCE``); then T = T* + φ(q) L Δξ: released evenly over the
+   step, the heat relaxes with the wire's own dt/τ = q, φ(q) = (1 − e^{−q})/q as in step 1.
 4. Detwinning: η to the root of η = ξ g(σ(η)) by safeguarded Newton.
 
 ``params.replace(latent_heat_J_kg=0.0)`` switches the heat of transformation (latent heat
@@ -222,14 +223,16 @@ def _coefficients(params: WireParams, dt_s: float) -> SimpleNamespace:
         return c
     p = params
     a_s, a_f, m_s, m_f = p.zero_stress_temperatures_K()
-    decay = relax_Tamb = joule = None                     # h(T): the exponential-Euler step
+    decay = relax_Tamb = joule = inverse_phi = None       # h(T): the exponential-Euler step
     if p.convection_W_m2K is not None:                    # a constant h: the exact e^{−dt/τ}
-        decay = np.exp(-dt_s / p.thermal_time_constant_s)
+        q = dt_s / p.thermal_time_constant_s
+        decay = np.exp(-q)
+        inverse_phi = q / -np.expm1(-q)                   # 1/φ(q), for the heat of transformation
         relax_Tamb = (1.0 - decay) * p.ambient_temperature_K
         joule = (1.0 - decay) / (p.area_m2 * p.convection_W_m2K * np.pi * p.diameter_m)
     heat = dt_s / (p.density_kg_m3 * p.specific_heat_J_kgK * p.area_m2)          # dt/(ρ c A), K per W/m
     c = SimpleNamespace(
-        area=p.area_m2, decay=decay, relax_Tamb=relax_Tamb, joule=joule,
+        area=p.area_m2, decay=decay, inverse_phi=inverse_phi, relax_Tamb=relax_Tamb, joule=joule,
         convection=_convection(p), heat=heat, rho_A_heat=p.resistivity_austenite_ohm_m * heat / p.area_m2,
         d_rho_heat=(p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m) * heat / p.area_m2,
         rho_A=p.resistivity_austenite_ohm_m, d_rho=p.resistivity_martensite_ohm_m - p.resistivity_austenite_ohm_m,
@@ -361,7 +364,7 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
 
     # 1. thermal (eq T): exponential step, Joule power at the start-of-step ξ
     if c.decay is None:                             # h(T), frozen at the start-of-step T
-        T_new, tmp = _exponential_euler(c, T, xi, current_A)
+        T_new, tmp, inverse_phi = _exponential_euler(c, T, xi, current_A)
     else:                                           # a constant h: the exact exponential
         T_new = np.multiply(xi, c.d_rho)
         T_new += c.rho_A
@@ -371,6 +374,7 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
         tmp = np.multiply(T, c.decay)
         T_new += tmp
         T_new += c.relax_Tamb                       # T* = T_ss + (T − T_ss) e^{−dt/τ}
+        inverse_phi = c.inverse_phi
 
     # 2. stress at (ε, ξ, η, T*) (eq C), and the wires that reach a bound of the loop (eq P):
     #    x − A_s⁰ > 0 (A band) or M_s⁰ − y > 0 (M band), the band fractions z without 1/width
@@ -393,7 +397,8 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     if moving.size:
         if k.n > 1:                                 # a new copy of every class fraction
             classes = np.array(_classes(state, k.n), dtype=np.float64, order="C")
-        _transform(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes)
+        _transform(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes,
+                   _at(inverse_phi, shape, moving))
 
     # 3. detwinning (eq D): stressed wires below M_s⁰ whose martensite is not all oriented
     twinned = np.flatnonzero((sigma > c.sig_s) & (eta_new < xi_new) & (T_new < c.m_s))
@@ -452,12 +457,16 @@ def _at(value, shape, idx):
 ROOT_STEPS, ROOT_TOLERANCE = 60, 1e-13
 
 
-def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
+def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_phi):
     """The implicit phase step (eq P with latent heat, the work of the transformation
     strain and stress feedback) of the wires ``at`` (flat indices); ``z_A`` = x − A_s⁰
     and ``z_M`` = M_s⁰ − y (K) of each wire's first class; ``xi``, ``T`` (holding T*),
     ``eta``, ``sigma`` (holding σ*) and ``classes`` (None: one class) are updated there
-    in place.
+    in place; ``inverse_phi`` is each wire's 1/φ(q) of the thermal step, q = dt/τ.
+
+    The heat of transformation is released over the step and relaxes with the wire
+    meanwhile: φ(q) = (1 − e^{−q})/q of it is left at the end, as of the Joule heat in the
+    thermal step, so L below is φ(q) times the heat per unit ξ (docs/physics.md §4, S4).
 
     A wire transforms one way in a step (heating if any class lies beyond its heating
     bound). As it transforms by m = |Δξ|, its band position u (x on heating, M_s⁰ − y on
@@ -490,7 +499,8 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
     # heat per unit ξ over c, K: ΔH/c plus the work of the transformation strain, σ⁺ ε_L dη/dξ / (ρ c)
     share_A, g = eta0 / np.maximum(xi0, 1e-300), _oriented(c, sig)[0]
     share = np.where(heating, share_A, g)
-    L = c.L_c + np.maximum(sig, 0.0) * c.work * share
+    L_c, work = c.L_c / inverse_phi, c.work / inverse_phi * share     # K per unit ξ; and per Pa, the work
+    L = L_c + np.maximum(sig, 0.0) * work
     # dσ/dξ along the branch at fixed strain (modulus, orientation, thermal strain, heat): the
     # stress rises as the wire reverts and falls as it forms oriented martensite
     modulus, alpha = c.E_A + c.dE * xi0, c.alpha_A + c.d_alpha * xi0
@@ -499,14 +509,13 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
     rate = -np.minimum(dsig, 0.0) * np.where(heating, 1.0, -1.0)      # dσ/dm where it opposes
     inv_C, s0 = np.where(heating, c.inv_CA, c.inv_CM), np.maximum(sig, 0.0)
 
-    work = c.work * share                          # K per unit ξ and Pa of the work term
-
     def heat(m, r=slice(None)):
         """L(m): ΔH/c plus the work at the mean of σ⁺* and σ⁺(m) (the trapezoid of a linear
         σ(m): exact for it), K per unit ξ; σ⁺(m) and dσ⁺/dm."""
         stressed = sig[r] + rate[r] * m
         taut = stressed > 0.0
-        return c.L_c + 0.5 * work[r] * (s0[r] + np.maximum(stressed, 0.0)), np.maximum(stressed, 0.0), taut * rate[r]
+        L_r = L_c if np.ndim(L_c) == 0 else L_c[r]
+        return L_r + 0.5 * work[r] * (s0[r] + np.maximum(stressed, 0.0)), np.maximum(stressed, 0.0), taut * rate[r]
 
     # offsets that grow with σ⁺ move each class's u by (σ⁺(m) − σ⁺*) · this as the step's stress changes
     offset_rate = np.where(h, -k.slope, k.slope) if k.grows else None
@@ -565,7 +574,7 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes):
     after = np.clip(before + np.where(h, -gap, gap), 0.0, 1.0)  # heating lowers ξ_k, cooling raises it
     xi_new = after.mean(axis=1) if rows is not None else after[:, 0]
     dxi = xi_new - xi0
-    T_new = T1 + heat(np.abs(dxi))[0] * dxi        # latent heat and work, applied exactly
+    T_new = T1 + heat(np.abs(dxi))[0] * dxi        # latent heat and work, what is left of them (S4)
     eta_new = np.minimum(eta0 + share * dxi, xi_new)
     if rows is not None:
         rows[at] = after
@@ -759,7 +768,8 @@ def _inverse_phi(q, out, limit: float):
 def _exponential_euler(c, T, xi, current_A):
     """The thermal step with h(T): T* = T + (dt/(ρ c A)) (I² ρ_e(ξ)/A − H ΔT) φ(q), q = H dt/(ρ c A),
     φ(q) = (1 − e^{−q})/q, i.e. T* = T_ss + (T − T_ss) e^{−q} with H = h(T) π d frozen at the
-    start-of-step T; returns (T*, a work array for the caller's scratch)."""
+    start-of-step T; returns (T*, a work array for the caller's scratch, 1/φ(q): valid until
+    the next :func:`_work` of this shape)."""
     work = _work(T.shape)
     H = _conductance(c.convection, T, work)
     excess, q, den = work[1], work[2], work[3]         # excess: ΔT
@@ -773,7 +783,7 @@ def _exponential_euler(c, T, xi, current_A):
     T_new -= excess
     T_new /= den
     T_new += T
-    return T_new, excess
+    return T_new, excess, den
 
 
 def _wires(params: WireParams, temperature_K, *others) -> tuple[np.ndarray, tuple]:
@@ -992,26 +1002,35 @@ def stored_energy_J(params: WireParams, state: SMAState):
                    + params.latent_heat_J_kg * (1.0 - state.martensite_fraction))
 
 
-def step_energy_J(params: WireParams, state: SMAState, current_A, dt_s: float):
+def step_energy_J(params: WireParams, state: SMAState, current_A, dt_s: float, next_state: SMAState | None = None):
     """(Joule in, convected out) per wire over the next ``step`` of ``dt_s`` from ``state``.
 
     Exact for the scheme: constant Joule power, exponential temperature segment with h (and
     so τ) frozen at the start-of-step temperature, its factor 1 − e^{−dt/τ} as the step
-    computes it (q φ(q), :func:`_exponential_euler`).
+    computes it (q φ(q), :func:`_exponential_euler`). With ``next_state``, the state that
+    step returned, the convected heat includes the share 1 − φ(q) of the step's heat of
+    transformation that the air took while it was released (S4); without it, a step that
+    transforms is short of that.
     """
     joule = joule_power_W(params, state, current_A) * dt_s
     T0, T_amb = state.temperature_K, params.ambient_temperature_K
     if params.convection_W_m2K is not None:
-        tau = params.thermal_time_constant_s
+        q = dt_s / params.thermal_time_constant_s
+        inverse_phi = q / -np.expm1(-q)
+        H = params.convection_W_m2K * np.pi * params.diameter_m
         T_ss = steady_state_temperature_K(params, current_A, state.martensite_fraction)
-        mean_excess = (T_ss - T_amb) + (T0 - T_ss) * (-np.expm1(-dt_s / tau)) * tau / dt_s
-        conductance = params.convection_W_m2K * np.pi * params.diameter_m * params.length_m
-        return joule, conductance * mean_excess * dt_s
-    H = _loss_conductance(params, T0)
-    q = H * _coefficients(params, dt_s).heat                                      # dt/τ(T0)
-    T_ss = T_amb + np.square(current_A) * _resistivity(params, state.martensite_fraction) / (params.area_m2 * H)
-    mean_excess = (T_ss - T_amb) + (T0 - T_ss) / _inverse_phi(q, np.empty_like(q), _SHORT_SERIES_Q)
-    return joule, H * params.length_m * mean_excess * dt_s
+    else:
+        H = _loss_conductance(params, T0)
+        q = H * _coefficients(params, dt_s).heat                                  # dt/τ(T0)
+        inverse_phi = _inverse_phi(q, np.empty_like(q), _SHORT_SERIES_Q)
+        T_ss = T_amb + np.square(current_A) * _resistivity(params, state.martensite_fraction) / (params.area_m2 * H)
+    mean_excess = (T_ss - T_amb) + (T0 - T_ss) / inverse_phi
+    convected = H * params.length_m * mean_excess * dt_s
+    if next_state is not None:
+        thermal_end = T_ss + (T0 - T_ss) * (1.0 - q / inverse_phi)                # T* of S1
+        capacity = params.density_kg_m3 * params.specific_heat_J_kgK * params.area_m2 * params.length_m
+        convected = convected + capacity * (next_state.temperature_K - thermal_end) * (inverse_phi - 1.0)
+    return joule, convected
 
 
 def wire_resistance_ohm(params: WireParams, martensite_fraction, strain):

@@ -84,7 +84,7 @@ def test_energy_balance_over_a_heating_cooling_cycle():
     tr = run(P, current, np.full(n, SLACK))                 # slack: no stress, so no work
     states = tr["states"]
     joule = sum(sma.joule_power_W(P, s, i) * DT for s, i in zip(states[:-1], current))
-    exact = np.array([sma.step_energy_J(P, s, i, DT) for s, i in zip(states[:-1], current)])
+    exact = np.array([sma.step_energy_J(P, s, i, DT, after) for s, i, after in zip(states[:-1], current, states[1:])])
     stored = sma.stored_energy_J(P, states[-1]) - sma.stored_energy_J(P, states[0])
     latent = P.density_kg_m3 * P.area_m2 * P.length_m * P.latent_heat_J_kg
     assert tr["xi"].min() < 1e-12 and tr["xi"][-1, 0] == 1.0  # full M→A→M cycle
@@ -112,7 +112,8 @@ def test_the_heat_of_transformation_pays_for_the_work_under_a_dead_load():
     for current in currents:
         state, _ = datasheet.step_at_stress(WIRE, state, current, sigma, dt)
         states.append(state)
-    energy = np.array([sma.step_energy_J(WIRE, s, i, dt) for s, i in zip(states[:-1], currents)])[:, :, 0]
+    energy = np.array([sma.step_energy_J(WIRE, s, i, dt, after)
+                       for s, i, after in zip(states[:-1], currents, states[1:])])[:, :, 0]
     volume = WIRE.area_m2 * WIRE.length_m
 
     def unpaid(k):
@@ -136,9 +137,13 @@ def test_zero_stress_bands_and_major_loop():
     T, xi = tr["T"][:, 0], tr["xi"][:, 0]
     assert np.all(tr["F"] == 0.0)
     heat, cool = slice(0, n_on), slice(n_on, n)
-    started = T[heat][xi[heat] < 1.0].min()
-    finished = T[heat][xi[heat] < 1e-12].min()
-    assert A_S0 <= started < A_S0 + 0.1 and A_F0 - 0.5 < finished < A_F0 + 0.1
+    # each end of the band is crossed within the step that reaches it (ξ < 1e-12 lies
+    # within 1e-5 K of A_f⁰ on the cosine), so the wire's temperature there overshoots
+    # the band's end by at most that step's rise
+    T_heat = T[heat]
+    begin, end = np.flatnonzero(xi[heat] < 1.0)[0], np.flatnonzero(xi[heat] < 1e-12)[0]
+    assert A_S0 <= T_heat[begin] <= A_S0 + (T_heat[begin] - T_heat[begin - 1])
+    assert A_F0 - 1e-5 < T_heat[end] <= A_F0 + (T_heat[end] - T_heat[end - 1])
     np.testing.assert_allclose(xi[heat], major_heating(T[heat]), atol=2e-3)
     assert np.all(xi[cool][T[cool] > M_S0] < 1e-12)
     assert np.all(xi[cool][T[cool] < M_F0] == 1.0)
