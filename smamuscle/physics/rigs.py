@@ -5,7 +5,7 @@ Isometric (``sma-two-state``, ``sma-kalman``, …): N = 50 Flexinol 0.100 mm LT 
 wires (:class:`~smamuscle.physics.wire.WireParams`), installed at 0.35 % and trained in
 place, heated at up to the datasheet's 0.2 A with the driver holding a heated wire at
 90 °C (9 K above A_f at the ~205 MPa hot isometric stress, so a unit 3σ warm still
-finishes; well below Flexinol's ~100 °C overheating), 0.4 s control period, 5 ms
+finishes; well below Flexinol's ~100 °C overheating), 0.4 s control period, 10 ms
 physics step (the convergence study, :mod:`smamuscle.physics.convergence`), per-unit
 manufacturing variability on (:class:`~smamuscle.physics.wire.Variability`: 1.5 %
 diameter, 0.02 % length, 2 K transformation temperatures). With these, calibration

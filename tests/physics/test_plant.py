@@ -32,7 +32,7 @@ def test_the_plant_is_frozen_configuration_and_a_physical_plant():
     plant = _plant()
     with pytest.raises(AttributeError):
         plant.n_units = 9
-    assert plant.n_sub == 20 and plant.control_period_s == 0.1 and plant.output_unit == "N"   # 5 ms default
+    assert plant.n_sub == 10 and plant.control_period_s == 0.1 and plant.output_unit == "N"   # 10 ms default
     assert isinstance(plant, PhysicalPlant)
 
 

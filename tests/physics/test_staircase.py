@@ -22,7 +22,8 @@ pytestmark = pytest.mark.physics
 
 def _small(scene, output, n_units=4):
     return PhysicsPlant(agent_model=markov.two_state(), n_units=n_units,
-                        rig=Rig(scene, output, WireParams(), control_period_s=0.1, hold_temperature_C=70.0))
+                        rig=Rig(scene, output, WireParams(), control_period_s=0.1, physics_step_s=0.005,
+                                hold_temperature_C=70.0))
 
 
 def test_position_output_reads_the_load_slide_in_mm_and_force_the_load_cell():
