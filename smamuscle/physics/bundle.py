@@ -157,7 +157,8 @@ class UserScene:
     a private copy of its spec, the bundles' names in the order of the plant's wires and
     broadcast, and the SHA-256 of its MJCF text, which is its identity (two scenes are equal
     when their models are). The physics plant steps it like a built-in scene
-    (``Rig(scene=UserScene.of(spec, flexor, extensor))``), with the rig's wire in every bundle.
+    (``Rig(scene=UserScene.of(spec, flexor, extensor), physics_step_s=...)``, a step of its
+    own: the default is the isometric scene's), with the rig's wire in every bundle.
     """
 
     spec: mujoco.MjSpec = field(repr=False, compare=False)

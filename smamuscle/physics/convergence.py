@@ -175,7 +175,8 @@ def _cell(row: dict, pattern: str, digits: int) -> str:
     v = row["patterns"][pattern]
     if v["failure"]:
         return "diverged (fails)"
-    verdict = "" if v["of_tolerance"] <= TOLERANCE_MARGIN else ", fails" if not v["passes"] else ", past the margin"
+    verdict = "" if _in_hand(row, pattern) else ", fails" if not v["passes"] else \
+        f", past the {TOLERANCE_MARGIN * 100:.0f} % margin"
     share = f"{v['of_tolerance'] * 100:.0f} %{verdict}"
     return f"{v['worst']:#.{digits}g} {row['unit']} ({share})"
 
@@ -200,7 +201,7 @@ def summary_line(scene: str, rows: list[dict], limit: float) -> str:
         next_text = f"{later[0]['physics_step_s'] * 1e3:g} ms: " + ", ".join(
             f"{p} {_cell(later[0], p, 2)}" for p in failing)
     else:
-        next_text = f"{beyond[0] * 1e3:g} ms: past the 10 % margin" if beyond else "none"
+        next_text = f"{beyond[0] * 1e3:g} ms: past the {(1 - STABLE_MARGIN) * 100:.0f} % margin" if beyond else "none"
     step = f"{chosen * 1e3:g} ms" if chosen else "none"
     return f"| {scene} | {_limit_text(limit)} | {step} | {deviations} | {next_text} |"
 

@@ -107,7 +107,10 @@ class Rig:
     ``control_period_s`` must be an integer multiple of ``physics_step_s``, which must lie
     below the scene's stable limit (checked by :class:`PhysicsPlant`). The defaults are the
     isometric rig's, and the physics parameters' defaults (:data:`smamuscle.physics.rigs.RIGS`
-    sets the other rigs' own).
+    sets the other rigs' own). Its 10 ms step was chosen for a scene with nothing to
+    integrate: a rig on another scene, a user's among them, should set its own
+    ``physics_step_s`` (the joint's 1 ms is a safe start; check it as
+    :mod:`smamuscle.physics.convergence` does).
 
     ``drive`` (:data:`DRIVES`): ``"current"`` limits the driver's current to
     ``heater_current_A``; ``"voltage"`` switches ``supply_voltage_V`` (PWM, duty d gives

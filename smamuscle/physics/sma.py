@@ -397,6 +397,8 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     if moving.size:
         if k.n > 1:                                 # a new copy of every class fraction
             classes = np.array(_classes(state, k.n), dtype=np.float64, order="C")
+        # (inverse_phi may be a pooled work array of the thermal step: _at gathers a copy
+        # before anything else takes the pool)
         _transform(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes,
                    _at(inverse_phi, shape, moving))
 
@@ -470,8 +472,9 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
 
     A wire transforms one way in a step (heating if any class lies beyond its heating
     bound). As it transforms by m = |Δξ|, its band position u (x on heating, M_s⁰ − y on
-    cooling) falls by loss(m) = L(m) m + |σ⁺(m) − σ⁺*| / C: L(m) ≥ ΔH/c is the latent heat
-    and the work of the transformation strain at the step's mean stress, σ(m) = σ* +
+    cooling) falls by loss(m) = L(m) m + |σ⁺(m) − σ⁺*| / C: L(m) ≥ φ(q) ΔH/c is what the
+    wire keeps of the latent heat and the work of the transformation strain at the step's
+    mean stress, σ(m) = σ* +
     (dσ/dξ) Δξ the stress at fixed strain, where it opposes the step
     (a slack wire that tightens as it contracts counts from the moment it is taut). Each
     class k moves to its bound at the end, gap_k(m) = b_k(u* − loss(m)) − ξ_k (offsets that
@@ -496,7 +499,7 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
     h = heating[:, None]
     band = np.where(h, x, y)                                                  # u* of each class
     per_K = np.broadcast_to(np.where(h, gA, gM), (xi0.size, 1))              # 1/width
-    # heat per unit ξ over c, K: ΔH/c plus the work of the transformation strain, σ⁺ ε_L dη/dξ / (ρ c)
+    # heat per unit ξ over c that the wire keeps, K: φ(q) (ΔH/c + σ⁺ ε_L (dη/dξ)/(ρ c), the work)
     share_A, g = eta0 / np.maximum(xi0, 1e-300), _oriented(c, sig)[0]
     share = np.where(heating, share_A, g)
     L_c, work = c.L_c / inverse_phi, c.work / inverse_phi * share     # K per unit ξ; and per Pa, the work
@@ -510,8 +513,8 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
     inv_C, s0 = np.where(heating, c.inv_CA, c.inv_CM), np.maximum(sig, 0.0)
 
     def heat(m, r=slice(None)):
-        """L(m): ΔH/c plus the work at the mean of σ⁺* and σ⁺(m) (the trapezoid of a linear
-        σ(m): exact for it), K per unit ξ; σ⁺(m) and dσ⁺/dm."""
+        """L(m): φ(q) (ΔH/c plus the work at the mean of σ⁺* and σ⁺(m), the trapezoid of a
+        linear σ(m): exact for it), K per unit ξ; σ⁺(m) and dσ⁺/dm."""
         stressed = sig[r] + rate[r] * m
         taut = stressed > 0.0
         L_r = L_c if np.ndim(L_c) == 0 else L_c[r]

@@ -39,3 +39,24 @@ def test_default_step_is_the_largest_that_converges_under_both_patterns(scene):
     for pattern in convergence.PATTERNS:
         assert convergence.chosen_step_s(rows, pattern) >= default, table
     assert all(row["passes"] for row in rows if row["physics_step_s"] <= default), table
+
+
+def _row(step_s, **shares):
+    """A study row at ``step_s`` whose patterns deviate by these shares of the tolerance."""
+    patterns = {p: {"worst": share, "of_tolerance": share, "passes": share <= 1.0, "period": 0, "failure": None}
+                for p, share in shares.items()}
+    return {"scene": "isometric", "physics_step_s": step_s, "unit": "N", "patterns": patterns,
+            "passes": all(v["passes"] for v in patterns.values())}
+
+
+def test_the_default_keeps_the_tolerance_margin_in_hand():
+    """A step that passes but uses more than TOLERANCE_MARGIN of the tolerance is not chosen,
+    nor anything past it; the summary names the margin it is past."""
+    assert convergence.TOLERANCE_MARGIN == 0.8
+    rows = [_row(0.005, random=0.2, together=0.3), _row(0.01, random=0.4, together=0.79),
+            _row(0.02, random=0.5, together=0.98), _row(0.05, random=0.6, together=0.7)]
+    assert convergence.chosen_step_s(rows) == 0.01
+    assert convergence.chosen_step_s(rows, "random") == 0.05
+    assert rows[2]["passes"]                                         # within the tolerance, past the margin
+    line = convergence.summary_line("isometric", rows, float("inf"))
+    assert "| 10 ms |" in line and "20 ms: together 0.98 N (98 %, past the 80 % margin)" in line, line

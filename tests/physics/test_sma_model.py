@@ -99,13 +99,34 @@ def test_energy_balance_over_a_heating_cooling_cycle():
     assert 0.1 * joule[0] < latent < joule[0]             # latent heat matters in this cycle
 
 
+def test_energy_balance_closes_with_natural_convection_and_per_unit_wires():
+    """h(T) (Churchill–Chu) and per-unit wires, slack (no stress, so no work) through a
+    full M→A→M cycle at 4 ms: Joule in = Δ(sensible + latent) + convected out, where the
+    convected heat books the share 1 − φ(q) of each step's heat of transformation that the
+    air took while it was released (S4); without the step's next state it is short by that."""
+    params = WIRE.with_variability(np.random.default_rng(5), (3,), Variability(diameter_cv=0.03, temperature_sd_K=2.0))
+    dt, n_on, n = 4e-3, 400, 2000
+    current = np.where(np.arange(n) < n_on, params.rated_current_A, 0.0)
+    tr = run(params, current, np.full((n, 3), SLACK), dt_s=dt, shape=(3,))
+    states = tr["states"]
+    assert tr["xi"].min() < 1e-12 and np.all(tr["xi"][-1] == 1.0) and np.all(tr["F"] == 0.0)
+    booked = np.array([sma.step_energy_J(params, s, i, dt, after) for s, i, after in zip(states[:-1], current,
+                                                                                        states[1:])])
+    unbooked = np.array([sma.step_energy_J(params, s, i, dt) for s, i in zip(states[:-1], current)])
+    joule = booked[:, 0].sum(axis=0)
+    stored = sma.stored_energy_J(params, states[-1]) - sma.stored_energy_J(params, states[0])
+    np.testing.assert_allclose(joule - booked[:, 1].sum(axis=0), stored, rtol=0, atol=1e-12 * joule.max())
+    missed = np.abs(joule - unbooked[:, 1].sum(axis=0) - stored)
+    assert np.all(missed > 1e-5 * joule), missed / joule      # the air's share of the heat, 4e-5 of the Joule heat
+
+
 def test_the_heat_of_transformation_pays_for_the_work_under_a_dead_load():
     """The default wire under 172 MPa (1.35 N), heated 2.5 s at 0.2 A (4 ms steps): the
     Joule heat that neither the air took nor the wire stored as sensible and latent heat is
     the work the recovered strain did, σ ε_L V Δη = 5.40 mJ, to the step's first-order error
-    (3.9 % at 4 ms, 1.9 % at 2 ms, measured: the step's work uses the stress at fixed strain,
+    (4.0 % at 4 ms, 2.0 % at 2 ms, measured: the step's work uses the stress at fixed strain,
     which the dead load then restores); cooled back to 7 s, the load's work on the forming
-    martensite returns it (a net 0.33 mJ of the 5.4)."""
+    martensite returns it (a net 0.34 mJ of the 5.4)."""
     sigma, dt, n_on, n = 172e6, 4e-3, 625, 1750
     state = sma.initial_state(WIRE, (1,), sma.oriented_share(WIRE, sigma))
     states, currents = [state], np.where(np.arange(n) < n_on, WIRE.rated_current_A, 0.0)
