@@ -57,5 +57,5 @@ flexor, extensor = (attach_bundle(spec, side, origin=f"{side}_origin", insertion
 arm = UserScene.of(spec, flexor, extensor, name="two-link arm")
 plant = rigs.user_joint(arm, Limb(moment_arm_m=0.005, level_gravity_torque_N_m=0.0))    # flat: no gravity torque
 SCENARIO = compose("two-link-arm", "the elbow of a two-link planar arm of the user's, turned by SMA bundles, "
-                   "tracks a sine", plant, controllers.RECIPES["joint"], ANGLE_SINE, preview_steps=2,
+                   "tracks a sine", plant, controllers.RECIPES["joint"], ANGLE_SINE, preview_steps=1,
                    physics_step_s=0.001)        # the joint's converged step (its fastest mode: 701 rad/s)

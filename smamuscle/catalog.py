@@ -74,7 +74,7 @@ CATALOG = {
     "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps -15, 0, +15°",
                             {"y_ref_start": -15.0, "y_ref": 15.0, "staircase_levels": 3, "level_steps": 25}),
     "sma-joint-sine": Entry(JOINT, "joint", ANGLE_SINE, f"{ON_JOINT}; the joint angle (deg) tracks a sine, "
-                            "amplitude_deg at frequency_Hz, previewed 2 steps ahead", {"preview_steps": 2}),
+                            "amplitude_deg at frequency_Hz, previewed 1 step ahead", {"preview_steps": 1}),
 }
 
 

@@ -103,7 +103,7 @@ def test_the_readmes_ten_lines_are_the_two_link_arm_script():
 def test_the_scenarios_parameters_reach_the_joint_controller():
     setup = catalog.load("sma-joint-sine").with_parameters(co_contraction=0.2, angle_gain_per_deg=0.07).setup()
     policy = setup.policy
-    assert (policy.co_contraction, policy.angle_gain_per_deg, policy.preview_steps) == (0.2, 0.07, 2)
+    assert (policy.co_contraction, policy.angle_gain_per_deg, policy.preview_steps) == (0.2, 0.07, 1)
     assert policy.limb.moment_arm_m == 0.005
     assert policy.limb.level_gravity_torque_N_m == pytest.approx(0.02 * 9.81 * 0.05)         # m g r_c
     assert policy.n_units == 50 and catalog.load("sma-joint-step").parameters.preview_steps == 0
