@@ -110,8 +110,16 @@ class Bench:
                    f"{bare / loop:.0%} of bare")
 
     def sma_kalman_montecarlo(self) -> Row:
-        wall = _timed(lambda: montecarlo(catalog.load("sma-kalman"), self.physics_runs))
-        return Row("sma_kalman_mc_1000", f"sma-kalman Monte Carlo, {self.physics_runs} runs", wall, "s")
+        return self._physics_montecarlo("sma_kalman_mc_1000", "sma-kalman")
+
+    def _physics_montecarlo(self, row_id: str, name: str) -> Row:
+        """``smamuscle montecarlo NAME --runs R``: on its default worker processes."""
+        from .campaign import montecarlo_on_workers, montecarlo_workers
+        from .campaign_executors import cores
+        sc = catalog.load(name)
+        workers = montecarlo_workers(sc, self.physics_runs, cores())
+        wall = _timed(lambda: montecarlo_on_workers(sc, self.physics_runs))
+        return Row(row_id, f"{name} Monte Carlo, {self.physics_runs} runs ({workers} worker processes)", wall, "s")
 
     def sma_kalman_single_run(self) -> Row:
         sc = catalog.load("sma-kalman")
@@ -131,8 +139,7 @@ class Bench:
                    ratio_text=f"real-time factor {simulated / one:.1f}x")
 
     def physics_joint_montecarlo(self) -> Row:
-        wall = _timed(lambda: montecarlo(catalog.load("sma-joint-step"), self.physics_runs))
-        return Row("physics_joint_mc_1000", f"sma-joint-step Monte Carlo, {self.physics_runs} runs", wall, "s")
+        return self._physics_montecarlo("physics_joint_mc_1000", "sma-joint-step")
 
     def recording_overhead(self) -> Row:
         """Wall time of one recorded sma-kalman run (to a temporary .rrd) vs the same run unrecorded."""

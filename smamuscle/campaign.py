@@ -486,14 +486,62 @@ def disk_bytes(campaign: Campaign, out: Path) -> int:
 # --- running one chunk ---------------------------------------------------------------------
 
 def run_chunk(chunk: Chunk, n_threads: int | None, seed: int, steps: int | None) -> dict:
-    """The per-run results of ``chunk`` (plain arrays; pure: no file is touched);
-    ``n_threads`` is the executor's, for a physics plant (results do not depend on it)."""
+    """The per-run results of ``chunk`` (plain arrays; pure: no file is touched): its run
+    indices under ``"run"`` and :func:`~smamuscle.montecarlo.run_batch`'s, of which the
+    campaign keeps :data:`RUN_COLUMNS`; ``n_threads`` is the executor's, for a physics
+    plant (results do not depend on it)."""
     from .montecarlo import run_batch
     _, setup = build(chunk.cell, n_threads)
     y_ref = setup.reference_values(steps or setup.horizon)
     runs = np.arange(chunk.first, chunk.first + chunk.count)
-    result = run_batch(setup, y_ref, seed, runs, retire=not metrics.is_tracking(y_ref))
-    return {"run": runs, **{k: result[k] for k in RUN_COLUMNS if k not in ("cell", "run")}}
+    return {"run": runs, **run_batch(setup, y_ref, seed, runs, retire=not metrics.is_tracking(y_ref))}
+
+
+#: a worker process's fewest runs in a Monte Carlo: fewer are not worth its start (about 0.7 s)
+MIN_RUNS_PER_WORKER = 64
+
+
+def montecarlo_workers(scenario, n_runs: int, cores: int) -> int:
+    """The worker processes ``smamuscle montecarlo`` uses by default: one per core for a
+    physics scenario (one with a ``wire``: its wire model holds the GIL, so its threads
+    hardly overlap), at least :data:`MIN_RUNS_PER_WORKER` runs each; one (this process) for
+    the paper's plants, which a process would take longer to start than to run."""
+    if "wire" not in scenario.parameters or scenario.source is None:
+        return 1
+    return max(1, min(cores, n_runs // MIN_RUNS_PER_WORKER))
+
+
+def montecarlo_on_workers(scenario, n_runs: int, workers: int | None = None, batch_size: int = 10_000,
+                          **options):
+    """:func:`~smamuscle.montecarlo.montecarlo` (``options`` are its own) on ``workers``
+    processes, by default :func:`montecarlo_workers`'s, each with a block of about
+    ``n_runs / workers`` runs; in this process for one."""
+    from . import campaign_executors as executors
+    from .montecarlo import montecarlo
+    workers = workers or montecarlo_workers(scenario, n_runs, executors.cores())
+    if workers <= 1:
+        return montecarlo(scenario, n_runs, batch_size=batch_size, **options)
+    pool = executors.Processes(workers)
+    try:
+        return montecarlo(scenario, n_runs, batch_size=min(batch_size, -(-n_runs // workers)),
+                          run_blocks=montecarlo_blocks(pool), **options)
+    finally:
+        pool.close()
+
+
+def montecarlo_blocks(executor):
+    """A :class:`~smamuscle.montecarlo.RunBlocks` on ``executor``: each block of runs is a
+    chunk of a one-cell campaign (:func:`run_chunk`) whose worker builds the scenario again
+    from its ``source`` and parameters, so every run is the run it is in this process."""
+    def run_blocks(scenario, seed: int, n_steps: int, blocks: list[np.ndarray]):
+        if scenario.source is None:
+            raise ValueError(f"{scenario.name}: worker processes build a scenario from its name or script "
+                             "(smamuscle.catalog.load); this one was composed in Python: run it in this process")
+        cell = Cell(0, scenario.source, tuple(scenario.parameters.as_dict().items()), 0)
+        task = functools.partial(run_chunk, seed=seed, steps=n_steps)
+        for _, result in executor.results(task, [Chunk(cell, int(b[0]), len(b)) for b in blocks]):
+            yield result
+    return run_blocks
 
 
 ARROW_TYPES = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}

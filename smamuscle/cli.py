@@ -173,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--seed", type=seed_number, default=0)
     mc.add_argument("--steps", type=positive_int, help="horizon in control steps")
     mc.add_argument("--batch-size", type=positive_int, default=10_000)
+    mc.add_argument("--workers", type=positive_int,
+                    help="worker processes (default: one per core for a physics scenario of at least 64 runs "
+                         "each, else 1); the results do not depend on it")
     mc.add_argument("--json", type=_output(".json"))
     mc.add_argument("--plot", type=_output(".png"), help="write the settling histogram")
     mc.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording: histogram + 3 example runs")
@@ -540,14 +543,12 @@ def _print_viewing_advice(path: Path) -> None:
 
 
 def cmd_montecarlo(args) -> int:
-    from .montecarlo import montecarlo
     scenario = _scenario(args.scenario, args.settings)
     setup = _setup(scenario)
     _check_memory("--runs", args.runs, 64)    # per-run results (settling, overshoot, horizon)
     if args.steps:
         _check_memory("--steps", args.steps, 8 * min(args.runs, args.batch_size))   # the batch's outputs
-    result = montecarlo(scenario, args.runs, seed=args.seed, batch_size=args.batch_size,
-                        n_steps=args.steps, progress=True, setup=setup)
+    result = _montecarlo_on_workers(scenario, setup, args)
     if args.json:                             # the files first: a closed stdout must not cost them
         _write_json(args.json, result.to_json())
     if args.plot:
@@ -897,6 +898,16 @@ def _check_scheduler(address: str) -> None:
     except (ValueError, TypeError) as problem:
         raise UsageError(f"--scheduler {address!r} is not a Dask scheduler address ({_one_line(problem)}); "
                          "give tcp://HOST:PORT") from None
+
+
+def _montecarlo_on_workers(scenario, setup, args):
+    from .campaign import montecarlo_on_workers
+    from .campaign_executors import WorkerLost
+    try:
+        return montecarlo_on_workers(scenario, args.runs, args.workers, args.batch_size, seed=args.seed,
+                                     n_steps=args.steps, progress=True, setup=setup)
+    except WorkerLost as problem:
+        raise Failure(f"{scenario.name}: {problem}; run again, or with --workers 1") from None
 
 
 def _local_workers(args, n_chunks: int) -> int:

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -221,13 +223,23 @@ def run_batch(setup, y_ref: np.ndarray, seed: int, runs: np.ndarray, retire: boo
             "dead_fraction": dead, **wear(setup.plant, n)}
 
 
+class RunBlocks(Protocol):
+    """Runs blocks of a Monte Carlo's runs somewhere else (worker processes:
+    :func:`smamuscle.campaign.montecarlo_blocks`) and yields, as each block finishes, in
+    any order, its :func:`run_batch` result with its run indices under ``"run"``."""
+
+    def __call__(self, scenario, seed: int, n_steps: int, blocks: list[np.ndarray]) -> Iterator[dict]: ...
+
+
 def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
-               n_steps: int | None = None, progress: bool = False, setup=None) -> MonteCarloResult:
+               n_steps: int | None = None, progress: bool = False, setup=None,
+               run_blocks: RunBlocks | None = None) -> MonteCarloResult:
     """Settling statistics of ``n_runs`` runs (indices 0..n_runs-1) of ``scenario``.
 
     The horizon is ``n_steps``, else the scenario's Monte Carlo horizon. ``progress``
     shows a progress bar on stderr (when it is a terminal). ``setup`` is
-    ``scenario.setup()``, built here unless given."""
+    ``scenario.setup()``, built here unless given. The runs go in blocks of ``batch_size``,
+    one after another in this process, or on ``run_blocks``: the same numbers either way."""
     if n_runs < 1:
         raise ValueError(f"runs must be >= 1, got {n_runs}")
     if batch_size < 1:
@@ -237,12 +249,17 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
     y_ref = setup.reference_values(n_steps)
     tracking = metrics.is_tracking(y_ref)         # a run settled on one level of a staircase goes on
     started = time.perf_counter()
-    parts = []
+    blocks = [np.arange(first, min(first + batch_size, n_runs)) for first in range(0, n_runs, batch_size)]
+    parts: list[dict] = []
     with ProgressBar(n_runs, "runs", enabled=progress) as bar:
-        for first in range(0, n_runs, batch_size):
-            runs = np.arange(first, min(first + batch_size, n_runs))
-            parts.append(run_batch(setup, y_ref, seed, runs, retire=not tracking, observers=(bar.retirements(),)))
-            bar.set_done(int(runs[-1]) + 1)
+        def here(scenario, seed, n_steps, blocks):
+            for runs in blocks:
+                yield {"run": runs, **run_batch(setup, y_ref, seed, runs, retire=not tracking,
+                                                observers=(bar.retirements(),))}
+        for part in (run_blocks or here)(scenario, seed, n_steps, blocks):
+            parts.append(part)
+            bar.set_done(sum(len(p["run"]) for p in parts))
+    parts.sort(key=lambda p: int(p["run"][0]))
     result = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     nis, dead = result["nis_mean"], result["dead_fraction"]
     physical = np.isfinite(result[WEAR[0]]).all()

@@ -77,12 +77,16 @@ class Setup:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A named experiment: typed parameters and the function that builds it from them."""
+    """A named experiment: typed parameters and the function that builds it from them.
+    ``source`` is what :func:`smamuscle.catalog.load` made it from (a catalog name or a
+    script's absolute path), from which a worker process builds it again; None for a
+    scenario composed in Python."""
 
     name: str
     description: str
     parameters: Parameters
     build: Callable[[Parameters], Setup]
+    source: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.parameters, Parameters):

@@ -1,0 +1,62 @@
+"""A Monte Carlo on worker processes is the Monte Carlo of this process, run for run."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smamuscle import campaign, catalog, scenario
+from smamuscle import campaign_executors as executors
+from smamuscle.cli import main
+from smamuscle.montecarlo import montecarlo
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _same(a, b):
+    for name in ("settling_steps", "overshoots", "rms_errors"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert a.wear.keys() == b.wear.keys()
+    for name in a.wear:
+        np.testing.assert_array_equal(a.wear[name], b.wear[name])
+
+
+@pytest.mark.parametrize("source", ["sma-kalman", str(ROOT / "scenarios" / "faults" / "stuck_heaters.py")])
+def test_runs_on_worker_processes_are_the_runs_of_this_process(source):
+    sc = catalog.load(source).with_parameters(n_units=12, y_ref=10.0)
+    here = montecarlo(sc, 6, seed=3, batch_size=6, n_steps=12)
+    pool = executors.Processes(2)
+    try:
+        there = montecarlo(sc, 6, seed=3, batch_size=2, n_steps=12, run_blocks=campaign.montecarlo_blocks(pool))
+    finally:
+        pool.close()
+    _same(here, there)
+
+
+def test_a_scenario_composed_in_python_is_refused_by_worker_processes_with_the_fix():
+    sc = catalog.load("sma-kalman")
+    composed = scenario.Scenario(sc.name, sc.description, sc.parameters, sc.build)
+    blocks = campaign.montecarlo_blocks(executors.InProcess())
+    with pytest.raises(ValueError, match="composed in Python: run it in this process"):
+        montecarlo(composed, 2, n_steps=2, run_blocks=blocks)
+
+
+def test_the_cli_gives_the_same_numbers_on_any_number_of_workers(tmp_path):
+    reports = []
+    for workers in (1, 2):
+        report = tmp_path / f"workers-{workers}.json"
+        assert main(["montecarlo", "sma-kalman", "--runs", "5", "--steps", "10", "--set", "n_units=12",
+                     "--set", "y_ref=10", "--workers", str(workers), "--json", str(report)]) == 0
+        reports.append(json.loads(report.read_text()))
+    for report in reports:
+        report.pop("wall_time_s")
+    assert reports[0] == reports[1]
+
+
+def test_a_physics_scenario_takes_a_worker_per_core_of_64_runs_and_the_paper_none():
+    kalman, paper = catalog.load("sma-kalman"), catalog.load("paper-kalman")
+    assert [campaign.montecarlo_workers(kalman, runs, cores=2) for runs in (1, 127, 128, 1000)] == [1, 1, 2, 2]
+    assert campaign.montecarlo_workers(paper, 10_000, cores=2) == 1
+    assert catalog.load("sma-kalman").source == "sma-kalman"
+    script = ROOT / "scenarios" / "faults" / "stuck_heaters.py"
+    assert catalog.load(str(script)).source == str(script.resolve())
