@@ -1,7 +1,8 @@
 """Monte Carlo campaigns: many seeded runs of one scenario, summarised.
 
 Run k of a campaign with seed S is the same run as ``simulate(scenario, S, [k])``,
-whatever the batch size: runs are simulated in batches of ``batch_size`` and, under a
+whatever the batch size and wherever the batches run (in this process, or on worker
+processes: ``run_blocks``): runs are simulated in batches of ``batch_size`` and, under a
 constant reference, each run retires as soon as it has settled (under a tracking one,
 a staircase or a sine, every run goes on to the horizon), so only what the statistics need is kept
 (settling step and peak excess over y_ref per run, not every covariance of every
