@@ -119,7 +119,8 @@ class Bench:
         sc = catalog.load(name)
         workers = montecarlo_workers(sc, self.physics_runs, cores())
         wall = _timed(lambda: montecarlo_on_workers(sc, self.physics_runs))
-        return Row(row_id, f"{name} Monte Carlo, {self.physics_runs} runs ({workers} worker processes)", wall, "s")
+        on = f"{workers} worker processes" if workers > 1 else "one process"
+        return Row(row_id, f"{name} Monte Carlo, {self.physics_runs} runs ({on})", wall, "s")
 
     def sma_kalman_single_run(self) -> Row:
         sc = catalog.load("sma-kalman")

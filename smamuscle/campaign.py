@@ -42,9 +42,10 @@ import re
 import sys
 import time
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -57,13 +58,16 @@ from .files import replace_atomically, strict, write_json
 from .params import ParameterError
 from .plant import WEAR
 
+if TYPE_CHECKING:
+    from .montecarlo import MonteCarloResult, RunBlocks
+    from .scenario import Scenario
+
 KEYS = ("scenario", "runs", "seed", "steps", "chunk_runs", "set", "grid", "cells")
 DEFAULT_CHUNK_RUNS = 100
 #: the columns of every run, beside the axes, and their types
 RUN_TYPES = {"cell": np.int32, "run": np.int64, "settling_step": np.int32, "overshoot": np.float64,
              "rms_error": np.float64, "steps": np.int32, "nis_mean": np.float64,
              **{k: np.float64 for k in WEAR}}
-RUN_COLUMNS = tuple(RUN_TYPES)
 #: the per-run columns summarised for every cell in summary.json, beside the settling step
 SUMMARISED = ("overshoot", "rms_error", *WEAR)
 
@@ -488,7 +492,7 @@ def disk_bytes(campaign: Campaign, out: Path) -> int:
 def run_chunk(chunk: Chunk, n_threads: int | None, seed: int, steps: int | None) -> dict:
     """The per-run results of ``chunk`` (plain arrays; pure: no file is touched): its run
     indices under ``"run"`` and :func:`~smamuscle.montecarlo.run_batch`'s, of which the
-    campaign keeps :data:`RUN_COLUMNS`; ``n_threads`` is the executor's, for a physics
+    campaign keeps the columns of :data:`RUN_TYPES`; ``n_threads`` is the executor's, for a physics
     plant (results do not depend on it)."""
     from .montecarlo import run_batch
     _, setup = build(chunk.cell, n_threads)
@@ -501,24 +505,27 @@ def run_chunk(chunk: Chunk, n_threads: int | None, seed: int, steps: int | None)
 MIN_RUNS_PER_WORKER = 64
 
 
-def montecarlo_workers(scenario, n_runs: int, cores: int) -> int:
+def montecarlo_workers(scenario: Scenario, n_runs: int, cores: int) -> int:
     """The worker processes ``smamuscle montecarlo`` uses by default: one per core for a
     physics scenario (one with a ``wire``: its wire model holds the GIL, so its threads
     hardly overlap), at least :data:`MIN_RUNS_PER_WORKER` runs each; one (this process) for
-    the paper's plants, which a process would take longer to start than to run."""
+    the paper's plants, which a process would take longer to start than to run; one for a
+    scenario without a :attr:`~smamuscle.scenario.Scenario.source` to build it from."""
     if "wire" not in scenario.parameters or scenario.source is None:
         return 1
     return max(1, min(cores, n_runs // MIN_RUNS_PER_WORKER))
 
 
-def montecarlo_on_workers(scenario, n_runs: int, workers: int | None = None, batch_size: int = 10_000,
-                          **options):
+def montecarlo_on_workers(scenario: Scenario, n_runs: int, workers: int | None = None,
+                          batch_size: int = 10_000, **options) -> MonteCarloResult:
     """:func:`~smamuscle.montecarlo.montecarlo` (``options`` are its own) on ``workers``
     processes, by default :func:`montecarlo_workers`'s, each with a block of about
-    ``n_runs / workers`` runs; in this process for one."""
+    ``n_runs / workers`` runs on cores / workers threads (whatever ``n_threads``); in this
+    process for one. The workers are spawned: a script that calls this needs
+    ``if __name__ == "__main__":`` around it."""
     from . import campaign_executors as executors
     from .montecarlo import montecarlo
-    workers = workers or montecarlo_workers(scenario, n_runs, executors.cores())
+    workers = min(workers or montecarlo_workers(scenario, n_runs, executors.cores()), n_runs)
     if workers <= 1:
         return montecarlo(scenario, n_runs, batch_size=batch_size, **options)
     pool = executors.Processes(workers)
@@ -529,14 +536,15 @@ def montecarlo_on_workers(scenario, n_runs: int, workers: int | None = None, bat
         pool.close()
 
 
-def montecarlo_blocks(executor):
+def montecarlo_blocks(executor) -> RunBlocks:
     """A :class:`~smamuscle.montecarlo.RunBlocks` on ``executor``: each block of runs is a
     chunk of a one-cell campaign (:func:`run_chunk`) whose worker builds the scenario again
     from its ``source`` and parameters, so every run is the run it is in this process."""
-    def run_blocks(scenario, seed: int, n_steps: int, blocks: list[np.ndarray]):
+    def run_blocks(scenario: Scenario, seed: int, n_steps: int, blocks: list[np.ndarray]) -> Iterator[dict]:
         if scenario.source is None:
             raise ValueError(f"{scenario.name}: worker processes build a scenario from its name or script "
-                             "(smamuscle.catalog.load); this one was composed in Python: run it in this process")
+                             "(smamuscle.catalog.load); this one was composed or given another build in "
+                             "Python: run it in this process")
         cell = Cell(0, scenario.source, tuple(scenario.parameters.as_dict().items()), 0)
         task = functools.partial(run_chunk, seed=seed, steps=n_steps)
         for _, result in executor.results(task, [Chunk(cell, int(b[0]), len(b)) for b in blocks]):

@@ -93,7 +93,8 @@ class Processes:
             for future in as_completed(futures):
                 yield futures[future], future.result()
         except BrokenProcessPool:
-            raise WorkerLost("a worker process died (killed, or out of memory)") from None
+            raise WorkerLost("a worker process died (killed, out of memory, or unable to start: a script that "
+                             "starts worker processes needs `if __name__ == \"__main__\":` around it)") from None
 
     def close(self) -> None:
         """Stop at once (again: a no-op): the chunks in flight are lost; resume runs them again."""

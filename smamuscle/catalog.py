@@ -99,17 +99,21 @@ def load(name_or_path: str) -> Scenario:
     """A registered scenario by name, or the ``SCENARIO`` of a scenario script (a .py path);
     its ``source`` says which, so that a worker process can load it again."""
     if name_or_path in CATALOG:
-        return dataclasses.replace(scenario(name_or_path), source=name_or_path)
+        return _from(name_or_path, scenario(name_or_path))
     path = Path(name_or_path)
     if path.suffix == ".py":
         if not path.is_file():
             raise ValueError(f"scenario script {name_or_path} does not exist; give the path of a .py file that "
                              "defines SCENARIO")
-        return dataclasses.replace(load_script(path), source=str(path.resolve()))
+        return _from(str(path.resolve()), load_script(path))
     close = difflib.get_close_matches(name_or_path, names(), n=3, cutoff=0.6)
     hint = f"did you mean {' or '.join(close)}? " if close else ""
     raise ValueError(f"unknown scenario {name_or_path!r}; {hint}`smamuscle list` shows them all, or give the "
                      "path of a scenario .py file")
+
+
+def _from(source: str, loaded: Scenario) -> Scenario:
+    return dataclasses.replace(loaded, origin=(source, loaded.build))
 
 
 def load_script(path: Path) -> Scenario:

@@ -174,8 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--steps", type=positive_int, help="horizon in control steps")
     mc.add_argument("--batch-size", type=positive_int, default=10_000)
     mc.add_argument("--workers", type=positive_int,
-                    help="worker processes (default: one per core for a physics scenario of at least 64 runs "
-                         "each, else 1); the results do not depend on it")
+                    help="worker processes (default: for a physics scenario, one per core but no more than one "
+                         "per 64 runs; else 1); each runs on cores / N threads, whatever n_threads; the results "
+                         "do not depend on N")
     mc.add_argument("--json", type=_output(".json"))
     mc.add_argument("--plot", type=_output(".png"), help="write the settling histogram")
     mc.add_argument("--rrd", type=_output(".rrd"), help="write a Rerun recording: histogram + 3 example runs")

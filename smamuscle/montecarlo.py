@@ -261,6 +261,9 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
             parts.append(part)
             bar.set_done(sum(len(p["run"]) for p in parts))
     parts.sort(key=lambda p: int(p["run"][0]))
+    if not np.array_equal(np.concatenate([p["run"] for p in parts]), np.arange(n_runs)):
+        raise RuntimeError(f"{scenario.name}: the blocks of runs came back incomplete; every run 0..{n_runs - 1} "
+                           "must come back once")
     result = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     nis, dead = result["nis_mean"], result["dead_fraction"]
     physical = np.isfinite(result[WEAR[0]]).all()

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -78,15 +78,23 @@ class Setup:
 @dataclass(frozen=True)
 class Scenario:
     """A named experiment: typed parameters and the function that builds it from them.
-    ``source`` is what :func:`smamuscle.catalog.load` made it from (a catalog name or a
-    script's absolute path), from which a worker process builds it again; None for a
-    scenario composed in Python."""
+    ``origin`` is what :func:`smamuscle.catalog.load` made it from and the build it got
+    (see :attr:`source`)."""
 
     name: str
     description: str
     parameters: Parameters
     build: Callable[[Parameters], Setup]
-    source: str | None = None
+    origin: tuple[str, Callable[[Parameters], Setup]] | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def source(self) -> str | None:
+        """The catalog name or script path (absolute) that :func:`smamuscle.catalog.load`
+        made this scenario from, from which a worker process builds it again; None for a
+        scenario composed in Python, or given another build since it was loaded."""
+        if self.origin is None or self.origin[1] is not self.build:
+            return None
+        return self.origin[0]
 
     def __post_init__(self):
         if not isinstance(self.parameters, Parameters):

@@ -1,4 +1,5 @@
 """A Monte Carlo on worker processes is the Monte Carlo of this process, run for run."""
+import dataclasses
 import json
 from pathlib import Path
 
@@ -33,12 +34,15 @@ def test_runs_on_worker_processes_are_the_runs_of_this_process(source):
     _same(here, there)
 
 
-def test_a_scenario_composed_in_python_is_refused_by_worker_processes_with_the_fix():
+def test_a_scenario_composed_or_given_another_build_in_python_stays_in_this_process():
     sc = catalog.load("sma-kalman")
     composed = scenario.Scenario(sc.name, sc.description, sc.parameters, sc.build)
-    blocks = campaign.montecarlo_blocks(executors.InProcess())
-    with pytest.raises(ValueError, match="composed in Python: run it in this process"):
-        montecarlo(composed, 2, n_steps=2, run_blocks=blocks)
+    rebuilt = dataclasses.replace(sc, build=lambda p: sc.build(p.with_values(y_ref=14.0)))
+    assert sc.with_parameters(n_units=60).source == "sma-kalman"
+    for other in (composed, rebuilt):
+        assert other.source is None and campaign.montecarlo_workers(other, 1000, cores=2) == 1
+        with pytest.raises(ValueError, match="given another build in Python: run it in this process"):
+            montecarlo(other, 2, n_steps=2, run_blocks=campaign.montecarlo_blocks(executors.InProcess()))
 
 
 def test_the_cli_gives_the_same_numbers_on_any_number_of_workers(tmp_path):
