@@ -49,7 +49,6 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from . import catalog, metrics
@@ -869,6 +868,8 @@ def _note(message: str) -> None:
 
 def read_runs(out: Path, campaign: Campaign | None = None) -> pa.Table:
     """Every run in ``out`` (only ``campaign``'s chunks, if given), sorted by cell and run."""
+    # imported here: pyarrow.dataset imports pandas (0.5 s), which a Monte Carlo worker never needs
+    import pyarrow.dataset as ds
     out = Path(out)
     source = out / "runs" if campaign is None else [str(out / "runs" / c.name) for c in campaign.chunks()]
     table = ds.dataset(source, format="parquet").to_table()

@@ -598,14 +598,11 @@ class PhysicsPlant:
 
     def _draw_wires(self, per_bundle: list) -> WireParams:
         """Each run's wires, bundle after bundle, from its bundles' variability streams."""
-        wire = self.bundle.wire
-        drawn = [[wire.with_variability(np.random.default_rng(s), (self.n_units,), self.rig.variability)
-                  for s in subsystem_seeds(seeds, VARIABILITY)] for seeds in per_bundle]     # [bundle][run]
-
-        def per_unit(name: str) -> np.ndarray:             # (n_runs, bundles · n_units)
-            return np.stack([np.concatenate([np.broadcast_to(getattr(p, name), (self.n_units,)) for p in run])
-                             for run in zip(*drawn)])
-        return wire.replace(**{name: per_unit(name) for name in PER_UNIT_FIELDS})
+        variability = self.rig.variability
+        normals = [[variability.normals(np.random.default_rng(s), (self.n_units,))
+                    for s in subsystem_seeds(seeds, VARIABILITY)] for seeds in per_bundle]     # [bundle][run]
+        z = np.stack([np.concatenate(run, axis=-1) for run in zip(*normals)], axis=1)   # (3, n_runs, wires)
+        return self.bundle.wire.varied(variability, *z)
 
     def _tally_wear(self) -> None:
         """The active runs' wear totals, at their positions since reset (a retired run keeps

@@ -553,12 +553,15 @@ class WireParams:
         length, temperature) whatever the spreads, so a zero spread gives exactly the
         nominal values and does not change which numbers later draws see.
         """
-        shape = tuple(shape)
-        z_d, z_l, z_t = (rng.standard_normal(shape) for _ in range(3))
-        shift = variability.temperature_sd_K * z_t
+        return self.varied(variability, *variability.normals(rng, shape))
+
+    def varied(self, variability: Variability, z_diameter, z_length, z_temperature) -> WireParams:
+        """A copy whose per-unit fields move by the standard normal arrays ``z_*`` as in
+        :meth:`with_variability` (which draws them; many runs' draws, stacked, make one copy)."""
+        shift = variability.temperature_sd_K * z_temperature
         return self.replace(
-            diameter_m=self.diameter_m * np.exp(variability.diameter_cv * z_d),
-            length_m=self.length_m * np.exp(variability.length_cv * z_l),
+            diameter_m=self.diameter_m * np.exp(variability.diameter_cv * z_diameter),
+            length_m=self.length_m * np.exp(variability.length_cv * z_length),
             austenite_start_K=self.austenite_start_K + shift,
             austenite_finish_K=self.austenite_finish_K + shift,
             martensite_start_K=self.martensite_start_K + shift,
@@ -687,6 +690,12 @@ class Variability:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"Variability.{name} must be a finite number >= 0, got {value!r}")
+
+    @staticmethod
+    def normals(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+        """The draws of :meth:`WireParams.with_variability`: three ``standard_normal(shape)``
+        arrays (diameter, length, temperature), stacked, shape (3,) + shape."""
+        return np.stack([rng.standard_normal(tuple(shape)) for _ in range(3)])
 
     @classmethod
     def none(cls) -> Variability:

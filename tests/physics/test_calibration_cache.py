@@ -70,3 +70,27 @@ def test_a_cache_file_that_is_not_text_is_reported_and_replaced(good, tmp_path, 
     result = calibrate._from_disk_or_calibrate(rig("isometric", rig_parameters("isometric")), path)
     assert good["K"] == result.K and str(path) in capsys.readouterr().err
     assert json.loads(path.read_text())["K"] == good["K"]
+
+
+def _parsed_imports(source):
+    """The oracle of calibrate._package_imports: Python's own parser."""
+    import ast
+    level = 2 if source.parent.name == "physics" else 1
+    found = set()
+    for node in ast.walk(ast.parse(source.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == level:
+            found |= {node.module} if node.module else {a.name for a in node.names}
+    return {name.split(".")[0] for name in found}
+
+
+def test_the_code_fingerprint_finds_every_relative_import_the_parser_finds(tmp_path):
+    from pathlib import Path
+    here = Path(calibrate.__file__).parent
+    for source in sorted(here.glob("*.py")) + sorted(here.parent.glob("*.py")):
+        assert calibrate._package_imports(source) == _parsed_imports(source), source.name
+    odd = tmp_path / "physics" / "odd.py"
+    odd.parent.mkdir()
+    odd.write_text("from .. import (markov,  # the chain\n    plant as p)\nfrom .. import control, \\\n    estimate\n"
+                   "if True:\n    from ..trace import Trace\nfrom . import sma\n")
+    assert calibrate._package_imports(odd) == _parsed_imports(odd) == {"markov", "plant", "control", "estimate",
+                                                                       "trace"}
