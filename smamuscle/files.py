@@ -94,3 +94,10 @@ def write_json(path: Path, payload) -> None:
         with open(tmp, "w") as f:
             f.write(text)
     replace_atomically(path, write)
+
+
+def cache_dir() -> Path:
+    """``$SMAMUSCLE_CACHE``, default ``~/.cache/smamuscle`` (also when it is empty or blank):
+    the calibrations and the compiled phase step."""
+    folder = os.environ.get("SMAMUSCLE_CACHE", "").strip()
+    return Path(folder) if folder else Path.home() / ".cache" / "smamuscle"

@@ -46,7 +46,6 @@ import dataclasses
 import functools
 import hashlib
 import json
-import os
 import re
 import sys
 from dataclasses import asdict, dataclass
@@ -58,7 +57,7 @@ import numpy as np
 
 from .. import markov
 from ..errors import CalibrationError
-from ..files import write_json
+from ..files import cache_dir, write_json
 from ..markov import PAPER_FORCE_ROW
 from ..plant import run_seeds
 from ..progress import ProgressBar
@@ -355,12 +354,6 @@ def check_contrast(rig: Rig, contracted: float, relaxed: float, n_units: int, wi
         raise CalibrationError(f"the {output} contrast between {both} is {contrast:.2f} of the contracted output, "
                                f"below the {MIN_CONTRAST:g} a usable model needs (heating turns {shed:.0%} of "
                                f"the wires to austenite, cooling {regained:.0%} back): likely {cause}")
-
-
-def cache_dir() -> Path:
-    """``$SMAMUSCLE_CACHE``, default ``~/.cache/smamuscle`` (also when it is empty or blank)."""
-    folder = os.environ.get("SMAMUSCLE_CACHE", "").strip()
-    return Path(folder) if folder else Path.home() / ".cache" / "smamuscle"
 
 
 def cache_key(rig: Rig, n_units: int = CALIBRATION_UNITS) -> str:

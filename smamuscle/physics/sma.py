@@ -67,10 +67,13 @@ sixth root a table of |ΔT|.
 """
 from __future__ import annotations
 
+import functools
+import os
 import threading
 import weakref
 from dataclasses import dataclass
 from types import SimpleNamespace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -297,7 +300,9 @@ _P = (1.570796326575687, -2.583856366738096, 1.2750813073618132, -0.299622852085
 
 def _progress(z):
     """(w, ½ sin π z) with w = ½(1 − cos π z), z clipped to [0, 1]; dw/dz = π · ½ sin π z."""
-    t = np.clip(z, 0.0, 1.0) - 0.5
+    t = np.maximum(z, 0.0)                        # the ufuncs: np.clip costs twice as much
+    np.minimum(t, 1.0, out=t)
+    t -= 0.5
     t2 = t * t
     w = _P[5] * t2
     for coefficient in _P[4:0:-1]:
@@ -306,7 +311,9 @@ def _progress(z):
     w += _P[0]
     w *= t
     w += 0.5
-    return w, np.sqrt(w * (1.0 - w))
+    half_sin = np.subtract(1.0, w)
+    half_sin *= w
+    return w, np.sqrt(half_sin, out=half_sin)
 
 
 def _stress(c, strain, theta, xi, eta):
@@ -502,7 +509,8 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
     # heat per unit ξ over c that the wire keeps, K: φ(q) (ΔH/c + σ⁺ ε_L (dη/dξ)/(ρ c), the work)
     share_A, g = eta0 / np.maximum(xi0, 1e-300), _oriented(c, sig)[0]
     share = np.where(heating, share_A, g)
-    L_c, work = c.L_c / inverse_phi, c.work / inverse_phi * share     # K per unit ξ; and per Pa, the work
+    L_c = np.broadcast_to(c.L_c / inverse_phi, xi0.shape)               # K per unit ξ; and per Pa, the work:
+    work = c.work / inverse_phi * share
     L = L_c + np.maximum(sig, 0.0) * work
     # dσ/dξ along the branch at fixed strain (modulus, orientation, thermal strain, heat): the
     # stress rises as the wire reverts and falls as it forms oriented martensite
@@ -511,58 +519,93 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
         c.eps_L * share + c.d_alpha * theta + alpha * L)
     rate = -np.minimum(dsig, 0.0) * np.where(heating, 1.0, -1.0)      # dσ/dm where it opposes
     inv_C, s0 = np.where(heating, c.inv_CA, c.inv_CM), np.maximum(sig, 0.0)
-
-    def heat(m, r=slice(None)):
-        """L(m): φ(q) (ΔH/c plus the work at the mean of σ⁺* and σ⁺(m), the trapezoid of a
-        linear σ(m): exact for it), K per unit ξ; σ⁺(m) and dσ⁺/dm."""
-        stressed = sig[r] + rate[r] * m
-        taut = stressed > 0.0
-        L_r = L_c if np.ndim(L_c) == 0 else L_c[r]
-        return L_r + 0.5 * work[r] * (s0[r] + np.maximum(stressed, 0.0)), np.maximum(stressed, 0.0), taut * rate[r]
-
     # offsets that grow with σ⁺ move each class's u by (σ⁺(m) − σ⁺*) · this as the step's stress changes
     offset_rate = np.where(h, -k.slope, k.slope) if k.grows else None
-
-    def progress_at(m, r=slice(None)):
-        """Each class's band progress w after loss(m) at |Δξ| = m of the wires r, ½ sin π z, and
-        d loss/dm (per class, shape (wires, K), where the offsets grow with σ⁺)."""
-        L_m, stressed, d_stress = heat(m, r)
-        loss = L_m * m + np.abs(stressed - s0[r]) * inv_C[r]
-        d_loss = L_m + 0.5 * work[r] * d_stress * m + np.abs(d_stress) * inv_C[r]
-        u = band[r] - loss[:, None]
-        if offset_rate is not None:
-            u += (stressed - s0[r])[:, None] * offset_rate[r]
-            d_loss = d_loss[:, None] - d_stress[:, None] * offset_rate[r]
-        w, half_sin = _progress(u * per_K[r])
-        return w, half_sin, d_loss
-
     # |move_k| = max(w_k − w⁰_k, 0), with w⁰_k the progress class k moves beyond (1 − ξ_k heating, ξ_k cooling)
-    threshold, n_classes, wire_per_K = np.where(h, 1.0 - before, before), before.shape[1], per_K[:, 0]
+    root = _Root(band, per_K[:, 0], np.where(h, 1.0 - before, before), sig, rate, L_c, work, s0, inv_C, offset_rate)
+    m, gap = _phase_root(root)
+    after = np.clip(before + np.where(h, -gap, gap), 0.0, 1.0)  # heating lowers ξ_k, cooling raises it
+    xi_new = after.mean(axis=1) if rows is not None else after[:, 0]
+    dxi = xi_new - xi0
+    T_new = T1 + _heat(root, np.abs(dxi))[0] * dxi    # latent heat and work, what is left of them (S4)
+    eta_new = np.minimum(eta0 + share * dxi, xi_new)
+    if rows is not None:
+        rows[at] = after
+    xi_f[at], T_f[at], eta_f[at] = xi_new, T_new, np.maximum(eta_new, 0.0)
+    sig_f[at] = _stress(c, eps, T_new - c.T_ref, xi_new, eta_f[at])
 
-    def moved(m, r=slice(None)):
-        """|mean move(m)| of the wires r, and how fast it falls as m grows (−d|mean move|/dm ≥ 0)."""
-        w, half_sin, d_loss = progress_at(m, r)
-        w -= threshold[r]
-        np.maximum(w, 0.0, out=w)
-        half_sin *= w > 0.0                       # a class at its bound (½ sin = 0 there) or left behind
-        if d_loss.ndim == 2:
-            half_sin *= d_loss
-        slope = np.add.reduce(half_sin, axis=1)
-        slope *= np.pi / n_classes
-        slope *= wire_per_K[r]
-        if d_loss.ndim == 1:
-            slope *= d_loss
-        return np.add.reduce(w, axis=1) / n_classes, slope
 
-    total, d_total = moved(np.zeros_like(xi0))
-    low, high = np.zeros_like(xi0), total
+class _Root(NamedTuple):
+    """The transforming wires' terms of the root of :func:`_transform` (one row per wire;
+    ``band`` and ``threshold`` per class, shape (wires, K)): u* and w⁰ of each class, its
+    1/width, σ*, dσ⁺/dm where it opposes the step, L's latent part, the work per Pa, σ⁺*,
+    1/C, and the classes' offset growth (None when they do not grow with σ⁺)."""
+
+    band: np.ndarray
+    per_K: np.ndarray
+    threshold: np.ndarray
+    sig: np.ndarray
+    rate: np.ndarray
+    L_c: np.ndarray
+    work: np.ndarray
+    s0: np.ndarray
+    inv_C: np.ndarray
+    offset_rate: np.ndarray | None
+
+
+def _heat(a: _Root, m, r=slice(None)):
+    """L(m): φ(q) (ΔH/c plus the work at the mean of σ⁺* and σ⁺(m), the trapezoid of a
+    linear σ(m): exact for it), K per unit ξ; σ⁺(m) and dσ⁺/dm, of the wires r."""
+    stressed = a.sig[r] + a.rate[r] * m
+    taut = stressed > 0.0
+    L_m = a.L_c[r] + 0.5 * a.work[r] * (a.s0[r] + np.maximum(stressed, 0.0))
+    return L_m, np.maximum(stressed, 0.0), taut * a.rate[r]
+
+
+def _progress_at(a: _Root, m, r=slice(None)):
+    """Each class's band progress w after loss(m) at |Δξ| = m of the wires r, ½ sin π z, and
+    d loss/dm (per class, shape (wires, K), where the offsets grow with σ⁺)."""
+    L_m, stressed, d_stress = _heat(a, m, r)
+    loss = L_m * m + np.abs(stressed - a.s0[r]) * a.inv_C[r]
+    d_loss = L_m + 0.5 * a.work[r] * d_stress * m + np.abs(d_stress) * a.inv_C[r]
+    u = a.band[r] - loss[:, None]
+    if a.offset_rate is not None:
+        u += (stressed - a.s0[r])[:, None] * a.offset_rate[r]
+        d_loss = d_loss[:, None] - d_stress[:, None] * a.offset_rate[r]
+    u *= a.per_K[r][:, None]
+    w, half_sin = _progress(u)
+    return w, half_sin, d_loss
+
+
+def _moved(a: _Root, m, r=slice(None)):
+    """|mean move(m)| of the wires r, and how fast it falls as m grows (−d|mean move|/dm ≥ 0)."""
+    w, half_sin, d_loss = _progress_at(a, m, r)
+    n_classes = w.shape[1]
+    w -= a.threshold[r]
+    np.maximum(w, 0.0, out=w)
+    half_sin *= w > 0.0                       # a class at its bound (½ sin = 0 there) or left behind
+    if d_loss.ndim == 2:
+        half_sin *= d_loss
+    slope = np.add.reduce(half_sin, axis=1)
+    slope *= np.pi / n_classes
+    slope *= a.per_K[r]
+    if d_loss.ndim == 1:
+        slope *= d_loss
+    return np.add.reduce(w, axis=1) / n_classes, slope
+
+
+def _phase_root_numpy(a: _Root) -> tuple[np.ndarray, np.ndarray]:
+    """(m, |move_k(m)|) of :func:`_transform`: safeguarded Newton on f(m) = m − |mean move(m)|,
+    which rises, from the linear step, on the wires not yet converged."""
+    total, d_total = _moved(a, np.zeros(a.sig.shape))
+    low, high = np.zeros_like(total), total
     m = high / (1.0 + d_total)                    # the linear step
     live = np.flatnonzero(high > 0.0)
-    for _ in range(ROOT_STEPS):                   # Newton on f(m) = m − |mean move(m)|, rising
+    for _ in range(ROOT_STEPS):
         if not live.size:
             break
         here = m[live]
-        total, d_total = moved(here, live)
+        total, d_total = _moved(a, here, live)
         f = here - total
         below = f < 0.0
         lo, hi = np.where(below, here, low[live]), np.where(below, high[live], here)
@@ -573,16 +616,24 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
         newton = np.where(inside, newton, 0.5 * (lo + hi))
         m[live], low[live], high[live] = np.where(stop, here, newton), lo, hi
         live = live[~done]
-    gap = np.maximum(progress_at(m)[0] - threshold, 0.0)      # |move_k| at the root
-    after = np.clip(before + np.where(h, -gap, gap), 0.0, 1.0)  # heating lowers ξ_k, cooling raises it
-    xi_new = after.mean(axis=1) if rows is not None else after[:, 0]
-    dxi = xi_new - xi0
-    T_new = T1 + heat(np.abs(dxi))[0] * dxi        # latent heat and work, what is left of them (S4)
-    eta_new = np.minimum(eta0 + share * dxi, xi_new)
-    if rows is not None:
-        rows[at] = after
-    xi_f[at], T_f[at], eta_f[at] = xi_new, T_new, np.maximum(eta_new, 0.0)
-    sig_f[at] = _stress(c, eps, T_new - c.T_ref, xi_new, eta_f[at])
+    return m, np.maximum(_progress_at(a, m)[0] - a.threshold, 0.0)      # |move_k| at the root
+
+
+@functools.cache
+def _root_solver():
+    """The compiled root (:mod:`smamuscle.physics.compiled`, the same bits) where numba is
+    installed, unless ``SMAMUSCLE_NUMBA=0``; else :func:`_phase_root_numpy`."""
+    if os.environ.get("SMAMUSCLE_NUMBA", "").strip() != "0":
+        try:
+            from .compiled import phase_root
+            return phase_root
+        except ImportError:
+            pass
+    return _phase_root_numpy
+
+
+def _phase_root(a: _Root) -> tuple[np.ndarray, np.ndarray]:
+    return _root_solver()(a)
 
 
 def _oriented(c, sigma):

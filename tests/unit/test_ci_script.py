@@ -13,7 +13,7 @@ def test_ci_builds_a_temporary_environment_and_leaves_dot_venv_alone():
     assert not [line for line in commands if ".venv" in line]               # it was: rm -rf .venv
     assert 'VENV="$(mktemp -d)/venv"' in commands
     assert any(line.startswith("trap ") and "rm -rf" in line and "EXIT" in line for line in commands)
-    install, lint, types = (commands.index(c) for c in ('"$VENV/bin/pip" install -q \'.[test,dask,gym]\'',
+    install, lint, types = (commands.index(c) for c in ('"$VENV/bin/pip" install -q \'.[test,dask,gym,fast]\'',
                                                         '"$VENV/bin/ruff" check .', '"$VENV/bin/mypy"'))
     assert install < lint < types and commands[-1] == '"$VENV/bin/pytest"'   # the README's test command last
 

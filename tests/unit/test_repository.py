@@ -123,8 +123,8 @@ def test_readme_commands_parse_and_name_real_scenarios_and_parameters(words):
 def test_readme_shows_both_setup_commands_and_the_test_command():
     readme = (ROOT / "README.md").read_text()
     assert ".venv/bin/smamuscle run sma-kalman --rrd sma-kalman.rrd" in readme
-    assert "pip install '.[test,dask,gym]' && .venv/bin/pytest" in readme      # what .ci/run runs
-    assert "'.[test,dask,gym]'" in (ROOT / ".ci" / "run").read_text()
+    assert "pip install '.[test,dask,gym,fast]' && .venv/bin/pytest" in readme      # what .ci/run runs
+    assert "'.[test,dask,gym,fast]'" in (ROOT / ".ci" / "run").read_text()
 
 
 def _module_constants(path: Path) -> set[str]:
