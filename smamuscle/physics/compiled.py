@@ -35,8 +35,8 @@ _P0, _P1, _P2, _P3, _P4, _P5 = _P
 @_inline
 def _progress(z):
     """sma._progress of one value: (w, ½ sin π z)."""
-    t = z if z >= 0.0 else 0.0
-    t = t if t <= 1.0 else 1.0
+    t = z if z > 0.0 else 0.0                     # np.maximum, np.minimum: the second when equal
+    t = t if t < 1.0 else 1.0
     t -= 0.5
     t2 = t * t
     w = _P5 * t2
@@ -83,7 +83,7 @@ def _moved(i, m, band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset
     it is per class)."""
     stressed = sig[i] + rate[i] * m                                           # sma._heat
     d_stress = (1.0 if stressed > 0.0 else 0.0) * rate[i]
-    stressed = stressed if stressed >= 0.0 else 0.0
+    stressed = stressed if stressed > 0.0 else 0.0
     L_m = L_c[i] + 0.5 * work[i] * (s0[i] + stressed)
     loss = L_m * m + np.abs(stressed - s0[i]) * inv_C[i]                      # sma._progress_at
     d_loss = L_m + 0.5 * work[i] * d_stress * m + np.abs(d_stress) * inv_C[i]
@@ -95,7 +95,7 @@ def _moved(i, m, band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset
         u *= per_K[i]
         w_j, half_sin_j = _progress(u)
         w_j -= threshold[i, j]                                                # sma._moved
-        w_j = w_j if w_j >= 0.0 else 0.0
+        w_j = w_j if w_j > 0.0 else 0.0
         half_sin_j *= 1.0 if w_j > 0.0 else 0.0
         if grows:
             half_sin_j *= d_loss - d_stress * offset_rate[i, j]
@@ -109,14 +109,31 @@ def _moved(i, m, band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset
 
 
 @_jit
-def _phase_root(band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset_rate, grows, steps, tolerance):
-    """m and |move_k(m)| of every wire: the bracket at m = 0 and the linear step, up to
-    ``steps`` safeguarded Newton steps, then the classes' move at the root (an evaluation
-    that NumPy repeats at an m evaluated already is not repeated)."""
-    n, n_classes = band.shape
-    m_all, gap = np.empty(n), np.empty((n, n_classes))
+def _heating(x, gA, before):
+    """sma._heating_numpy."""
+    n, n_classes = x.shape
+    heating = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        for j in range(n_classes):
+            if 1.0 - _progress(x[i, j] * gA[i])[0] < before[i, j]:
+                heating[i] = True
+                break
+    return heating
+
+
+@_jit
+def _phase_root(x, y, heating, before, per_K, sig, rate, L_c, work, s0, inv_C, offset_rate, grows, steps, tolerance):
+    """sma._phase_root_numpy: the bracket at m = 0 and the linear step, up to ``steps``
+    safeguarded Newton steps, then the classes' move at the root (an evaluation that NumPy
+    repeats at an m evaluated already is not repeated)."""
+    n, n_classes = x.shape
+    band, threshold = np.empty((n, n_classes)), np.empty((n, n_classes))
+    after, xi = np.empty((n, n_classes)), np.empty(n)
     w, half_sin = np.empty(n_classes), np.empty(n_classes)
     for i in range(n):
+        for j in range(n_classes):
+            band[i, j] = x[i, j] if heating[i] else y[i, j]
+            threshold[i, j] = 1.0 - before[i, j] if heating[i] else before[i, j]
         m, low, high, k = 0.0, 0.0, 0.0, 0
         while True:                               # one call site of _moved: it is inlined once
             total, d_total = _moved(i, m, band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset_rate,
@@ -140,15 +157,29 @@ def _phase_root(band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset_
                 if done:
                     k = steps
             k += 1
-        m_all[i] = m
-        gap[i] = w
-    return m_all, gap
+        for j in range(n_classes):                # np.clip: the value itself when equal to a bound
+            moved = before[i, j] + (-w[j] if heating[i] else w[j])
+            moved = moved if moved >= 0.0 else 0.0
+            after[i, j] = moved if moved <= 1.0 else 1.0
+        xi[i] = _sum(after[i]) / n_classes if n_classes > 1 else after[i, 0]
+    return after, xi
+
+
+def _floats(*arrays):
+    """C-ordered writeable float64 arrays: one signature, one compilation."""
+    return tuple(np.require(a, np.float64, ("C", "W")) for a in arrays)
+
+
+def heating(x, gA, before) -> np.ndarray:
+    """sma._heating_numpy, compiled."""
+    return _heating(*_floats(x, gA, before))
 
 
 def phase_root(a: _Root) -> tuple[np.ndarray, np.ndarray]:
-    """sma._phase_root_numpy, compiled: (m, |move_k(m)|)."""
+    """sma._phase_root_numpy, compiled: the classes ξ_k and ξ at the root."""
     grows = a.offset_rate is not None
     offset_rate = a.offset_rate if grows else np.zeros((1, 1))
-    return _phase_root(*(np.require(v, np.float64, ("C", "W")) for v in (    # one signature: one compilation
-        a.band, a.per_K, a.threshold, a.sig, a.rate, a.L_c, a.work, a.s0, a.inv_C, offset_rate)),
-        grows, ROOT_STEPS, ROOT_TOLERANCE)
+    x, y, before, *terms = _floats(a.x, a.y, a.before, a.per_K, a.sig, a.rate, a.L_c, a.work, a.s0, a.inv_C,
+                                   offset_rate)
+    return _phase_root(x, y, np.require(a.heating, np.bool_, ("C", "W")), before, *terms, grows, ROOT_STEPS,
+                       ROOT_TOLERANCE)

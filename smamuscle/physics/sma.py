@@ -495,17 +495,16 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
     eps, theta = _at(strain, xi.shape, at), T1 - c.T_ref
     rows = None if classes is None else classes.reshape(-1, k.n)
     before = xi0[:, None] if rows is None else rows[at]
-    gA, gM = _column(_at(c.gA, xi.shape, at)), _column(_at(c.gM, xi.shape, at))
+    gA, gM = (np.broadcast_to(_at(g, xi.shape, at), xi0.shape) for g in (c.gA, c.gM))   # 1/width, per wire
     x = (z_A.reshape(-1)[at] + k.first_heating)[:, None] - k.heating          # x − A_s⁰ of each class
     y = (z_M.reshape(-1)[at] - k.last_cooling)[:, None] + k.cooling           # M_s⁰ − y of each class
     if k.grows:                                   # the offsets at σ⁺*, less the bound z_A and z_M used
         s_column = np.maximum(sig, 0.0)[:, None]
         x += s_column * (k.min_slope - k.slope)
         y += s_column * (k.slope - k.max_slope)
-    heating = (np.minimum(1.0 - _progress(x * gA)[0] - before, 0.0).sum(axis=1) < 0.0)
-    h = heating[:, None]
-    band = np.where(h, x, y)                                                  # u* of each class
-    per_K = np.broadcast_to(np.where(h, gA, gM), (xi0.size, 1))              # 1/width
+    kernels = _kernels()
+    heating = kernels.heating(x, gA, before)                 # a class beyond its heating bound
+    per_K = np.where(heating, gA, gM)
     # heat per unit ξ over c that the wire keeps, K: φ(q) (ΔH/c + σ⁺ ε_L (dη/dξ)/(ρ c), the work)
     share_A, g = eta0 / np.maximum(xi0, 1e-300), _oriented(c, sig)[0]
     share = np.where(heating, share_A, g)
@@ -520,12 +519,9 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
     rate = -np.minimum(dsig, 0.0) * np.where(heating, 1.0, -1.0)      # dσ/dm where it opposes
     inv_C, s0 = np.where(heating, c.inv_CA, c.inv_CM), np.maximum(sig, 0.0)
     # offsets that grow with σ⁺ move each class's u by (σ⁺(m) − σ⁺*) · this as the step's stress changes
-    offset_rate = np.where(h, -k.slope, k.slope) if k.grows else None
-    # |move_k| = max(w_k − w⁰_k, 0), with w⁰_k the progress class k moves beyond (1 − ξ_k heating, ξ_k cooling)
-    root = _Root(band, per_K[:, 0], np.where(h, 1.0 - before, before), sig, rate, L_c, work, s0, inv_C, offset_rate)
-    m, gap = _phase_root(root)
-    after = np.clip(before + np.where(h, -gap, gap), 0.0, 1.0)  # heating lowers ξ_k, cooling raises it
-    xi_new = after.mean(axis=1) if rows is not None else after[:, 0]
+    offset_rate = np.where(heating[:, None], -k.slope, k.slope) if k.grows else None
+    root = _Root(x, y, heating, before, per_K, sig, rate, L_c, work, s0, inv_C, offset_rate)
+    after, xi_new = kernels.phase_root(root)                 # the classes and ξ at the root
     dxi = xi_new - xi0
     T_new = T1 + _heat(root, np.abs(dxi))[0] * dxi    # latent heat and work, what is left of them (S4)
     eta_new = np.minimum(eta0 + share * dxi, xi_new)
@@ -536,14 +532,17 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
 
 
 class _Root(NamedTuple):
-    """The transforming wires' terms of the root of :func:`_transform` (one row per wire;
-    ``band`` and ``threshold`` per class, shape (wires, K)): u* and w⁰ of each class, its
-    1/width, σ*, dσ⁺/dm where it opposes the step, L's latent part, the work per Pa, σ⁺*,
-    1/C, and the classes' offset growth (None when they do not grow with σ⁺)."""
+    """The transforming wires' terms of the root of :func:`_transform`, one row per wire:
+    x − A_s⁰ and M_s⁰ − y of each class (shape (wires, K)), which way the wire transforms,
+    the classes' ξ_k, 1/width of the band it moves in, σ*, dσ⁺/dm where it opposes the
+    step, L's latent part, the work per Pa, σ⁺*, 1/C, and the classes' offset growth
+    (None when they do not grow with σ⁺)."""
 
-    band: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heating: np.ndarray
+    before: np.ndarray
     per_K: np.ndarray
-    threshold: np.ndarray
     sig: np.ndarray
     rate: np.ndarray
     L_c: np.ndarray
@@ -551,6 +550,19 @@ class _Root(NamedTuple):
     s0: np.ndarray
     inv_C: np.ndarray
     offset_rate: np.ndarray | None
+
+
+class _Bands(NamedTuple):
+    """The root's class terms: u* of each class in the band it moves in, and the progress
+    w⁰_k it moves beyond (1 − ξ_k heating, ξ_k cooling)."""
+
+    band: np.ndarray
+    threshold: np.ndarray
+
+
+def _heating_numpy(x, gA, before) -> np.ndarray:
+    """Wires with a class beyond its heating bound, 1 − ξ_A,k(x) < ξ_k (they revert)."""
+    return (np.subtract(1.0, _progress(x * gA[:, None])[0]) < before).any(axis=1)
 
 
 def _heat(a: _Root, m, r=slice(None)):
@@ -562,13 +574,13 @@ def _heat(a: _Root, m, r=slice(None)):
     return L_m, np.maximum(stressed, 0.0), taut * a.rate[r]
 
 
-def _progress_at(a: _Root, m, r=slice(None)):
+def _progress_at(a: _Root, b: _Bands, m, r=slice(None)):
     """Each class's band progress w after loss(m) at |Δξ| = m of the wires r, ½ sin π z, and
     d loss/dm (per class, shape (wires, K), where the offsets grow with σ⁺)."""
     L_m, stressed, d_stress = _heat(a, m, r)
     loss = L_m * m + np.abs(stressed - a.s0[r]) * a.inv_C[r]
     d_loss = L_m + 0.5 * a.work[r] * d_stress * m + np.abs(d_stress) * a.inv_C[r]
-    u = a.band[r] - loss[:, None]
+    u = b.band[r] - loss[:, None]
     if a.offset_rate is not None:
         u += (stressed - a.s0[r])[:, None] * a.offset_rate[r]
         d_loss = d_loss[:, None] - d_stress[:, None] * a.offset_rate[r]
@@ -577,11 +589,11 @@ def _progress_at(a: _Root, m, r=slice(None)):
     return w, half_sin, d_loss
 
 
-def _moved(a: _Root, m, r=slice(None)):
+def _moved(a: _Root, b: _Bands, m, r=slice(None)):
     """|mean move(m)| of the wires r, and how fast it falls as m grows (−d|mean move|/dm ≥ 0)."""
-    w, half_sin, d_loss = _progress_at(a, m, r)
+    w, half_sin, d_loss = _progress_at(a, b, m, r)
     n_classes = w.shape[1]
-    w -= a.threshold[r]
+    w -= b.threshold[r]
     np.maximum(w, 0.0, out=w)
     half_sin *= w > 0.0                       # a class at its bound (½ sin = 0 there) or left behind
     if d_loss.ndim == 2:
@@ -595,9 +607,12 @@ def _moved(a: _Root, m, r=slice(None)):
 
 
 def _phase_root_numpy(a: _Root) -> tuple[np.ndarray, np.ndarray]:
-    """(m, |move_k(m)|) of :func:`_transform`: safeguarded Newton on f(m) = m − |mean move(m)|,
-    which rises, from the linear step, on the wires not yet converged."""
-    total, d_total = _moved(a, np.zeros(a.sig.shape))
+    """The classes ξ_k and ξ at the root of :func:`_transform`: safeguarded Newton on
+    f(m) = m − |mean move(m)|, which rises, from the linear step, on the wires not yet
+    converged; then each class moves by |move_k(m)| (heating lowers ξ_k, cooling raises it)."""
+    h = a.heating[:, None]
+    b = _Bands(np.where(h, a.x, a.y), np.where(h, 1.0 - a.before, a.before))
+    total, d_total = _moved(a, b, np.zeros(a.sig.shape))
     low, high = np.zeros_like(total), total
     m = high / (1.0 + d_total)                    # the linear step
     live = np.flatnonzero(high > 0.0)
@@ -605,7 +620,7 @@ def _phase_root_numpy(a: _Root) -> tuple[np.ndarray, np.ndarray]:
         if not live.size:
             break
         here = m[live]
-        total, d_total = _moved(a, here, live)
+        total, d_total = _moved(a, b, here, live)
         f = here - total
         below = f < 0.0
         lo, hi = np.where(below, here, low[live]), np.where(below, high[live], here)
@@ -616,24 +631,23 @@ def _phase_root_numpy(a: _Root) -> tuple[np.ndarray, np.ndarray]:
         newton = np.where(inside, newton, 0.5 * (lo + hi))
         m[live], low[live], high[live] = np.where(stop, here, newton), lo, hi
         live = live[~done]
-    return m, np.maximum(_progress_at(a, m)[0] - a.threshold, 0.0)      # |move_k| at the root
+    gap = np.maximum(_progress_at(a, b, m)[0] - b.threshold, 0.0)      # |move_k| at the root
+    after = np.clip(a.before + np.where(h, -gap, gap), 0.0, 1.0)
+    return after, (after.mean(axis=1) if after.shape[1] > 1 else after[:, 0])
 
 
 @functools.cache
-def _root_solver():
-    """The compiled root (:mod:`smamuscle.physics.compiled`, the same bits) where numba is
-    installed, unless ``SMAMUSCLE_NUMBA=0``; else :func:`_phase_root_numpy`."""
+def _kernels() -> SimpleNamespace:
+    """The heating test and the root (``heating``, ``phase_root``): compiled
+    (:mod:`smamuscle.physics.compiled`, the same bits) where numba is installed, unless
+    ``SMAMUSCLE_NUMBA=0``; else the NumPy ones."""
     if os.environ.get("SMAMUSCLE_NUMBA", "").strip() != "0":
         try:
-            from .compiled import phase_root
-            return phase_root
+            from . import compiled
+            return SimpleNamespace(heating=compiled.heating, phase_root=compiled.phase_root)
         except ImportError:
             pass
-    return _phase_root_numpy
-
-
-def _phase_root(a: _Root) -> tuple[np.ndarray, np.ndarray]:
-    return _root_solver()(a)
+    return SimpleNamespace(heating=_heating_numpy, phase_root=_phase_root_numpy)
 
 
 def _oriented(c, sigma):

@@ -4,6 +4,8 @@ The roots are those real steps pose: bundles heated and cooled at random (dither
 at once, slack and taut, on wires of eight classes, classes that grow with stress, one
 class, a constant convection coefficient and per-unit spreads.
 """
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -23,14 +25,19 @@ WIRES = {
 }
 
 
-def _roots(params, monkeypatch):
-    """The root problems of 400 steps of 24 x 40 wires: dithered, then all heated, all cooled."""
-    problems = []
+def _problems(params, monkeypatch):
+    """The heating tests and roots of 400 steps of 24 x 40 wires: dithered, then all heated,
+    all cooled."""
+    tests, roots = [], []
 
-    def record(a):
-        problems.append(a)
+    def heating(*args):
+        tests.append(args)
+        return sma._heating_numpy(*args)
+
+    def phase_root(a):
+        roots.append(a)
         return sma._phase_root_numpy(a)
-    monkeypatch.setattr(sma, "_phase_root", record)
+    monkeypatch.setattr(sma, "_kernels", lambda: SimpleNamespace(heating=heating, phase_root=phase_root))
     rng = np.random.default_rng(7)
     state = sma.initial_state(params, (24, 40), 0.5)
     for i in range(400):
@@ -38,19 +45,23 @@ def _roots(params, monkeypatch):
         current = np.where(rng.random((24, 40)) < duty, 0.25, 0.0)
         strain = 0.033 + 0.004 * rng.standard_normal((24, 40))         # some wires slack as they contract
         state, _ = sma.step(params, state, current, strain, 0.005)
-    return problems
+    return tests, roots
 
 
 @pytest.mark.parametrize("name", WIRES)
-def test_the_compiled_root_gives_the_numpy_roots_bits(name, monkeypatch):
-    problems = _roots(WIRES[name], monkeypatch)
-    assert len(problems) > 300 and sum(a.sig.size for a in problems) > 10_000
+def test_the_compiled_phase_step_gives_the_numpy_bits(name, monkeypatch):
+    tests, roots = _problems(WIRES[name], monkeypatch)
+    assert len(roots) > 300 and sum(a.sig.size for a in roots) > 10_000
+    assert 0.1 < np.mean(np.concatenate([a.heating for a in roots])) < 0.9           # both ways
     if name == "classes that grow with stress":
-        assert all(a.offset_rate is not None for a in problems)
-    for a in problems:
-        m, gap = sma._phase_root_numpy(a)
-        m_compiled, gap_compiled = compiled.phase_root(a)
-        assert np.array_equal(m, m_compiled) and np.array_equal(gap, gap_compiled)
+        assert all(a.offset_rate is not None for a in roots)
+    for args in tests:
+        assert np.array_equal(sma._heating_numpy(*args), compiled.heating(*args))
+    for a in roots:
+        after, xi = sma._phase_root_numpy(a)
+        after_compiled, xi_compiled = compiled.phase_root(a)
+        assert np.array_equal(after, after_compiled) and np.array_equal(xi, xi_compiled)
+        assert not np.any(np.signbit(after) != np.signbit(after_compiled))
 
 
 def test_numba_off_is_numpy_and_a_monte_carlo_is_the_same_either_way(monkeypatch):
@@ -58,14 +69,15 @@ def test_numba_off_is_numpy_and_a_monte_carlo_is_the_same_either_way(monkeypatch
 
     def result(numba: str):
         monkeypatch.setenv("SMAMUSCLE_NUMBA", numba)
-        sma._root_solver.cache_clear()
+        sma._kernels.cache_clear()
         try:
-            solver = sma._root_solver()
+            kernels = sma._kernels()
             r = montecarlo.montecarlo(scenario, n_runs=6, seed=2, n_steps=12)
         finally:
-            sma._root_solver.cache_clear()
-        return solver, (r.settling_steps.tolist(), r.rms_errors.tolist(), r.overshoots.tolist(), repr(r.wear))
-    numpy_solver, numpy_result = result("0")
-    compiled_solver, compiled_result = result("1")
-    assert numpy_solver is sma._phase_root_numpy and compiled_solver is compiled.phase_root
+            sma._kernels.cache_clear()
+        return kernels.phase_root, (r.settling_steps.tolist(), r.rms_errors.tolist(), r.overshoots.tolist(),
+                                    repr(r.wear))
+    numpy_root, numpy_result = result("0")
+    compiled_root, compiled_result = result("1")
+    assert numpy_root is sma._phase_root_numpy and compiled_root is compiled.phase_root
     assert numpy_result == compiled_result
