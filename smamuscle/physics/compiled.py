@@ -77,7 +77,7 @@ def _sum(values):
 
 
 @_inline
-def _moved(i, m, band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset_rate, grows, w, half_sin):
+def _moved(i, m, band, threshold, per_K, sig, rate, L_c, work, s0, inv_C, offset_rate, grows, w, half_sin):
     """sma._moved of wire i at m: (|mean move|, its fall rate); ``w`` and ``half_sin`` (K,)
     are left holding the classes' max(w_k − w⁰_k, 0) and ½ sin π z (times d loss/dm where
     it is per class)."""
@@ -87,14 +87,14 @@ def _moved(i, m, band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset
     L_m = L_c[i] + 0.5 * work[i] * (s0[i] + stressed)
     loss = L_m * m + np.abs(stressed - s0[i]) * inv_C[i]                      # sma._progress_at
     d_loss = L_m + 0.5 * work[i] * d_stress * m + np.abs(d_stress) * inv_C[i]
-    n_classes = band.shape[1]
+    n_classes = band.size
     for j in range(n_classes):
-        u = band[i, j] - loss
+        u = band[j] - loss
         if grows:
             u += (stressed - s0[i]) * offset_rate[i, j]
         u *= per_K[i]
         w_j, half_sin_j = _progress(u)
-        w_j -= threshold[i, j]                                                # sma._moved
+        w_j -= threshold[j]                                                # sma._moved
         w_j = w_j if w_j > 0.0 else 0.0
         half_sin_j *= 1.0 if w_j > 0.0 else 0.0
         if grows:
@@ -127,16 +127,16 @@ def _phase_root(x, y, heating, before, per_K, sig, rate, L_c, work, s0, inv_C, o
     safeguarded Newton steps, then the classes' move at the root (an evaluation that NumPy
     repeats at an m evaluated already is not repeated)."""
     n, n_classes = x.shape
-    band, threshold = np.empty((n, n_classes)), np.empty((n, n_classes))
     after, xi = np.empty((n, n_classes)), np.empty(n)
+    band, threshold = np.empty(n_classes), np.empty(n_classes)          # wire i's classes
     w, half_sin = np.empty(n_classes), np.empty(n_classes)
     for i in range(n):
         for j in range(n_classes):
-            band[i, j] = x[i, j] if heating[i] else y[i, j]
-            threshold[i, j] = 1.0 - before[i, j] if heating[i] else before[i, j]
+            band[j] = x[i, j] if heating[i] else y[i, j]
+            threshold[j] = 1.0 - before[i, j] if heating[i] else before[i, j]
         m, low, high, k = 0.0, 0.0, 0.0, 0
         while True:                               # one call site of _moved: it is inlined once
-            total, d_total = _moved(i, m, band, per_K, threshold, sig, rate, L_c, work, s0, inv_C, offset_rate,
+            total, d_total = _moved(i, m, band, threshold, per_K, sig, rate, L_c, work, s0, inv_C, offset_rate,
                                     grows, w, half_sin)
             if k == 0:
                 high = total
