@@ -48,8 +48,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from . import catalog, metrics
 from .errors import ConfigError
@@ -58,6 +56,8 @@ from .params import ParameterError
 from .plant import WEAR
 
 if TYPE_CHECKING:
+    import pyarrow as pa
+
     from .montecarlo import MonteCarloResult, RunBlocks
     from .scenario import Scenario
 
@@ -551,15 +551,30 @@ def montecarlo_blocks(executor) -> RunBlocks:
     return run_blocks
 
 
-ARROW_TYPES = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}
+
+
+def _arrow():
+    """pyarrow and its Parquet module, imported where a campaign's files are written or
+    read: a Monte Carlo worker, which imports this module for :func:`run_chunk`, never
+    needs them (0.2 s of its start)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    return pa, pq
+
+
+def _arrow_type(kind: str):
+    """The Arrow type of an axis of ``kind`` (int, float, bool or str)."""
+    pa, _ = _arrow()
+    return {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}[kind]
 #: the key of a chunk's identity in its Parquet schema metadata
 IDENTITY = b"smamuscle.campaign"
 
 
 def chunk_schema(campaign: Campaign) -> pa.Schema:
     """The columns of every chunk: the run columns, then one per axis (typed by its parameter)."""
+    pa, _ = _arrow()
     return pa.schema([(k, pa.from_numpy_dtype(t)) for k, t in RUN_TYPES.items()]
-                     + [(axis, ARROW_TYPES[kind]) for axis, kind in campaign.axis_types])
+                     + [(axis, _arrow_type(kind)) for axis, kind in campaign.axis_types])
 
 
 def chunk_identity(campaign: Campaign, chunk: Chunk) -> dict:
@@ -570,12 +585,13 @@ def chunk_identity(campaign: Campaign, chunk: Chunk) -> dict:
 
 def chunk_table(campaign: Campaign, chunk: Chunk, result: dict) -> pa.Table:
     """One chunk's rows, with its identity in the schema metadata."""
+    pa, _ = _arrow()
     n = chunk.count
     values = {"cell": np.full(n, chunk.cell.index), **result}
     columns = [pa.array(np.asarray(values[k]).astype(t)) for k, t in RUN_TYPES.items()]
     for axis, kind in campaign.axis_types:
         value = axis_value(chunk.cell, axis)
-        columns.append(pa.array([str(value) if kind == "str" else value] * n, type=ARROW_TYPES[kind]))
+        columns.append(pa.array([str(value) if kind == "str" else value] * n, type=_arrow_type(kind)))
     schema = chunk_schema(campaign).with_metadata({IDENTITY: json.dumps(chunk_identity(campaign, chunk))})
     return pa.Table.from_arrays(columns, schema=schema)
 
@@ -590,6 +606,7 @@ def axis_value(cell: Cell, axis: str):
 def write_chunk(directory: Path, table: pa.Table, chunk: Chunk) -> dict:
     """``DIR/runs/<chunk>.parquet``, atomically (a reader never sees half a chunk); returns
     its manifest entry."""
+    pa, pq = _arrow()
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     data = sink.getvalue().to_pybytes()
@@ -772,6 +789,7 @@ def verify_chunks(campaign: Campaign, out: Path, entries: dict) -> tuple[dict, d
 
 
 def _has_columns(data: bytes, schema: pa.Schema) -> bool:
+    pa, pq = _arrow()
     try:
         return pq.read_schema(pa.BufferReader(data)).equals(schema)
     except Exception:                     # unreadable: _fault says so
@@ -780,6 +798,7 @@ def _has_columns(data: bytes, schema: pa.Schema) -> bool:
 
 def _fault(campaign: Campaign, chunk: Chunk, data: bytes, entry: dict | None) -> str | None:
     """Why a chunk file that is not as listed is not this campaign's chunk (None: it is)."""
+    pa, pq = _arrow()
     if not data:
         return "empty"
     try:
@@ -836,6 +855,7 @@ def verify(campaign: Campaign, out: Path) -> tuple[int, list[str]]:
 
 
 def _summary_problems(campaign: Campaign, out: Path) -> list[str]:
+    _, pq = _arrow()
     summary, flat = _summaries(campaign, read_runs(out, campaign))
     problems = []
     try:
@@ -910,6 +930,7 @@ def _summaries(campaign: Campaign, table: pa.Table) -> tuple[dict, list[dict]]:
 
 def summarise(campaign: Campaign, out: Path) -> dict:
     """``summary.json`` and ``summary.parquet`` from the runs in ``out``; returns the summary."""
+    pa, pq = _arrow()
     summary, flat = _summaries(campaign, read_runs(out, campaign))
     write_json(out / "summary.json", summary)
     replace_atomically(out / "summary.parquet", lambda tmp: pq.write_table(pa.Table.from_pylist(flat), tmp))
