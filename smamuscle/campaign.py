@@ -551,8 +551,6 @@ def montecarlo_blocks(executor) -> RunBlocks:
     return run_blocks
 
 
-
-
 def _arrow():
     """pyarrow and its Parquet module, imported where a campaign's files are written or
     read: a Monte Carlo worker, which imports this module for :func:`run_chunk`, never
@@ -566,6 +564,8 @@ def _arrow_type(kind: str):
     """The Arrow type of an axis of ``kind`` (int, float, bool or str)."""
     pa, _ = _arrow()
     return {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}[kind]
+
+
 #: the key of a chunk's identity in its Parquet schema metadata
 IDENTITY = b"smamuscle.campaign"
 

@@ -1,5 +1,5 @@
-"""Hermetic tests: the calibration cache and hypothesis's folder live in session temporary
-folders, and every test runs in its own temporary working directory.
+"""Hermetic tests: the calibration and compiled-code cache and hypothesis's folder live in
+session temporary folders, and every test runs in its own temporary working directory.
 
 Tiers: every test in ``tests/physics/``, and every test of an ``sma-*`` scenario (its id
 names one), is marked ``physics`` here; any other test that runs MuJoCo carries the mark
@@ -32,17 +32,24 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.physics)
 
 
+#: the calibrations and numba's compiled phase step (``$SMAMUSCLE_CACHE``, also seen by
+#: subprocesses): a temporary folder, set before any test module imports smamuscle (a
+#: module that imports the compiled kernels at collection fixes numba's cache folder then)
+CACHE_HOME = tempfile.mkdtemp(prefix="smamuscle-cache-")
+_USER_CACHE = os.environ.get("SMAMUSCLE_CACHE")
+os.environ["SMAMUSCLE_CACHE"] = CACHE_HOME
+os.environ.pop("NUMBA_CACHE_DIR", None)               # smamuscle puts it under SMAMUSCLE_CACHE
+
+
 @pytest.fixture(scope="session", autouse=True)
-def calibration_cache(tmp_path_factory):
-    """Point ``SMAMUSCLE_CACHE`` (also seen by subprocesses) at a temporary folder."""
-    folder = tmp_path_factory.mktemp("calibration-cache")
-    previous = os.environ.get("SMAMUSCLE_CACHE")
-    os.environ["SMAMUSCLE_CACHE"] = str(folder)
-    yield folder
-    if previous is None:
+def calibration_cache():
+    """The session's ``SMAMUSCLE_CACHE`` folder, removed at the end."""
+    yield Path(CACHE_HOME)
+    if _USER_CACHE is None:
         os.environ.pop("SMAMUSCLE_CACHE", None)
     else:
-        os.environ["SMAMUSCLE_CACHE"] = previous
+        os.environ["SMAMUSCLE_CACHE"] = _USER_CACHE
+    shutil.rmtree(CACHE_HOME, ignore_errors=True)
 
 
 #: hypothesis keeps a folder (examples, the unicode tables st.text builds at import): a

@@ -382,21 +382,22 @@ def physics_fingerprint() -> str:
     return digest.hexdigest()
 
 
-#: ``from <dots><module> import <names>``, the names to the end of the line or the closing parenthesis
-_RELATIVE_IMPORT = re.compile(r"^[ \t]*from[ \t]+(\.+)([\w.]*)[ \t]+import[ \t]+(\([^)]*\)|(?:\\\n|[^\n])*)", re.M)
+#: ``from <dots><module> import <names>`` anywhere (after ``;`` or ``:`` too), the names in
+#: parentheses (comments in them skipped) or to the end of the statement
+_RELATIVE_IMPORT = re.compile(r"\bfrom\s*(\.+)\s*([\w.]*)\s*import\b\s*(\((?:[^)#]|#[^\n]*)*\)|(?:\\\n|[^\n;#])*)")
 
 
 def _package_imports(source: Path) -> set[str]:
     """The core modules a module imports: ``from ..name``/``from .. import name`` in this
     folder, ``from .name``/``from . import name`` in the core. A text scan (30x faster than
-    parsing, which every process would pay before its first calibration); an import
-    quoted in a docstring only adds a file to the hash."""
+    parsing, which every process would pay before its first calibration) that errs on the
+    side of more: an import quoted in a docstring, or an ``as`` alias, only adds a file
+    name that may not exist (tested against the parser)."""
     level = 2 if source.parent.name == "physics" else 1
     found = set()
     for dots, module, names in _RELATIVE_IMPORT.findall(source.read_text()):
         if len(dots) == level:
-            names = re.sub(r"#[^\n]*|[()\\]", " ", names)
-            found |= {module} if module else {name.split()[0] for name in names.split(",") if name.strip()}
+            found |= {module} if module else set(re.findall(r"\w+", re.sub(r"#[^\n]*", " ", names)))
     return {name.split(".")[0] for name in found}
 
 

@@ -1,30 +1,35 @@
-"""The phase step's root compiled with numba: the optional accelerator of
+"""The phase step's class-level kernels compiled with numba: the optional accelerator of
 ``pip install '.[fast]'`` (docs/physics.md §4).
 
-:func:`phase_root` is :func:`smamuscle.physics.sma._phase_root_numpy` one wire at a time:
-the same operations in the same order (numpy's pairwise order for the sums over the
-classes, no fused multiply-add), so it returns the same bits, which
-tests/physics/test_compiled.py checks. Each wire iterates until it converges, where
-NumPy iterates on the wires not yet converged; a wire's iterates are its own in both.
-It releases the GIL, so the physics plant's shard threads overlap.
+:func:`heating` and :func:`phase_root` are :func:`smamuscle.physics.sma._heating_numpy`
+and :func:`~smamuscle.physics.sma._phase_root_numpy` (the heating test; the bands, the
+root, the clipped move of the classes and their mean) one wire at a time: the same
+operations in the same order (numpy's pairwise order for the sums over the classes,
+numpy's rules for ties and NaN in maximum, minimum and clip, no fused multiply-add), so
+they return the same bits, which tests/physics/test_compiled.py checks. Each wire
+iterates until it converges, where NumPy iterates on the wires not yet converged; a
+wire's iterates are its own in both. The per-wire physics around them stays in
+:func:`~smamuscle.physics.sma._transform`, once.
 
-The compiled code is cached under the calibration cache's folder
-(``$SMAMUSCLE_CACHE/numba``), so a process compiles it once per numba version.
+The compiled code is cached beside the calibrations, in ``$SMAMUSCLE_CACHE/numba`` (unless
+``NUMBA_CACHE_DIR`` is set): it is compiled once per installation (about 6 s), and again
+when this file or numba changes.
 """
 from __future__ import annotations
 
 import os
 from typing import Any
 
+import numba
 import numpy as np
 
 from ..files import cache_dir
+from . import sma
+from .sma import _P, _Root
 
-os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))
-
-import numba  # noqa: E402  (after its cache folder is set)
-
-from .sma import _P, ROOT_STEPS, ROOT_TOLERANCE, _Root  # noqa: E402
+if not os.environ.get("NUMBA_CACHE_DIR"):                    # the user's own setting wins
+    os.environ["NUMBA_CACHE_DIR"] = str((cache_dir() / "numba").resolve())      # for worker processes
+    vars(numba.config)["CACHE_DIR"] = os.environ["NUMBA_CACHE_DIR"]   # here, also if numba was imported already
 
 _jit: Any = numba.njit(cache=True, nogil=True, error_model="numpy")
 #: numba inlines these into their caller (10x faster than calls between compiled functions)
@@ -33,10 +38,28 @@ _P0, _P1, _P2, _P3, _P4, _P5 = _P
 
 
 @_inline
+def _maximum(a, b):
+    """np.maximum: b when they are equal (the sign of a zero), NaN when a is NaN."""
+    return a if a > b or a != a else b
+
+
+@_inline
+def _minimum(a, b):
+    """np.minimum: b when they are equal, NaN when a is NaN."""
+    return a if a < b or a != a else b
+
+
+@_inline
+def _clip(a, low, high):
+    """np.clip: a when it equals a bound, NaN when a is NaN."""
+    a = a if a >= low or a != a else low
+    return a if a <= high or a != a else high
+
+
+@_inline
 def _progress(z):
     """sma._progress of one value: (w, ½ sin π z)."""
-    t = z if z > 0.0 else 0.0                     # np.maximum, np.minimum: the second when equal
-    t = t if t < 1.0 else 1.0
+    t = _minimum(_maximum(z, 0.0), 1.0)
     t -= 0.5
     t2 = t * t
     w = _P5 * t2
@@ -73,7 +96,7 @@ def _sum(values):
     total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     for i in range(last, n):
         total += values[i]
-    return total
+    return 0.0 + total                            # numpy adds to its identity (eight −0.0 sum to +0.0)
 
 
 @_inline
@@ -83,7 +106,7 @@ def _moved(i, m, band, threshold, per_K, sig, rate, L_c, work, s0, inv_C, offset
     it is per class)."""
     stressed = sig[i] + rate[i] * m                                           # sma._heat
     d_stress = (1.0 if stressed > 0.0 else 0.0) * rate[i]
-    stressed = stressed if stressed > 0.0 else 0.0
+    stressed = _maximum(stressed, 0.0)
     L_m = L_c[i] + 0.5 * work[i] * (s0[i] + stressed)
     loss = L_m * m + np.abs(stressed - s0[i]) * inv_C[i]                      # sma._progress_at
     d_loss = L_m + 0.5 * work[i] * d_stress * m + np.abs(d_stress) * inv_C[i]
@@ -95,7 +118,7 @@ def _moved(i, m, band, threshold, per_K, sig, rate, L_c, work, s0, inv_C, offset
         u *= per_K[i]
         w_j, half_sin_j = _progress(u)
         w_j -= threshold[j]                                                # sma._moved
-        w_j = w_j if w_j > 0.0 else 0.0
+        w_j = _maximum(w_j, 0.0)
         half_sin_j *= 1.0 if w_j > 0.0 else 0.0
         if grows:
             half_sin_j *= d_loss - d_stress * offset_rate[i, j]
@@ -140,9 +163,11 @@ def _phase_root(x, y, heating, before, per_K, sig, rate, L_c, work, s0, inv_C, o
                                     grows, w, half_sin)
             if k == 0:
                 high = total
-                m = high / (1.0 + d_total)        # the linear step; 0 (evaluated) when nothing moves
-                if not high > 0.0:
-                    break
+                m = high / (1.0 + d_total)        # the linear step
+                if not high > 0.0:                # nothing moves (m = 0, evaluated), or NaN: the move at m
+                    if m == 0.0:
+                        break
+                    k = steps
             elif k > steps:                       # the move at the root
                 break
             else:                                 # Newton on f(m) = m − |mean move(m)|, rising
@@ -157,10 +182,8 @@ def _phase_root(x, y, heating, before, per_K, sig, rate, L_c, work, s0, inv_C, o
                 if done:
                     k = steps
             k += 1
-        for j in range(n_classes):                # np.clip: the value itself when equal to a bound
-            moved = before[i, j] + (-w[j] if heating[i] else w[j])
-            moved = moved if moved >= 0.0 else 0.0
-            after[i, j] = moved if moved <= 1.0 else 1.0
+        for j in range(n_classes):
+            after[i, j] = _clip(before[i, j] + (-w[j] if heating[i] else w[j]), 0.0, 1.0)
         xi[i] = _sum(after[i]) / n_classes if n_classes > 1 else after[i, 0]
     return after, xi
 
@@ -181,5 +204,5 @@ def phase_root(a: _Root) -> tuple[np.ndarray, np.ndarray]:
     offset_rate = a.offset_rate if grows else np.zeros((1, 1))
     x, y, before, *terms = _floats(a.x, a.y, a.before, a.per_K, a.sig, a.rate, a.L_c, a.work, a.s0, a.inv_C,
                                    offset_rate)
-    return _phase_root(x, y, np.require(a.heating, np.bool_, ("C", "W")), before, *terms, grows, ROOT_STEPS,
-                       ROOT_TOLERANCE)
+    return _phase_root(x, y, np.require(a.heating, np.bool_, ("C", "W")), before, *terms, grows, sma.ROOT_STEPS,
+                       sma.ROOT_TOLERANCE)

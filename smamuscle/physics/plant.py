@@ -602,7 +602,10 @@ class PhysicsPlant:
         normals = [[variability.normals(np.random.default_rng(s), (self.n_units,))
                     for s in subsystem_seeds(seeds, VARIABILITY)] for seeds in per_bundle]     # [bundle][run]
         z = np.stack([np.concatenate(run, axis=-1) for run in zip(*normals)], axis=1)   # (3, n_runs, wires)
-        return self.bundle.wire.varied(variability, *z)
+        wire = self.bundle.wire                            # a nominal wire given per unit: the same for each bundle
+        wire = wire.replace(**{name: np.tile(np.broadcast_to(getattr(wire, name), (self.n_units,)), len(per_bundle))
+                               for name in PER_UNIT_FIELDS if np.ndim(getattr(wire, name))})
+        return wire.varied(variability, *z)
 
     def _tally_wear(self) -> None:
         """The active runs' wear totals, at their positions since reset (a retired run keeps

@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import threading
 import weakref
 from dataclasses import dataclass
@@ -300,8 +301,7 @@ _P = (1.570796326575687, -2.583856366738096, 1.2750813073618132, -0.299622852085
 
 def _progress(z):
     """(w, ½ sin π z) with w = ½(1 − cos π z), z clipped to [0, 1]; dw/dz = π · ½ sin π z."""
-    t = np.maximum(z, 0.0)                        # the ufuncs: np.clip costs twice as much
-    np.minimum(t, 1.0, out=t)
+    t = np.minimum(np.maximum(z, 0.0), 1.0)       # the ufuncs: np.clip costs twice as much
     t -= 0.5
     t2 = t * t
     w = _P[5] * t2
@@ -313,7 +313,7 @@ def _progress(z):
     w += 0.5
     half_sin = np.subtract(1.0, w)
     half_sin *= w
-    return w, np.sqrt(half_sin, out=half_sin)
+    return w, np.sqrt(half_sin)
 
 
 def _stress(c, strain, theta, xi, eta):
@@ -645,8 +645,11 @@ def _kernels() -> SimpleNamespace:
         try:
             from . import compiled
             return SimpleNamespace(heating=compiled.heating, phase_root=compiled.phase_root)
-        except ImportError:
+        except ImportError:                                   # numba is not installed
             pass
+        except Exception as problem:                          # e.g. no folder where numba can cache
+            print(f"smamuscle: the compiled phase step is unavailable ({problem}); the NumPy one runs "
+                  "(the same numbers, slower); set SMAMUSCLE_NUMBA=0 to skip numba", file=sys.stderr)
     return SimpleNamespace(heating=_heating_numpy, phase_root=_phase_root_numpy)
 
 

@@ -87,10 +87,15 @@ def test_the_code_fingerprint_finds_every_relative_import_the_parser_finds(tmp_p
     from pathlib import Path
     here = Path(calibrate.__file__).parent
     for source in sorted(here.glob("*.py")) + sorted(here.parent.glob("*.py")):
-        assert calibrate._package_imports(source) == _parsed_imports(source), source.name
+        assert calibrate._package_imports(source) >= _parsed_imports(source), source.name
     odd = tmp_path / "physics" / "odd.py"
     odd.parent.mkdir()
-    odd.write_text("from .. import (markov,  # the chain\n    plant as p)\nfrom .. import control, \\\n    estimate\n"
-                   "if True:\n    from ..trace import Trace\nfrom . import sma\n")
-    assert calibrate._package_imports(odd) == _parsed_imports(odd) == {"markov", "plant", "control", "estimate",
-                                                                       "trace"}
+    odd.write_text("from .. import (markov,  # the chain (f(x))\n    plant as p)\n"
+                   "from .. import control, \\\n    estimate\nif True:\n    from ..trace import Trace\n"
+                   "from . import sma\nfrom .. import(reference)\n"
+                   "from..metrics import x\nfrom .. import files; y = 1\nimport os; from .. import params\n"
+                   "try: from ..scenario import Scenario\nexcept ImportError: pass\n")
+    expected = {"markov", "plant", "control", "estimate", "trace", "reference", "metrics", "files", "params",
+                "scenario"}
+    assert _parsed_imports(odd) == expected
+    assert calibrate._package_imports(odd) >= expected             # more (the alias p) only adds a name

@@ -58,10 +58,32 @@ def test_the_compiled_phase_step_gives_the_numpy_bits(name, monkeypatch):
     for args in tests:
         assert np.array_equal(sma._heating_numpy(*args), compiled.heating(*args))
     for a in roots:
-        after, xi = sma._phase_root_numpy(a)
-        after_compiled, xi_compiled = compiled.phase_root(a)
-        assert np.array_equal(after, after_compiled) and np.array_equal(xi, xi_compiled)
-        assert not np.any(np.signbit(after) != np.signbit(after_compiled))
+        _assert_same_bits(sma._phase_root_numpy(a), compiled.phase_root(a))
+
+
+def _assert_same_bits(numpy_result, compiled_result):
+    for got, want in zip(compiled_result, numpy_result):
+        assert got.shape == want.shape and np.array_equal(got.view(np.uint64), want.view(np.uint64))
+
+
+@pytest.mark.parametrize("steps", [1, 2, 3])
+def test_a_root_out_of_newton_steps_ends_alike(steps, monkeypatch):
+    """Most roots need 3-4 steps: fewer leave them where both paths stop alike."""
+    _, roots = _problems(WIRES["classes that grow with stress"], monkeypatch)
+    monkeypatch.setattr(sma, "ROOT_STEPS", steps)
+    for a in roots[::10]:
+        _assert_same_bits(sma._phase_root_numpy(a), compiled.phase_root(a))
+
+
+def test_a_wire_gone_to_nan_is_nan_both_ways(monkeypatch):
+    _, roots = _problems(WIRES["eight classes"], monkeypatch)
+    a = max(roots, key=lambda a: a.sig.size)
+    broken = a._replace(sig=np.where(np.arange(a.sig.size) % 7 == 0, np.nan, a.sig),
+                        x=np.where(np.arange(a.sig.size)[:, None] % 5 == 1, np.nan, a.x))
+    numpy_result, compiled_result = sma._phase_root_numpy(broken), compiled.phase_root(broken)
+    assert np.isnan(numpy_result[1]).any()
+    for got, want in zip(compiled_result, numpy_result):
+        assert np.array_equal(got, want, equal_nan=True)
 
 
 def test_numba_off_is_numpy_and_a_monte_carlo_is_the_same_either_way(monkeypatch):
