@@ -60,10 +60,11 @@ and work) off; ``resistivity_martensite_ohm_m = resistivity_austenite_ohm_m`` ma
 resistivity phase-independent. :func:`driver_current_A` is the heater driver that holds
 a wire at a temperature (docs/physics.md §2).
 
-Speed: no loop over units. Every wire gets the thermal step, its stress and its band
-test; the phase and detwinning steps only the wires that can move (a few percent in a
-controlled bundle), gathered by index. The cosine is an exact-to-1e-11 polynomial, h(T)'s
-sixth root a table of |ΔT|.
+Speed: no loop over units in NumPy. Every wire gets the thermal step, its stress and its
+band test; the phase and detwinning steps only the wires that can move, gathered by
+index. With numba (the ``fast`` extra) the phase step's class-level kernels run compiled,
+one wire at a time, with the same bits (:mod:`smamuscle.physics.compiled`). The cosine is
+an exact-to-1e-11 polynomial, h(T)'s sixth root a table of |ΔT|.
 """
 from __future__ import annotations
 
