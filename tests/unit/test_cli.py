@@ -1,3 +1,4 @@
+import importlib.util
 import json
 import os
 import subprocess
@@ -191,6 +192,8 @@ def test_bench_rows_by_id_as_json(tmp_path, capsys):
     assert main(["bench", "--runs", "20", "--json", str(path), "paper_mc_two_state_10k"]) == 0
     data = json.loads(path.read_text())
     assert set(data["machine"]) >= {"platform", "cpus", "python", "versions"}
+    installed = importlib.util.find_spec("numba") is not None          # the compiled phase step's
+    assert (data["machine"]["versions"]["numba"] is not None) == installed
     (row,) = data["rows"]
     assert set(row) == {"id", "what", "value", "unit", "reference", "reference_value", "ratio"}
     assert row["id"] == "paper_mc_two_state_10k" and row["unit"] == "s" and row["value"] > 0
