@@ -81,23 +81,21 @@ class Policy(Protocol):
 class StatePolicy(Protocol):
     """A policy that chooses from the whole estimate, not the counts alone (the joint's
     cascade, :class:`~smamuscle.joint_control.JointPolicy`, needs the measured angle), and
-    aims at the reference ``preview_steps`` ahead (a planned trajectory, known in advance)."""
+    from the whole reference profile, a planned trajectory known in advance: it may aim
+    ahead, or act on how long the reference has held still."""
 
-    @property
-    def preview_steps(self) -> int: ...
-
-    def choose_from(self, state: EstimatorState, y_ref: np.ndarray) -> np.ndarray: ...
+    def choose_from(self, state: EstimatorState, y_ref: np.ndarray, t: int) -> np.ndarray:
+        """The broadcast at step ``t`` of the profile ``y_ref`` ``(n_steps,)``."""
+        ...
 
 
 def decide(policy: Policy, state: EstimatorState, y_ref: np.ndarray, t: int) -> np.ndarray:
     """The broadcast of ``policy`` at step ``t`` for the estimate ``state``, from the reference
-    profile ``y_ref`` ``(n_steps,)``: its value at t, or ``preview_steps`` later for a
-    :class:`StatePolicy` (the last value past the end)."""
-    n_runs = len(state.counts)
+    profile ``y_ref`` ``(n_steps,)``: its value at t, or the profile itself for a
+    :class:`StatePolicy`."""
     if isinstance(policy, StatePolicy):
-        ahead = y_ref[min(t + policy.preview_steps, len(y_ref) - 1)]
-        return policy.choose_from(state, np.full(n_runs, ahead))
-    return policy.choose(state.counts, np.full(n_runs, y_ref[t]))
+        return policy.choose_from(state, y_ref, t)
+    return policy.choose(state.counts, np.full(len(state.counts), y_ref[t]))
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,11 @@ JOINT_PARAMETERS = (
     Param("angle_gain_per_deg", float, 0.1, "the joint controller's feedback: fraction of the pulling bundle's "
           "units recruited per degree of angle error (the antagonist stays at co_contraction)", unit="1/deg",
           minimum=0.0, maximum=10.0),
+    Param("angle_integral_gain_per_deg", float, 0.03, "the joint controller's integral action while the "
+          "reference holds still (a set-point): fraction of the pulling bundle's units recruited per degree of "
+          "angle error and control step, summed since the set-point began (at most a whole bundle); it pushes "
+          "through the wires' hysteresis, and a moving reference (a sine) has none", unit="1/(deg step)",
+          minimum=0.0, maximum=1.0),
     Param("preview_steps", int, 0, "control steps the joint controller looks ahead on the reference, a "
           "planned trajectory known in advance: its feed-forward and error aim there, which makes up for the "
           "wires' heating delay", unit="control steps", minimum=0, maximum=100),
@@ -152,7 +157,8 @@ def joint(model, n_units, p, unit_variance, *, limb) -> tuple[Estimator, Policy]
     q = known_broadcast_loss(p)
     bundle = estimate.Kalman(counting, n_units, "estimated", broadcast_loss=q)     # predictions only: Q, not R
     policy = joint_control.JointPolicy(control.LookAhead(counting, "K-step", q), n_units, limb, max(model.force_row),
-                                       p.co_contraction, p.angle_gain_per_deg, p.preview_steps)
+                                       p.co_contraction, p.angle_gain_per_deg, p.preview_steps,
+                                       p.angle_integral_gain_per_deg)
     return joint_control.JointEstimator(bundle), policy
 
 

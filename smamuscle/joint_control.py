@@ -15,7 +15,11 @@ It is a cascade:
   plus the angle gain g per degree of error (feedback); a⁺ = max(a, 0), a⁻ = max(−a, 0).
   With ``preview_steps`` L > 0 θ_ref is the reference L steps ahead (a planned trajectory
   known in advance, :class:`~smamuscle.control.StatePolicy`), which makes up for the wires'
-  heating delay;
+  heating delay. While the reference holds still (a set-point, from the step where it
+  took its value to L steps ahead) a also has g_I Σ (θ_ref − θ), the integral of the angle
+  errors measured after that step, clipped to ±1: it pushes through the wires' hysteresis,
+  which leaves a proportional law 1-3° short of a set-point, and it starts from 0 at
+  every new set-point, so it never winds up across a reference that moves;
 - inner, per bundle, the paper's recruitment: the K-step look-ahead (eq 26-28) on the
   bundle's calibrated refractory model, in units of one contracted unit, steers the
   predicted count of contracted units to k; the count N̂ is the Kalman filter's (eq 18)
@@ -66,14 +70,17 @@ class JointState(EstimatorState):
 
     ``counts`` ``(n_runs, bundles · m)`` and ``covariance`` (block diagonal) lay the
     bundles side by side; ``bundles`` holds each bundle's own estimator state;
-    ``angle_deg`` ``(n_runs,)`` is the last angle measured (kept through a dropped sample).
+    ``angle_deg`` ``(n_runs,)`` is the last angle measured (kept through a dropped sample)
+    and ``angles_deg`` ``(n_runs, samples)`` every one so far, the last last.
     """
 
     bundles: tuple[EstimatorState, ...] = ()
     angle_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    angles_deg: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @classmethod
-    def of(cls, bundles: tuple[EstimatorState, ...], angle_deg: np.ndarray) -> JointState:
+    def of(cls, bundles: tuple[EstimatorState, ...], angle_deg: np.ndarray,
+           angles_deg: np.ndarray | None = None) -> JointState:
         counts = np.concatenate([b.counts for b in bundles], axis=1)
         covariance = None
         if all(b.covariance is not None for b in bundles):
@@ -81,10 +88,12 @@ class JointState(EstimatorState):
             covariance = np.zeros((n_runs, len(bundles) * m, len(bundles) * m))
             for i, b in enumerate(bundles):
                 covariance[:, i * m:(i + 1) * m, i * m:(i + 1) * m] = b.covariance
-        return cls(counts, covariance, None, bundles=bundles, angle_deg=angle_deg)
+        history = np.zeros((len(angle_deg), 0)) if angles_deg is None else angles_deg
+        return cls(counts, covariance, None, bundles=bundles, angle_deg=angle_deg, angles_deg=history)
 
     def take(self, runs: np.ndarray) -> JointState:
-        return JointState.of(tuple(b.take(runs) for b in self.bundles), self.angle_deg[runs])
+        return JointState.of(tuple(b.take(runs) for b in self.bundles), self.angle_deg[runs],
+                             self.angles_deg[runs])
 
 
 @dataclass(frozen=True)
@@ -111,7 +120,8 @@ class JointEstimator:
         bundles = tuple(self.bundle.step(part, unmeasured, None if broadcast_prev is None else
                                          broadcast_prev[:, b * n_params:(b + 1) * n_params])
                         for b, part in enumerate(state.bundles))
-        return JointState.of(bundles, np.where(np.isnan(y), state.angle_deg, y))
+        angle = np.where(np.isnan(y), state.angle_deg, y)
+        return JointState.of(bundles, angle, np.concatenate([state.angles_deg, angle[:, None]], axis=1))
 
     def estimated_output(self, state: EstimatorState) -> np.ndarray:
         """The controller's view of the angle: the last one measured."""
@@ -124,7 +134,8 @@ class JointEstimator:
 class JointPolicy:
     """The cascade of the module docstring: ``bundle`` is the recruitment policy (in units
     of one contracted unit) of each of the two bundles of ``n_units``, the flexor first.
-    ``unit_force_N`` is F_c, one contracted unit's calibrated pull."""
+    ``unit_force_N`` is F_c, one contracted unit's calibrated pull; ``angle_integral_gain_per_deg``
+    g_I acts while the reference holds still (per degree and control step)."""
 
     bundle: Policy
     n_units: int
@@ -133,12 +144,14 @@ class JointPolicy:
     co_contraction: float = 0.3
     angle_gain_per_deg: float = 0.1
     preview_steps: int = 0
+    angle_integral_gain_per_deg: float = 0.0
 
     def __post_init__(self):
         if not 0.0 <= self.co_contraction <= 1.0:
             raise ValueError(f"co_contraction must be a fraction in [0, 1], got {self.co_contraction!r}")
-        if not (math.isfinite(self.angle_gain_per_deg) and self.angle_gain_per_deg >= 0):
-            raise ValueError(f"angle_gain_per_deg must be a finite number >= 0, got {self.angle_gain_per_deg!r}")
+        for name in ("angle_gain_per_deg", "angle_integral_gain_per_deg"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {getattr(self, name)!r}")
         if not (math.isfinite(self.unit_force_N) and self.unit_force_N > 0):
             raise ValueError(f"unit_force_N must be a finite number > 0, got {self.unit_force_N!r}")
         if isinstance(self.preview_steps, bool) or int(self.preview_steps) != self.preview_steps \
@@ -149,29 +162,49 @@ class JointPolicy:
     def model(self) -> AgentModel:
         return self.bundle.model
 
-    def activation(self, angle_deg: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
-        """a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ), ``(n_runs,)``."""
+    def activation(self, angle_deg: np.ndarray, y_ref: np.ndarray, integral: np.ndarray | float = 0.0
+                   ) -> np.ndarray:
+        """a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ) + ``integral``, ``(n_runs,)``."""
         y_ref = np.asarray(y_ref, dtype=float)
         full_pull_N_m = self.limb.moment_arm_m * self.n_units * self.unit_force_N
-        return self.limb.gravity_torque_N_m(y_ref) / full_pull_N_m + self.angle_gain_per_deg * (y_ref - angle_deg)
+        return (self.limb.gravity_torque_N_m(y_ref) / full_pull_N_m + self.angle_gain_per_deg * (y_ref - angle_deg)
+                + integral)
 
-    def targets(self, angle_deg: np.ndarray, y_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def targets(self, angle_deg: np.ndarray, y_ref: np.ndarray, integral: np.ndarray | float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray]:
         """The counts k_flexor, k_extensor each bundle should have recruited ``(n_runs,)``."""
-        a = self.activation(angle_deg, y_ref)
+        a = self.activation(angle_deg, y_ref, integral)
         return tuple(self.n_units * np.clip(self.co_contraction + np.maximum(side, 0.0), 0.0, 1.0)
                      for side in (a, -a))
 
-    def choose_from(self, state: EstimatorState, y_ref: np.ndarray) -> np.ndarray:
-        """The broadcasts of both bundles ``(n_runs, 2 · n_params)`` from the estimate and θ_ref."""
+    def integral(self, angles_deg: np.ndarray, y_ref: np.ndarray, t: int) -> np.ndarray:
+        """g_I Σ (θ_ref − θ_s) over the angles θ_s measured after the step at which the
+        reference took the value it holds through step t + L (that step's angle came before
+        any broadcast aimed at it), clipped to ±1; 0 where the reference does not hold still."""
+        ahead = min(t + self.preview_steps, len(y_ref) - 1)
+        if self.angle_integral_gain_per_deg == 0.0 or np.any(y_ref[t:ahead + 1] != y_ref[ahead]):
+            return np.zeros(len(angles_deg))
+        start = t
+        while start > 0 and y_ref[start - 1] == y_ref[ahead]:
+            start -= 1
+        held = angles_deg[:, angles_deg.shape[1] - min(t - start, angles_deg.shape[1]):]
+        return np.clip(self.angle_integral_gain_per_deg * (y_ref[ahead] - held).sum(axis=1), -1.0, 1.0)
+
+    def choose_from(self, state: EstimatorState, y_ref: np.ndarray, t: int) -> np.ndarray:
+        """The broadcasts of both bundles ``(n_runs, 2 · n_params)`` from the estimate and the
+        profile ``y_ref`` at step ``t``: θ_ref is its value L steps ahead (the last past its end)."""
         if not isinstance(state, JointState):
             raise TypeError("JointPolicy needs the JointState of a JointEstimator (the measured angle)")
+        y_ref = np.asarray(y_ref, dtype=float)
+        ahead = np.full(len(state.angle_deg), y_ref[min(t + self.preview_steps, len(y_ref) - 1)])
         m = self.model.n_states
+        targets = self.targets(state.angle_deg, ahead, self.integral(state.angles_deg, y_ref, t))
         return np.concatenate([self.bundle.choose(state.counts[:, b * m:(b + 1) * m], target)
-                               for b, target in enumerate(self.targets(state.angle_deg, y_ref))], axis=1)
+                               for b, target in enumerate(targets)], axis=1)
 
     def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
         raise TypeError("JointPolicy chooses from the whole estimate, the measured angle included: call "
-                        "choose_from(state, y_ref) (smamuscle.control.decide does)")
+                        "choose_from(state, y_ref, t) (smamuscle.control.decide does)")
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
         """Not modelled: the cascade predicts counts, not the angle (NaN)."""

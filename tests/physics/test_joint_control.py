@@ -28,6 +28,18 @@ def test_the_cascade_turns_the_link_to_the_reference_and_holds_it(first_level):
     assert np.all(np.abs(angle[-10:] + 15.0) < 5.0)
 
 
+def test_the_integral_action_settles_the_set_point_the_proportional_law_stops_short_of(first_level):
+    """The first level, -15°: with the integral (0.03 per deg and step, the default) both runs
+    end within ±0.5° of it; without it (the cascade as it was) run 1 stays more than 0.5° off:
+    the wires' hysteresis holds the link short of the set-point."""
+    settled = first_level.step_settling_steps()[0]
+    assert np.all((settled >= 0) & (settled <= 20)) and np.all(np.abs(first_level.y_true[-1] + 15.0) <= 0.5)
+    proportional = simulate(catalog.load("sma-joint-step").with_parameters(angle_integral_gain_per_deg=0.0),
+                            seed=0, runs=(0, 1), n_steps=25)
+    assert np.abs(proportional.y_true[-1] + 15.0).max() > 0.5
+    assert proportional.step_settling_steps()[0, 1] < 0
+
+
 def test_the_link_never_reaches_its_limits(first_level):
     assert np.all(np.abs(first_level.y_true) < LIMIT_DEG - 2.0)
 

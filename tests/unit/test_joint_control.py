@@ -48,9 +48,10 @@ def test_the_estimator_predicts_each_bundle_through_its_own_broadcast_and_keeps_
     state = joint.step(state, np.array([np.nan, 5.0]), contract)
     np.testing.assert_allclose(state.counts, [[0.0, N, N, 0.0]] * 2, atol=1e-9)
     np.testing.assert_array_equal(state.angle_deg, [3.0, 5.0])  # a dropped sample keeps the last angle
+    np.testing.assert_array_equal(state.angles_deg, [[3.0, 3.0], [4.0, 5.0]])          # and so does the history
     np.testing.assert_array_equal(joint.estimated_output(state), [3.0, 5.0])
     kept = state.take(np.array([1]))
-    assert kept.counts.shape == (1, 4) and kept.angle_deg.tolist() == [5.0]
+    assert kept.counts.shape == (1, 4) and kept.angle_deg.tolist() == [5.0] and kept.angles_deg.tolist() == [[4.0, 5.0]]
 
 
 def test_a_joint_controller_on_a_plant_without_a_limb_is_refused():
@@ -101,12 +102,33 @@ def test_a_previewing_policy_aims_at_the_reference_ahead_and_at_its_end_past_it(
     relaxed[0, 0] = N
     state = JointState.of((estimate.EstimatorState(relaxed),) * 2, np.array([0.0]))
     profile = np.array([0.0, 0.0, 8.0, 12.0])
+    now = _policy(co_contraction=0.0, angle_gain_per_deg=0.05)
     np.testing.assert_array_equal(control.decide(policy, state, profile, t=0),
-                                  policy.choose_from(state, np.array([8.0])))
+                                  now.choose_from(state, np.array([8.0]), 0))
     np.testing.assert_array_equal(control.decide(policy, state, profile, t=3),
-                                  policy.choose_from(state, np.array([12.0])))
-    assert not np.array_equal(control.decide(policy, state, profile, t=0), control.decide(
-        _policy(co_contraction=0.0, angle_gain_per_deg=0.05), state, profile, t=0))
+                                  now.choose_from(state, np.array([12.0]), 0))
+    assert not np.array_equal(control.decide(policy, state, profile, t=0), control.decide(now, state, profile, t=0))
+
+
+def test_the_integral_sums_the_errors_since_the_set_point_began_and_only_while_it_holds():
+    """Profile 0, 0, 10, 10, 10 and angles 0, 0, 2, 4, 5: at t = 4 the set-point 10 began at
+    t = 2 (its angle, 2°, was measured before any broadcast aimed at 10), so
+    g_I ((10 − 4) + (10 − 5)) = 11 g_I; none while the reference moves (a sine), nor at the
+    step it changes, nor where the preview already sees the next value; clipped at a whole
+    bundle."""
+    profile, angles = np.array([0.0, 0.0, 10.0, 10.0, 10.0]), np.array([[0.0, 0.0, 2.0, 4.0, 5.0]])
+    policy = _policy(angle_integral_gain_per_deg=0.01)
+    assert policy.integral(angles, profile, 4) == pytest.approx([0.11], rel=1e-12)
+    assert policy.integral(angles[:, :3], profile, 2) == 0.0                             # it has just changed
+    assert policy.integral(angles[:, :2], profile, 1) == pytest.approx([0.0])            # 0 = 0: no error
+    assert _policy(angle_integral_gain_per_deg=0.01, preview_steps=1).integral(angles[:, :2], profile, 1) == 0.0
+    sine = np.sin(np.arange(5.0))
+    assert np.all(policy.integral(angles, sine, 4) == 0.0)
+    assert _policy(angle_integral_gain_per_deg=1.0).integral(angles, profile, 4) == pytest.approx([1.0])
+    assert _policy().integral(angles, profile, 4) == pytest.approx([0.0])                 # off by default here
+    # the targets carry it: a = ff + g (θ_ref − θ) + integral
+    a = policy.activation(np.array([5.0]), np.array([10.0]), policy.integral(angles, profile, 4))
+    np.testing.assert_allclose(a, policy.activation(np.array([5.0]), np.array([10.0])) + 0.11, rtol=1e-12)
 
 
 def test_the_bandwidth_script_interpolates_the_minus_3dB_crossing_in_log_frequency():
