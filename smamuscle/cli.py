@@ -572,6 +572,12 @@ def cmd_montecarlo(args) -> int:
     r, unit = result.rms_error_statistics, result.metadata.get("output_unit", "")
     if r is not None:
         print(f"  RMS error: mean {r['mean']:.4g} {unit}, p90 {r['p90']:.4g} {unit}, max {r['max']:.4g} {unit}")
+    if (levels := result.level_settling_statistics) is not None:
+        period = result.metadata.get("control_period_s")
+        def steps(k):
+            return "-" if k is None else f"{k:g}" + ("" if period is None else f" ({k * period:.3g} s)")
+        print(f"  each level settles: {levels['settled']} of {levels['steps']}, in steps: median "
+              f"{steps(levels['median'])}, p90 {steps(levels['p90'])}, max {steps(levels['max'])}")
     w = result.wear_statistics
     if w["joule_energy_J"] is not None:
         span = "over the horizon" if result.tracking else "up to settling"

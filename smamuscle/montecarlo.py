@@ -94,6 +94,10 @@ DEFINITIONS = {
                  "horizon), in the output's unit; mean, p90, max over the runs",
     "tracking": "whether y_ref changes over time (a staircase, a sine): then no run retires and every "
                 "statistic covers the whole horizon",
+    "level_settling_step": "a staircase only: after each change of y_ref (and from step 0), the control steps "
+                           "until y settles in its band within that level (the settling_step test on the "
+                           "level alone); over every level of every run: how many settle, and the median, "
+                           "p90 and max of those that do; null for another reference",
 }
 
 
@@ -119,11 +123,25 @@ class MonteCarloResult:
     wire_name: str | None = None
     rms_errors: np.ndarray | None = None      # (runs,) each run's RMS error over the steps it ran
     tracking: bool = False                    # a tracking reference: no run retired before the horizon
+    level_settling_steps: np.ndarray | None = None   # (runs, levels) of a staircase (-1: unsettled), else None
 
     @property
     def rms_error_statistics(self) -> dict | None:
         """Mean, p90 and max of the runs' RMS errors (output units), or None."""
         return None if self.rms_errors is None else _mean_p90_max(self.rms_errors)
+
+    @property
+    def level_settling_statistics(self) -> dict | None:
+        """Over every level of every run of a staircase: ``levels`` per run, ``steps`` (levels ×
+        runs), how many ``settled``, and the ``median``, ``p90`` and ``max`` control steps of
+        those (None if none); None for another reference."""
+        steps = self.level_settling_steps
+        if steps is None:
+            return None
+        settled = steps[steps != metrics.UNSETTLED]
+        spread = {"median": float(np.median(settled)), "p90": float(np.percentile(settled, 90)),
+                  "max": int(settled.max())} if settled.size else {"median": None, "p90": None, "max": None}
+        return {"levels": int(steps.shape[1]), "steps": int(steps.size), "settled": int(settled.size), **spread}
 
     @property
     def dead_fraction_statistics(self) -> dict | None:
@@ -186,12 +204,37 @@ class MonteCarloResult:
                 "settling_step": self.settling_statistics, "histogram": self.histogram,
                 "overshoot_before_settling": self.overshoot_statistics, "nis": self.nis_statistics,
                 "dead_fraction_estimate": self.dead_fraction_statistics,
-                "rms_error": self.rms_error_statistics, "tracking": self.tracking, **self.wear_statistics,
+                "rms_error": self.rms_error_statistics, "tracking": self.tracking,
+                "level_settling_step": self.level_settling_statistics, **self.wear_statistics,
                 "rated_stress_MPa": self.rated_stress_MPa, "runs_over_rated_stress": self.runs_over_rated_stress,
                 "settling_steps": self.settling_steps.tolist(), "overshoots": self.overshoots.tolist(),
                 "rms_errors": None if self.rms_errors is None else self.rms_errors.tolist(),
+                "level_settling_steps": None if self.level_settling_steps is None
+                else self.level_settling_steps.tolist(),
                 "wall_time_s": float(self.wall_time_s)}
         return head | {k: v for k, v in self.metadata.items() if k not in head and k != "runs"}
+
+
+class _LevelSettling:
+    """Observer: per run, after each change of a stepped reference (and from step 0), the
+    control steps until the true output settles in its band within that level
+    (:func:`~smamuscle.metrics.step_settling_steps`, online); -1 where it does not."""
+
+    def __init__(self, y_ref: np.ndarray, unit: str | None, n_runs: int):
+        self.starts = np.array([0, *(np.flatnonzero(np.diff(y_ref)) + 1)])
+        self.settled = np.full((n_runs, len(self.starts)), metrics.UNSETTLED)
+        self.streak = np.zeros(n_runs, dtype=int)
+        self.relative, self.absolute = metrics.band(unit)
+
+    def __call__(self, step):
+        level = int(np.searchsorted(self.starts, step.t, side="right")) - 1
+        rows, start = step.active, int(self.starts[level])
+        if step.t == start:
+            self.streak[rows] = 0
+        inside = metrics.within_band(step.y_true[None], np.array([step.y_ref]), self.relative, self.absolute)[0]
+        self.streak[rows] = np.where(inside, self.streak[rows] + 1, 0)
+        newly = rows[(self.streak[rows] >= metrics.WINDOW) & (self.settled[rows, level] == metrics.UNSETTLED)]
+        self.settled[newly, level] = step.t - metrics.WINDOW + 1 - start
 
 
 class _SquaredError:
@@ -209,17 +252,22 @@ def run_batch(setup, y_ref: np.ndarray, seed: int, runs: np.ndarray, retire: boo
               observers=()) -> dict:
     """Runs ``runs`` of seed ``seed`` through ``setup``'s loop; per run (arrays in run order):
     ``settling_step``, ``overshoot`` (up to settling if ``retire``), ``rms_error`` and
-    ``steps`` (over the steps simulated), ``nis_mean`` and ``dead_fraction`` (NaN without), and
-    :data:`~smamuscle.plant.WEAR` (up to retirement; NaN without physics)."""
+    ``steps`` (over the steps simulated), ``level_settling`` ``(runs, levels)`` (each level of
+    a stepped reference, :class:`~smamuscle.reference.Steps`; no column for another),
+    ``nis_mean`` and ``dead_fraction`` (NaN without), and :data:`~smamuscle.plant.WEAR` (up
+    to retirement; NaN without physics)."""
+    from .reference import Steps
     n = len(runs)
     peak, squared, steps = np.full(n, -np.inf), np.zeros(n), np.zeros(n, dtype=int)
     nis_total, nis_count, dead = np.zeros(n), np.zeros(n), np.full(n, np.nan)
+    levels = _LevelSettling(y_ref, setup.plant.output_unit, n) if isinstance(setup.reference, Steps) else None
     watch = (_PeakExcess(peak, 0), _SquaredError(squared, steps), _InnovationSum(nis_total, nis_count, 0),
-             _LastDeadFraction(dead, 0), *observers)
+             _LastDeadFraction(dead, 0), *(() if levels is None else (levels,)), *observers)
     settled = closed_loop(setup.plant, setup.estimator, setup.policy, y_ref, run_seeds(seed, runs),
                           observers=watch, retire_settled=retire)
     return {"settling_step": settled, "overshoot": metrics.relative_overshoot(peak, y_ref),
             "rms_error": np.sqrt(squared / steps), "steps": steps,
+            "level_settling": np.zeros((n, 0), dtype=int) if levels is None else levels.settled,
             "nis_mean": np.divide(nis_total, nis_count, out=np.full(n, np.nan), where=nis_count > 0),
             "dead_fraction": dead, **wear(setup.plant, n)}
 
@@ -265,7 +313,7 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
         raise RuntimeError(f"{scenario.name}: the blocks of runs came back incomplete; every run 0..{n_runs - 1} "
                            "must come back once")
     result = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    nis, dead = result["nis_mean"], result["dead_fraction"]
+    nis, dead, levels = result["nis_mean"], result["dead_fraction"], result["level_settling"]
     physical = np.isfinite(result[WEAR[0]]).all()
     wire, rated = (wire_rating(setup.plant) if physical else None) or (None, None)
     return MonteCarloResult(scenario.name, int(seed), int(n_steps), _read_only(result["settling_step"]),
@@ -274,7 +322,8 @@ def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
                             _read_only(nis) if np.isfinite(nis).any() else None,
                             _read_only(dead) if np.isfinite(dead).all() else None,
                             {k: _read_only(result[k]) for k in WEAR} if physical else None, rated, wire,
-                            _read_only(result["rms_error"]), tracking)
+                            _read_only(result["rms_error"]), tracking,
+                            _read_only(levels) if levels.shape[1] else None)
 
 
 def _mean_p90_max(values: np.ndarray) -> dict:

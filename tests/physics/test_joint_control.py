@@ -59,6 +59,15 @@ def test_the_run_json_reports_the_angle_and_each_step_settling(tmp_path, capsys)
     assert "deg" in capsys.readouterr().out
 
 
+def test_the_monte_carlo_reports_how_many_levels_settle(tmp_path, capsys):
+    out = tmp_path / "mc.json"
+    assert cli.main(["montecarlo", "sma-joint-step", "--runs", "2", "--steps", "6", "--set", "level_steps=2",
+                     "--json", str(out)]) == 0
+    levels = json.loads(out.read_text())["level_settling_step"]
+    assert levels["levels"] == 3 and levels["steps"] == 6 and 0 <= levels["settled"] <= 6
+    assert f"each level settles: {levels['settled']} of 6" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("setting, problem", [("co_contraction=2", "co_contraction"),
                                               ("amplitude_deg=30", "amplitude_deg"),
                                               ("frequency_Hz=5", "Nyquist")])

@@ -96,6 +96,32 @@ def test_a_tracking_monte_carlo_runs_every_run_to_the_horizon_and_keeps_its_rms_
     assert not constant.tracking and constant.rms_errors is not None
 
 
+def test_a_staircase_monte_carlo_reports_each_levels_settling_as_the_trace_does(capsys):
+    """The online per-level settling of a Monte Carlo equals metrics.step_settling_steps of
+    the runs' traces, level by level; the CLI prints how many levels settle; a reference
+    that is not a staircase has none."""
+    from smamuscle import cli
+    from smamuscle.montecarlo import montecarlo
+    from smamuscle.scenario import STAIRCASE
+    from smamuscle.simulate import simulate
+
+    stairs = compose("stairs", "", paper.REFRACTORY, controllers.RECIPES["kalman"], STAIRCASE).with_parameters(
+        y_ref_start=10.0, y_ref=30.0, staircase_levels=3, level_steps=15)
+    result = montecarlo(stairs, 6, seed=2)
+    offline = simulate(stairs, seed=2, runs=range(6)).step_settling_steps().T
+    np.testing.assert_array_equal(result.level_settling_steps, offline)
+    assert (offline >= 0).any() and result.level_settling_steps.shape == (6, 3)
+    levels = result.to_json()["level_settling_step"]
+    settled = offline[offline >= 0]
+    assert levels == {"levels": 3, "steps": 18, "settled": settled.size, "median": float(np.median(settled)),
+                      "p90": float(np.percentile(settled, 90)), "max": int(settled.max())}
+    assert result.to_json()["level_settling_steps"] == offline.tolist()
+    assert montecarlo(compose("flat", "", paper.REFRACTORY, controllers.RECIPES["kalman"]), 4,
+                      seed=2).level_settling_steps is None
+    assert cli.main(["montecarlo", "paper-kalman", "--runs", "4", "--set", "y_ref=30"]) == 0
+    assert "each level" not in capsys.readouterr().out
+
+
 def test_a_previewing_policy_aims_at_the_reference_ahead_and_at_its_end_past_it():
     policy = _policy(co_contraction=0.0, angle_gain_per_deg=0.05, preview_steps=2)
     relaxed = np.zeros((1, COUNTING.n_states))
