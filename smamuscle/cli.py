@@ -574,10 +574,9 @@ def cmd_montecarlo(args) -> int:
         print(f"  RMS error: mean {r['mean']:.4g} {unit}, p90 {r['p90']:.4g} {unit}, max {r['max']:.4g} {unit}")
     if (levels := result.level_settling_statistics) is not None:
         period = result.metadata.get("control_period_s")
-        def steps(k):
-            return "-" if k is None else f"{k:g}" + ("" if period is None else f" ({k * period:.3g} s)")
-        print(f"  each level settles: {levels['settled']} of {levels['steps']}, in steps: median "
-              f"{steps(levels['median'])}, p90 {steps(levels['p90'])}, max {steps(levels['max'])}")
+        median, p90, most = (_steps_and_seconds(levels[k], period) for k in ("median", "p90", "max"))
+        print(f"  each level settles: {levels['settled']} of {levels['steps']}, in steps: median {median}, "
+              f"p90 {p90}, max {most}")
     w = result.wear_statistics
     if w["joule_energy_J"] is not None:
         span = "over the horizon" if result.tracking else "up to settling"
@@ -590,6 +589,13 @@ def cmd_montecarlo(args) -> int:
                                 f"(up to {w['peak_stress_MPa']['max']:.0f} MPa) exceeds", result.wire_name,
                                 result.rated_stress_MPa)
     return 0
+
+
+def _steps_and_seconds(steps: float | None, period_s: float | None) -> str:
+    """``13 (5.2 s)``: control steps, and seconds where the plant has a control period."""
+    if steps is None:
+        return "-"
+    return f"{steps:g}" + ("" if period_s is None else f" ({steps * period_s:.3g} s)")
 
 
 def cmd_calibrate(args) -> int:

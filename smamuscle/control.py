@@ -84,8 +84,8 @@ class StatePolicy(Protocol):
     from the whole reference profile, a planned trajectory known in advance: it may aim
     ahead, or act on how long the reference has held still."""
 
-    def choose_from(self, state: EstimatorState, y_ref: np.ndarray, t: int) -> np.ndarray:
-        """The broadcast at step ``t`` of the profile ``y_ref`` ``(n_steps,)``."""
+    def choose_from(self, state: EstimatorState, profile: np.ndarray, t: int) -> np.ndarray:
+        """The broadcast at step ``t`` of the reference ``profile`` ``(n_steps,)``."""
         ...
 
 

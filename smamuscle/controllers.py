@@ -54,9 +54,10 @@ JOINT_PARAMETERS = (
           "units recruited per degree of angle error (the antagonist stays at co_contraction)", unit="1/deg",
           minimum=0.0, maximum=10.0),
     Param("angle_integral_gain_per_deg", float, 0.03, "the joint controller's integral action while the "
-          "reference holds still (a set-point): fraction of the pulling bundle's units recruited per degree of "
-          "angle error and control step, summed since the set-point began (at most a whole bundle); it pushes "
-          "through the wires' hysteresis, and a moving reference (a sine) has none", unit="1/(deg step)",
+          "reference holds a set-point (a value held for at least the 3-step settling window): fraction of the "
+          "pulling bundle's units recruited per degree of angle error and control step, summed since the "
+          "set-point began (at most a whole bundle); it pushes through the wires' hysteresis, and a moving "
+          "reference (a sine) has none", unit="1/(deg step)",
           minimum=0.0, maximum=1.0),
     Param("preview_steps", int, 0, "control steps the joint controller looks ahead on the reference, a "
           "planned trajectory known in advance: its feed-forward and error aim there, which makes up for the "

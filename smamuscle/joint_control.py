@@ -15,11 +15,12 @@ It is a cascade:
   plus the angle gain g per degree of error (feedback); a⁺ = max(a, 0), a⁻ = max(−a, 0).
   With ``preview_steps`` L > 0 θ_ref is the reference L steps ahead (a planned trajectory
   known in advance, :class:`~smamuscle.control.StatePolicy`), which makes up for the wires'
-  heating delay. While the reference holds still (a set-point, from the step where it
-  took its value to L steps ahead) a also has g_I Σ (θ_ref − θ), the integral of the angle
-  errors measured after that step, clipped to ±1: it pushes through the wires' hysteresis,
-  which leaves a proportional law 1-3° short of a set-point, and it starts from 0 at
-  every new set-point, so it never winds up across a reference that moves;
+  heating delay. While the reference holds a set-point (a value held for at least the
+  settling window, from the step where it took it to L steps ahead) a also has
+  g_I Σ (θ_ref − θ), the integral of the angle errors measured after that step, clipped
+  to ±1: it pushes through the wires' hysteresis, which leaves a proportional law 1-3°
+  short of a set-point, and it starts from 0 at every new set-point, so it never winds up
+  across a reference that moves;
 - inner, per bundle, the paper's recruitment: the K-step look-ahead (eq 26-28) on the
   bundle's calibrated refractory model, in units of one contracted unit, steers the
   predicted count of contracted units to k; the count N̂ is the Kalman filter's (eq 18)
@@ -40,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import metrics
 from .control import Policy
 from .estimate import Estimator, EstimatorState
 from .markov import AgentModel
@@ -144,7 +146,7 @@ class JointPolicy:
     co_contraction: float = 0.3
     angle_gain_per_deg: float = 0.1
     preview_steps: int = 0
-    angle_integral_gain_per_deg: float = 0.0
+    angle_integral_gain_per_deg: float = 0.03
 
     def __post_init__(self):
         if not 0.0 <= self.co_contraction <= 1.0:
@@ -177,34 +179,41 @@ class JointPolicy:
         return tuple(self.n_units * np.clip(self.co_contraction + np.maximum(side, 0.0), 0.0, 1.0)
                      for side in (a, -a))
 
-    def integral(self, angles_deg: np.ndarray, y_ref: np.ndarray, t: int) -> np.ndarray:
-        """g_I Σ (θ_ref − θ_s) over the angles θ_s measured after the step at which the
-        reference took the value it holds through step t + L (that step's angle came before
-        any broadcast aimed at it), clipped to ±1; 0 where the reference does not hold still."""
-        ahead = min(t + self.preview_steps, len(y_ref) - 1)
-        if self.angle_integral_gain_per_deg == 0.0 or np.any(y_ref[t:ahead + 1] != y_ref[ahead]):
+    def integral(self, angles_deg: np.ndarray, profile: np.ndarray, t: int) -> np.ndarray:
+        """g_I Σ (θ_ref − θ_s) over the angles θ_s measured after the step at which the profile
+        took the value it holds through step t + L, clipped to ±1; 0 unless that value is a
+        set-point, held for at least :data:`~smamuscle.metrics.WINDOW` steps (the settling
+        window; a sampled sine holds a value for two steps at most, at its peaks)."""
+        ahead = min(t + self.preview_steps, len(profile) - 1)
+        value = profile[ahead]
+        if self.angle_integral_gain_per_deg == 0.0 or np.any(profile[t:ahead + 1] != value):
             return np.zeros(len(angles_deg))
-        start = t
-        while start > 0 and y_ref[start - 1] == y_ref[ahead]:
+        start, end = t, ahead + 1
+        while start > 0 and profile[start - 1] == value:
             start -= 1
+        while end < len(profile) and profile[end] == value:
+            end += 1
+        if end - start < metrics.WINDOW:
+            return np.zeros(len(angles_deg))
         held = angles_deg[:, angles_deg.shape[1] - min(t - start, angles_deg.shape[1]):]
-        return np.clip(self.angle_integral_gain_per_deg * (y_ref[ahead] - held).sum(axis=1), -1.0, 1.0)
+        return np.clip(self.angle_integral_gain_per_deg * (value - held).sum(axis=1), -1.0, 1.0)
 
-    def choose_from(self, state: EstimatorState, y_ref: np.ndarray, t: int) -> np.ndarray:
+    def choose_from(self, state: EstimatorState, profile: np.ndarray, t: int) -> np.ndarray:
         """The broadcasts of both bundles ``(n_runs, 2 · n_params)`` from the estimate and the
-        profile ``y_ref`` at step ``t``: θ_ref is its value L steps ahead (the last past its end)."""
+        reference ``profile`` ``(n_steps,)`` at step ``t``: θ_ref is its value L steps ahead
+        (the last past its end)."""
         if not isinstance(state, JointState):
             raise TypeError("JointPolicy needs the JointState of a JointEstimator (the measured angle)")
-        y_ref = np.asarray(y_ref, dtype=float)
-        ahead = np.full(len(state.angle_deg), y_ref[min(t + self.preview_steps, len(y_ref) - 1)])
+        profile = np.asarray(profile, dtype=float)
+        ahead = np.full(len(state.angle_deg), profile[min(t + self.preview_steps, len(profile) - 1)])
         m = self.model.n_states
-        targets = self.targets(state.angle_deg, ahead, self.integral(state.angles_deg, y_ref, t))
+        targets = self.targets(state.angle_deg, ahead, self.integral(state.angles_deg, profile, t))
         return np.concatenate([self.bundle.choose(state.counts[:, b * m:(b + 1) * m], target)
                                for b, target in enumerate(targets)], axis=1)
 
     def choose(self, counts: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
         raise TypeError("JointPolicy chooses from the whole estimate, the measured angle included: call "
-                        "choose_from(state, y_ref, t) (smamuscle.control.decide does)")
+                        "choose_from(state, profile, t) (smamuscle.control.decide does)")
 
     def predicted_output(self, counts: np.ndarray, broadcast: np.ndarray) -> np.ndarray:
         """Not modelled: the cascade predicts counts, not the angle (NaN)."""

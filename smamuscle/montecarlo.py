@@ -22,6 +22,7 @@ import numpy as np
 from . import metrics
 from .plant import WEAR, run_seeds
 from .progress import ProgressBar
+from .reference import Steps
 from .simulate import closed_loop, run_metadata, wear, wear_entries, wire_rating
 
 
@@ -256,7 +257,6 @@ def run_batch(setup, y_ref: np.ndarray, seed: int, runs: np.ndarray, retire: boo
     a stepped reference, :class:`~smamuscle.reference.Steps`; no column for another),
     ``nis_mean`` and ``dead_fraction`` (NaN without), and :data:`~smamuscle.plant.WEAR` (up
     to retirement; NaN without physics)."""
-    from .reference import Steps
     n = len(runs)
     peak, squared, steps = np.full(n, -np.inf), np.zeros(n), np.zeros(n, dtype=int)
     nis_total, nis_count, dead = np.zeros(n), np.zeros(n), np.full(n, np.nan)

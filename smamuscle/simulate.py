@@ -5,7 +5,8 @@ Each control step t, in the paper's order (Sec. I-II):
 1. measure y(t) from the plant;
 2. update the estimate N̂(t|t) (predicting with the previous broadcast first);
 3. choose the broadcast u(t) by the policy from N̂(t|t) and y_ref(t) (a
-   :class:`~smamuscle.control.StatePolicy`: from the whole estimate and y_ref(t + L));
+   :class:`~smamuscle.control.StatePolicy`: from the whole estimate, the whole
+   reference profile and t);
 4. broadcast it and advance the plant one control period.
 
 All arrays lead with the run axis. Observers see each step and never change it.

@@ -59,13 +59,17 @@ def test_the_run_json_reports_the_angle_and_each_step_settling(tmp_path, capsys)
     assert "deg" in capsys.readouterr().out
 
 
-def test_the_monte_carlo_reports_how_many_levels_settle(tmp_path, capsys):
+def test_the_monte_carlo_reports_how_many_levels_settle_as_the_traces_do(first_level, tmp_path, capsys):
+    """The first level (25 steps) and the second's first 5, runs 0 and 1: the Monte Carlo's
+    per-level settling is the traces' (the first level settles in both runs)."""
     out = tmp_path / "mc.json"
-    assert cli.main(["montecarlo", "sma-joint-step", "--runs", "2", "--steps", "6", "--set", "level_steps=2",
-                     "--json", str(out)]) == 0
-    levels = json.loads(out.read_text())["level_settling_step"]
-    assert levels["levels"] == 3 and levels["steps"] == 6 and 0 <= levels["settled"] <= 6
-    assert f"each level settles: {levels['settled']} of 6" in capsys.readouterr().out
+    assert cli.main(["montecarlo", "sma-joint-step", "--runs", "2", "--steps", "30", "--json", str(out)]) == 0
+    run = json.loads(out.read_text())
+    trace = simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1), n_steps=30)
+    assert run["level_settling_steps"] == trace.step_settling_steps().T.tolist()
+    levels = run["level_settling_step"]
+    assert levels["levels"] == 2 and levels["steps"] == 4 and levels["settled"] >= 2
+    assert f"each level settles: {levels['settled']} of 4" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("setting, problem", [("co_contraction=2", "co_contraction"),

@@ -116,6 +116,13 @@ def test_a_staircase_monte_carlo_reports_each_levels_settling_as_the_trace_does(
     assert levels == {"levels": 3, "steps": 18, "settled": settled.size, "median": float(np.median(settled)),
                       "p90": float(np.percentile(settled, 90)), "max": int(settled.max())}
     assert result.to_json()["level_settling_steps"] == offline.tolist()
+    batched = montecarlo(stairs, 6, seed=2, batch_size=4)                  # two batches, the same numbers
+    np.testing.assert_array_equal(batched.level_settling_steps, offline)
+    one_level = montecarlo(stairs, 6, seed=2, n_steps=15)                   # not tracking: settled runs retire
+    assert not one_level.tracking
+    np.testing.assert_array_equal(one_level.level_settling_steps[:, 0], one_level.settling_steps)
+    np.testing.assert_array_equal(one_level.level_settling_steps,
+                                  simulate(stairs, seed=2, runs=range(6), n_steps=15).step_settling_steps().T)
     assert montecarlo(compose("flat", "", paper.REFRACTORY, controllers.RECIPES["kalman"]), 4,
                       seed=2).level_settling_steps is None
     assert cli.main(["montecarlo", "paper-kalman", "--runs", "4", "--set", "y_ref=30"]) == 0
@@ -139,19 +146,23 @@ def test_a_previewing_policy_aims_at_the_reference_ahead_and_at_its_end_past_it(
 def test_the_integral_sums_the_errors_since_the_set_point_began_and_only_while_it_holds():
     """Profile 0, 0, 10, 10, 10 and angles 0, 0, 2, 4, 5: at t = 4 the set-point 10 began at
     t = 2 (its angle, 2°, was measured before any broadcast aimed at 10), so
-    g_I ((10 − 4) + (10 − 5)) = 11 g_I; none while the reference moves (a sine), nor at the
-    step it changes, nor where the preview already sees the next value; clipped at a whole
-    bundle."""
+    g_I ((10 − 4) + (10 − 5)) = 11 g_I; none while the reference moves (a sine, even where
+    it holds a peak for two steps), nor on a value held for less than the settling window,
+    nor at the step it changes, nor where the preview already sees the next value; clipped
+    at a whole bundle."""
     profile, angles = np.array([0.0, 0.0, 10.0, 10.0, 10.0]), np.array([[0.0, 0.0, 2.0, 4.0, 5.0]])
     policy = _policy(angle_integral_gain_per_deg=0.01)
     assert policy.integral(angles, profile, 4) == pytest.approx([0.11], rel=1e-12)
     assert policy.integral(angles[:, :3], profile, 2) == 0.0                             # it has just changed
     assert policy.integral(angles[:, :2], profile, 1) == pytest.approx([0.0])            # 0 = 0: no error
     assert _policy(angle_integral_gain_per_deg=0.01, preview_steps=1).integral(angles[:, :2], profile, 1) == 0.0
-    sine = np.sin(np.arange(5.0))
-    assert np.all(policy.integral(angles, sine, 4) == 0.0)
+    sine = np.sin(2 * np.pi * np.arange(60) / 50)      # sampled, it holds its peaks for two steps
+    assert sine[12] == sine[13]
+    assert all(np.all(policy.integral(np.zeros((1, t + 1)), sine, t) == 0.0) for t in range(60))
+    short = np.array([0.0, 10.0, 10.0, 0.0])                      # a value held for less than the window
+    assert policy.integral(np.zeros((1, 3)), short, 2) == 0.0
     assert _policy(angle_integral_gain_per_deg=1.0).integral(angles, profile, 4) == pytest.approx([1.0])
-    assert _policy().integral(angles, profile, 4) == pytest.approx([0.0])                 # off by default here
+    assert _policy(angle_integral_gain_per_deg=0.0).integral(angles, profile, 4) == pytest.approx([0.0])
     # the targets carry it: a = ff + g (θ_ref − θ) + integral
     a = policy.activation(np.array([5.0]), np.array([10.0]), policy.integral(angles, profile, 4))
     np.testing.assert_allclose(a, policy.activation(np.array([5.0]), np.array([10.0])) + 0.11, rtol=1e-12)
