@@ -137,7 +137,7 @@ class JointPolicy:
     """The cascade of the module docstring: ``bundle`` is the recruitment policy (in units
     of one contracted unit) of each of the two bundles of ``n_units``, the flexor first.
     ``unit_force_N`` is F_c, one contracted unit's calibrated pull; ``angle_integral_gain_per_deg``
-    g_I acts while the reference holds still (per degree and control step)."""
+    g_I acts while the reference holds a set-point (per degree and control step)."""
 
     bundle: Policy
     n_units: int
