@@ -139,10 +139,9 @@ class MonteCarloResult:
         steps = self.level_settling_steps
         if steps is None:
             return None
-        settled = steps[steps != metrics.UNSETTLED]
-        spread = {"median": float(np.median(settled)), "p90": float(np.percentile(settled, 90)),
-                  "max": int(settled.max())} if settled.size else {"median": None, "p90": None, "max": None}
-        return {"levels": int(steps.shape[1]), "steps": int(steps.size), "settled": int(settled.size), **spread}
+        every = metrics.settling_statistics(steps.ravel())
+        return {"levels": int(steps.shape[1]), "steps": int(steps.size),
+                "settled": int(steps.size - every["unsettled"]), **{k: every[k] for k in ("median", "p90", "max")}}
 
     @property
     def dead_fraction_statistics(self) -> dict | None:
