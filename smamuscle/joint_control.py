@@ -10,8 +10,9 @@ It is a cascade:
 - outer, the angle: each period it sets how many units each bundle should have
   recruited, k_flexor = N (c + a⁺), k_extensor = N (c + a⁻), clipped to [0, N], with the
   co-contraction c both bundles hold (which makes the angle follow the counts) and the
-  activation a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ): the gravity torque at the reference over
-  the moment arm r, in units of the bundle's full calibrated pull N F_c (feed-forward),
+  activation a = τ_h(θ_ref) / (r N F_c) + g (θ_ref − θ): the torque that holds the link at
+  the reference, τ_h = τ_g + k θ (gravity, and a return spring k on the hinge if it has one),
+  over the moment arm r, in units of the bundle's full calibrated pull N F_c (feed-forward),
   plus the angle gain g per degree of error (feedback); a⁺ = max(a, 0), a⁻ = max(−a, 0).
   With ``preview_steps`` L > 0 θ_ref is the reference L steps ahead (a planned trajectory
   known in advance, :class:`~smamuscle.control.StatePolicy`), which makes up for the wires'
@@ -27,11 +28,11 @@ It is a cascade:
   prediction through the broadcasts, one filter per bundle.
 
 Why the bundles track counts and not their load cells: the link ties the two pulls.
-At rest the torque balance fixes F_flexor − F_extensor = τ_g(θ) / r whatever the
+At rest the torque balance fixes F_flexor − F_extensor = τ_h(θ) / r whatever the
 controller asks, and the cold antagonist yields on its detwinning plateau at a force
 that hardly depends on how many units pull against it. A load cell therefore tells
 neither the recruited count nor the angle, and two force references whose difference is
-not τ_g / r have no equilibrium (the force loops wind up); what sets the angle is how
+not τ_h / r have no equilibrium (the force loops wind up); what sets the angle is how
 many units each side has recruited, which is what this controller commands.
 """
 from __future__ import annotations
@@ -49,21 +50,27 @@ from .markov import AgentModel
 
 @dataclass(frozen=True)
 class Limb:
-    """What the controller knows of the limb: the bundles' moment arm r and the gravity
-    torque τ_g(θ) = τ_0 cos θ of a link level at θ = 0 (τ_0 = m g r_c)."""
+    """What the controller knows of the limb: the bundles' moment arm r, the gravity
+    torque τ_g(θ) = τ_0 cos θ of a link level at θ = 0 (τ_0 = m g r_c) and the stiffness k
+    of a return spring on the hinge, relaxed at θ = 0 (0: none)."""
 
     moment_arm_m: float
     level_gravity_torque_N_m: float
+    spring_N_m_per_rad: float = 0.0
 
     def __post_init__(self):
         if not (math.isfinite(self.moment_arm_m) and self.moment_arm_m > 0):
             raise ValueError(f"Limb: moment_arm_m must be a finite number > 0, got {self.moment_arm_m!r}")
         if not math.isfinite(self.level_gravity_torque_N_m):
             raise ValueError(f"Limb: level_gravity_torque_N_m must be finite, got {self.level_gravity_torque_N_m!r}")
+        if not (math.isfinite(self.spring_N_m_per_rad) and self.spring_N_m_per_rad >= 0):
+            raise ValueError(f"Limb: spring_N_m_per_rad must be a finite number >= 0, got {self.spring_N_m_per_rad!r}")
 
-    def gravity_torque_N_m(self, angle_deg) -> np.ndarray:
-        """τ_0 cos θ: the torque the flexor must hold at ``angle_deg`` (+ = flexion)."""
-        return self.level_gravity_torque_N_m * np.cos(np.radians(angle_deg))
+    def holding_torque_N_m(self, angle_deg) -> np.ndarray:
+        """τ_0 cos θ + k θ: the net torque the bundles must supply to hold the link still at
+        ``angle_deg`` (+ = flexion), against gravity and the spring."""
+        angle_rad = np.radians(angle_deg)
+        return self.level_gravity_torque_N_m * np.cos(angle_rad) + self.spring_N_m_per_rad * angle_rad
 
 
 @dataclass(frozen=True)
@@ -166,10 +173,10 @@ class JointPolicy:
 
     def activation(self, angle_deg: np.ndarray, y_ref: np.ndarray, integral: np.ndarray | float = 0.0
                    ) -> np.ndarray:
-        """a = τ_g(θ_ref) / (r N F_c) + g (θ_ref − θ) + ``integral``, ``(n_runs,)``."""
+        """a = τ_h(θ_ref) / (r N F_c) + g (θ_ref − θ) + ``integral``, ``(n_runs,)``."""
         y_ref = np.asarray(y_ref, dtype=float)
         full_pull_N_m = self.limb.moment_arm_m * self.n_units * self.unit_force_N
-        return (self.limb.gravity_torque_N_m(y_ref) / full_pull_N_m + self.angle_gain_per_deg * (y_ref - angle_deg)
+        return (self.limb.holding_torque_N_m(y_ref) / full_pull_N_m + self.angle_gain_per_deg * (y_ref - angle_deg)
                 + integral)
 
     def targets(self, angle_deg: np.ndarray, y_ref: np.ndarray, integral: np.ndarray | float = 0.0

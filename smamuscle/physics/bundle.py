@@ -44,7 +44,7 @@ class BundleGeometry:
 
     @classmethod
     def build(cls, scene: str | UserScene, wire: WireParams, n_units: int, *, physics_step_s: float,
-              fascicles: int = 0) -> BundleGeometry:
+              fascicles: int = 0, joint_spring_N_m_per_rad: float = 0.0) -> BundleGeometry:
         """The bundles of ``n_units`` wires each in ``scene``: a bench rig (one, ``muscle``),
         the joint (the flexor and the extensor) or a :class:`UserScene`. The bench rigs, whose
         wires lie side by side, get one tendon per wire up to
@@ -52,7 +52,8 @@ class BundleGeometry:
         joint, whose wires share one path (the same sites and pulley), one tendon a bundle,
         which carries them exactly. ``fascicles``, if set, overrides both: contiguous groups
         of wires whose sizes differ by at most one. A user's bundles have the tendons they
-        were attached with."""
+        were attached with. ``joint_spring_N_m_per_rad`` is the joint's return spring (a user's
+        model carries its own)."""
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
@@ -62,7 +63,8 @@ class BundleGeometry:
             model, names = scene.compiled(physics_step_s), scene.bundles
         elif scene == joint.SCENE:      # antagonists, installed stretched at angle 0
             model, _ = joint.build_joint_model(n_units, length, fascicles=int(fascicles) or 1, wire=wire,
-                                               timestep_s=physics_step_s)
+                                               timestep_s=physics_step_s,
+                                               spring_N_m_per_rad=joint_spring_N_m_per_rad)
             names, wire = joint.BUNDLES, wire.replace(pre_strain=joint.INSTALLED_STRAIN)
         else:
             model = mjcf.build_model(scene, tendons_wanted, length, timestep_s=physics_step_s, n_wires=n_units,

@@ -30,15 +30,19 @@ DRAWN_GEOMS = ("upper_arm_geom", "link_geom")
 
 
 def build_joint_spec(n_units: int = 20, wire_length_m: float = 0.1, *, fascicles: int | None = None,
-                     wire: WireParams | None = None, timestep_s: float | None = None
-                     ) -> tuple[mujoco.MjSpec, dict[str, mjcf.AttachedBundle]]:
-    """The joint with ``n_units`` wires in each bundle; returns the spec and the bundles' handles."""
+                     wire: WireParams | None = None, timestep_s: float | None = None,
+                     spring_N_m_per_rad: float = 0.0) -> tuple[mujoco.MjSpec, dict[str, mjcf.AttachedBundle]]:
+    """The joint with ``n_units`` wires in each bundle and a return spring of
+    ``spring_N_m_per_rad`` on the hinge (relaxed at 0); returns the spec and the bundles' handles."""
     for name, value in (("wire_length_m", wire_length_m), ("timestep_s", timestep_s)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    if not (math.isfinite(spring_N_m_per_rad) and spring_N_m_per_rad >= 0):
+        raise ValueError(f"spring_N_m_per_rad must be a finite number >= 0, got {spring_N_m_per_rad!r}")
     spec = mujoco.MjSpec.from_string((mjcf.models_dir() / SCENE_FILE).read_text())
     if timestep_s is not None:
         spec.option.timestep = timestep_s
+    spec.joint(JOINT).stiffness[0] = spring_N_m_per_rad          # its springref is 0
     handles = {name: _attach(spec, name, wire_length_m, n_units, wire, fascicles) for name in BUNDLES}
     return spec, handles
 

@@ -129,6 +129,7 @@ class Rig:
     variability: Variability = Variability()
     drive: str = "current"
     supply_voltage_V: float = 2.5
+    joint_spring_N_m_per_rad: float = 0.0       # the joint scene's return spring on its hinge
 
     def __post_init__(self):
         if not isinstance(self.scene, UserScene) and self.scene not in SCENES:
@@ -154,6 +155,10 @@ class Rig:
         if not (np.isfinite(self.supply_voltage_V) and self.supply_voltage_V > 0):
             raise ValueError(f"supply_voltage_V must be a finite number > 0 V (the PWM driver's supply; "
                              f"2.5 V drives 0.2 A through a hot 100 mm wire), got {self.supply_voltage_V!r}")
+        spring = self.joint_spring_N_m_per_rad
+        if not (np.isfinite(spring) and spring >= 0) or (spring and self.scene != joint.SCENE):
+            raise ValueError(f"joint_spring_N_m_per_rad must be a finite number >= 0, and 0 but on the joint "
+                             f"scene (a model of your own carries its springs), got {spring!r} on {self.scene}")
         ratio = self.control_period_s / self.physics_step_s
         n_sub = int(round(ratio))
         if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:
@@ -189,7 +194,9 @@ class Rig:
         return {"scene": scene, "output": self.output, "wire": wire,
                 "control_period_s": self.control_period_s, "physics_step_s": self.physics_step_s,
                 "drive": self.drive, **limit, "hold_temperature_C": self.hold_temperature_C,
-                "variability": vars(self.variability)}
+                "variability": vars(self.variability),
+                **({"joint_spring_N_m_per_rad": self.joint_spring_N_m_per_rad} if self.joint_spring_N_m_per_rad
+                   else {})}
 
 
 @dataclass(frozen=True)
@@ -384,7 +391,8 @@ class PhysicsPlant:
     def bundle(self) -> BundleGeometry:
         """The bundle in its scene, derived from the configuration once."""
         return BundleGeometry.build(self.rig.scene, self.rig.wire, self.n_units,
-                                    physics_step_s=self.rig.physics_step_s, fascicles=self.fascicles)
+                                    physics_step_s=self.rig.physics_step_s, fascicles=self.fascicles,
+                                    joint_spring_N_m_per_rad=self.rig.joint_spring_N_m_per_rad)
 
     @property
     def output_unit(self) -> str:

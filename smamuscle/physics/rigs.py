@@ -145,6 +145,11 @@ LOAD_FAULTS = (
     Param("load_step_at", int, 0, "the control step the load changes at", unit="control steps", minimum=0,
           maximum=10**6),
 )
+#: the built-in joint's return spring (models/README.md)
+JOINT_SPRING = Param("joint_spring_N_m_per_rad", float, 0.0, "a return spring on the joint's hinge, relaxed at 0° "
+                     "(torque −k θ): the angle becomes a steady function of the two bundles' pulls, which otherwise "
+                     "hold it wherever a move stopped; the joint controller feeds its torque forward",
+                     unit="N m/rad", minimum=0.0, maximum=10.0)
 #: the most wires a physics scenario builds
 MAX_UNITS = 10_000
 RUN_PARAMETERS = (
@@ -173,7 +178,7 @@ def rig(scene: str, p: Parameters) -> Rig:
     return Rig(scene, defaults.output, wire, control_period_s=p.control_period_s, physics_step_s=p.physics_step_s,
                heater_current_A=p.heater_current_A, hold_temperature_C=p.hold_temperature_C,
                variability=Variability(p.diameter_cv, p.length_cv, p.temperature_sd_K), drive=p.drive,
-               supply_voltage_V=p.supply_voltage_V)
+               supply_voltage_V=p.supply_voltage_V, joint_spring_N_m_per_rad=p.get(JOINT_SPRING.name) or 0.0)
 
 
 def _plant_parameters(scene: str) -> tuple[Param, ...]:
@@ -181,7 +186,8 @@ def _plant_parameters(scene: str) -> tuple[Param, ...]:
     unit = RIGS[scene].unit
     return (N_UNITS.replace(maximum=MAX_UNITS), SENSOR_NOISE_SD.replace(unit=unit),
             *(f.replace(unit=unit) if f.unit else f for f in SENSOR_FAULTS), *UNIT_FAULTS, *PHYSICS_FAULTS,
-            *(LOAD_FAULTS if scene in ("isotonic", "joint") else ()), *RUN_PARAMETERS, *rig_parameters(scene).specs)
+            *(LOAD_FAULTS if scene in ("isotonic", "joint") else ()), *RUN_PARAMETERS, *rig_parameters(scene).specs,
+            *((JOINT_SPRING,) if scene == joint.SCENE else ()))
 
 
 @dataclass(frozen=True)
@@ -208,8 +214,13 @@ def _build(scene: str, p: Parameters, user: UserJoint | None = None) -> PlantBui
     its limb is handed over too."""
     the_rig = rig(scene, p)
     is_joint = scene == joint.SCENE
-    bench = dataclasses.replace(the_rig, scene="isometric", output="force") if is_joint else the_rig
+    bench = (dataclasses.replace(the_rig, scene="isometric", output="force", joint_spring_N_m_per_rad=0.0)
+             if is_joint else the_rig)
     if user is not None:                               # its wires cut to their paths, installed stretched
+        if the_rig.joint_spring_N_m_per_rad:
+            raise ParameterError(f"parameter {JOINT_SPRING.name} is the built-in joint's; {user.scene.name} "
+                                 "carries its own springs (a joint's stiffness in its MJCF), which its Limb "
+                                 "(spring_N_m_per_rad) tells the controller")
         wire = user.wire(the_rig.wire, p.physics_step_s)
         bench = dataclasses.replace(bench, wire=wire)
         the_rig = dataclasses.replace(the_rig, scene=user.scene, wire=wire.replace(pre_strain=user.pre_strain))
@@ -262,9 +273,11 @@ def check_angles(p: Parameters) -> None:
 
 
 def limb_of(model: mujoco.MjModel) -> Limb:
-    """The joint's moment arm (the pulley's radius) and its gravity torque level, from the model."""
+    """The joint's moment arm (the pulley's radius), its gravity torque level and its spring, from the model."""
     pulley = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, joint.PULLEY)
-    return Limb(float(model.geom_size[pulley][0]), joint.gravity_torque_N_m(model, 0.0))
+    hinge = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint.JOINT)
+    return Limb(float(model.geom_size[pulley][0]), joint.gravity_torque_N_m(model, 0.0),
+                float(model.jnt_stiffness[hinge]))
 
 
 def _recipe(scene: str, y_ref: Param) -> PlantRecipe:

@@ -1,7 +1,9 @@
 """The physics plant on the joint: two bundles, each with its own units, streams and
 broadcast, moving a link; checked against torques derived by hand and the SMA's hysteresis."""
+import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -95,6 +97,28 @@ def test_the_step_guard_covers_the_hinge():
     with pytest.raises(ValueError, match="output 'angle' is the joint scene's"):
         Rig("joint", "force")
     assert math.isclose(RIG.n_sub, 200)
+
+
+def test_the_return_spring_pulls_the_link_to_0_and_the_step_guard_counts_it():
+    """The hinge's spring: MuJoCo's passive torque −k θ, read back by the controller's limb; ω² =
+    (K_wires + k) / I, so a spring as stiff as the N = 20 austenite wires, K = r² · 40 · E_A A / L
+    = 0.005² · 40 · 75 GPa · π (50 µm)² / 0.1 m = 5.89 N m/rad, shortens 2/ω by √2."""
+    from smamuscle.physics.rigs import limb_of
+
+    k = 0.005 ** 2 * 40 * 75e9 * np.pi * 50e-6 ** 2 / 0.1
+    plant = PhysicsPlant(agent_model=markov.two_state(), n_units=20, n_threads=1,
+                         rig=dataclasses.replace(RIG, joint_spring_N_m_per_rad=k))
+    model = plant.bundle.model
+    data = mujoco.MjData(model)
+    for angle in (-0.3, 0.1, 0.4):
+        data.qpos[0] = angle
+        mujoco.mj_forward(model, data)
+        assert data.qfrc_passive[0] == pytest.approx(-k * angle, rel=1e-12)
+    assert limb_of(model).spring_N_m_per_rad == k and limb_of(_plant().bundle.model).spring_N_m_per_rad == 0.0
+    assert plant.bundle.stable_step_s == pytest.approx(6.73e-3 / math.sqrt(2), rel=2e-3)
+    for scene, spring, problem in (("joint", -1.0, ">= 0"), ("isotonic", 1.0, "0 but on the joint scene")):
+        with pytest.raises(ValueError, match=problem):
+            Rig(scene, "angle" if scene == "joint" else "position", joint_spring_N_m_per_rad=spring)
 
 
 def test_a_broadcast_of_the_wrong_width_is_refused_by_name():

@@ -24,6 +24,25 @@ def test_targets_are_the_feed_forward_of_gravity_plus_the_angle_feedback():
     np.testing.assert_allclose(extensor, [N * 0.3, N * (0.3 + 0.5 - ff), N * 0.3])
 
 
+def test_a_return_spring_is_fed_forward_with_gravity():
+    """τ_h(θ) = τ_0 cos θ + k θ; at zero error a = τ_h(θ_ref) / (r N F_c), so the flexor holds
+    the spring's pull above 0° and the extensor below it."""
+    k = 1.5
+    limb = Limb(R, TAU0, k)
+    np.testing.assert_allclose(limb.holding_torque_N_m([0.0, 10.0, -10.0]),
+                               [TAU0, TAU0 * np.cos(np.radians(10)) + k * np.radians(10),
+                                TAU0 * np.cos(np.radians(10)) - k * np.radians(10)])
+    policy = JointPolicy(control.LookAhead(COUNTING, "K-step"), N, limb, F_C, co_contraction=0.1)
+    flexor, extensor = policy.targets(np.array([2.0, -2.0]), np.array([2.0, -2.0]))
+    a = limb.holding_torque_N_m([2.0, -2.0]) / (R * N * F_C)
+    np.testing.assert_allclose(a, [0.3905, -0.2673], atol=1e-4)          # (9.80 ± 52.36) mN m / 0.1592 N m
+    np.testing.assert_allclose(flexor, [N * (0.1 + a[0]), N * 0.1])
+    np.testing.assert_allclose(extensor, [N * 0.1, N * (0.1 - a[1])])
+    assert Limb(R, TAU0).spring_N_m_per_rad == 0.0
+    with pytest.raises(ValueError, match="spring_N_m_per_rad must be a finite number >= 0"):
+        Limb(R, TAU0, -1.0)
+
+
 def test_the_policy_steers_each_bundle_with_its_own_counts_and_refuses_counts_alone():
     policy = _policy(co_contraction=0.0, angle_gain_per_deg=0.1)
     relaxed = np.zeros((1, COUNTING.n_states))
