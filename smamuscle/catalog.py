@@ -34,10 +34,13 @@ PAPER, TWO_STATE_UNITS = "smamuscle.paper:REFRACTORY", "smamuscle.paper:TWO_STAT
 ISOMETRIC, ISOTONIC, SPRING, JOINT = (f"smamuscle.physics.rigs:{rig}" for rig in ("ISOMETRIC", "ISOTONIC", "SPRING",
                                                                                    "JOINT"))
 ON_JOINT = ("a link on a hinge, turned by a flexor and an extensor bundle over a 5 mm pulley: the angle sets "
-            "each bundle's count of contracted units (feed-forward of gravity, feedback on the angle, "
-            "co_contraction), which the K-step look-ahead steers on each bundle's Kalman prediction")
+            "each bundle's count of contracted units (feed-forward of gravity and any return spring, feedback on "
+            "the angle, co_contraction), which the K-step look-ahead steers on each bundle's Kalman prediction")
 ON_PAPER = "on the six-state Markov plant"
 ON_CELL = "on the SMA physics, isometric load cell"
+#: the sine's joint (docs/design.md, "The joint controller"; the staircase's ±15° needs a bundle's whole
+#: pull, 0.40 N m, which this spring would take at 15°)
+SINE_JOINT = {"joint_spring_N_m_per_rad": 1.5, "co_contraction": 0.1, "control_period_s": 0.2, "preview_steps": 2}
 #: name -> Entry
 CATALOG = {
     "paper-two-state": Entry(PAPER, "two-state", CONSTANT, "Odhner & Asada 2009, Sec. V, policy 1: two-state "
@@ -74,7 +77,8 @@ CATALOG = {
     "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps -15, 0, +15°",
                             {"y_ref_start": -15.0, "y_ref": 15.0, "staircase_levels": 3, "level_steps": 25}),
     "sma-joint-sine": Entry(JOINT, "joint", ANGLE_SINE, f"{ON_JOINT}; the joint angle (deg) tracks a sine, "
-                            "amplitude_deg at frequency_Hz, previewed 1 step ahead", {"preview_steps": 1}),
+                            "amplitude_deg at frequency_Hz, previewed 2 steps of 0.2 s ahead, on a hinge with a "
+                            "1.5 N m/rad return spring", SINE_JOINT),
 }
 
 

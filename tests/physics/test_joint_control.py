@@ -97,11 +97,19 @@ def test_the_two_link_arm_of_the_users_own_tracks_its_elbow_angle():
     assert 2.0 < trace.y_true[-1, 0] < 12.0                  # the sine's rise, 6 steps in (7.1° at 2.4 s)
 
 
-def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_by_hand():
+def test_the_built_in_joints_spring_is_refused_on_a_model_of_the_users(capsys):
+    from pathlib import Path
+
+    arm = str(Path(__file__).parents[2] / "scenarios" / "two_link_arm.py")
+    assert cli.main(["run", arm, "--steps", "1", "--set", "joint_spring_N_m_per_rad=1"]) == 2
+    assert "carries its own springs" in capsys.readouterr().err
+
+
+def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_and_its_spring_by_hand():
     """scenarios/joint_stiffness.py at co_contraction 0: a 50 g mass on the link (Δτ = Δm g r_c)
-    deflects it by Δτ / K one period later, before the controller answers, with
-    K = r² · 100 wires · E_M A / L = 0.005² · 100 · 28 GPa · π (50 µm)² / 0.1 m = 5.50 N m/rad,
-    the cold wires' elasticity on both sides of the pulley."""
+    deflects it by Δτ / K one period later, before the controller answers, with K = the cold
+    wires' elasticity on both sides of the pulley, r² · 100 wires · E_M A / L = 0.005² · 100 ·
+    28 GPa · π (50 µm)² / 0.1 m = 5.50 N m/rad, plus the sine's 1.5 N m/rad return spring."""
     import importlib.util
     from pathlib import Path
 
@@ -110,7 +118,7 @@ def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_by_hand():
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
     row = script.stiffness(0.0, 0.05, at=15, runs=1, seed=0, settings=[])
-    by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1
+    by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1 + 1.5
     assert row["torque_N_m"] == pytest.approx(0.05 * 9.81 * 0.05, rel=1e-3)
     assert row["stiffness_N_m_per_rad"] == pytest.approx(by_hand, rel=0.05)
 
@@ -128,7 +136,8 @@ def test_the_readmes_ten_lines_are_the_two_link_arm_script():
 def test_the_scenarios_parameters_reach_the_joint_controller():
     setup = catalog.load("sma-joint-sine").with_parameters(co_contraction=0.2, angle_gain_per_deg=0.07).setup()
     policy = setup.policy
-    assert (policy.co_contraction, policy.angle_gain_per_deg, policy.preview_steps) == (0.2, 0.07, 1)
+    assert (policy.co_contraction, policy.angle_gain_per_deg, policy.preview_steps) == (0.2, 0.07, 2)
+    assert policy.limb.spring_N_m_per_rad == 1.5 and setup.plant.rig.control_period_s == 0.2
     assert policy.limb.moment_arm_m == 0.005
     assert policy.limb.level_gravity_torque_N_m == pytest.approx(0.02 * 9.81 * 0.05)         # m g r_c
     assert policy.n_units == 50 and catalog.load("sma-joint-step").parameters.preview_steps == 0
