@@ -5,8 +5,8 @@
 
 The joint holds 0° (`sma-joint-sine` with amplitude_deg 0, its 1.5 N m/rad return spring,
 without the integral action, which would recruit units of its own: the wires are those
-co-contraction recruits; at a 0.4 s period, previewed one step, where no recruitment
-commanded before the load is still heating a period later) and is at rest by step `--at`
+co-contraction recruits; at a 0.4 s period, where no recruitment commanded before the
+load is still heating a period later) and is at rest by step `--at`
 (15, 6 s; at 2 s it still settles from the first recruitment). Then a mass of
 `--mass-kg` joins the link at its centre of mass (the load step, `load_step_kg`), a
 torque step Δτ = Δm g r_c cos θ that turns the link down. The stiffness is Δτ over the
@@ -33,7 +33,7 @@ CO_CONTRACTIONS = (0.0, 0.1, 0.2, 0.3, 0.5)
 
 def stiffness(co_contraction: float, mass_kg: float, at: int, runs: int, seed: int, settings) -> dict:
     scenario = catalog.load("sma-joint-sine").with_parameters(
-        angle_integral_gain_per_deg=0.0, control_period_s=0.4, preview_steps=1).with_settings(
+        angle_integral_gain_per_deg=0.0, control_period_s=0.4).with_settings(
         settings).with_parameters(
         amplitude_deg=0.0, co_contraction=co_contraction, load_step_kg=mass_kg, load_step_at=at)
     setup = scenario.setup()

@@ -9,8 +9,9 @@ the wires are cut to their paths in this pose (0.1 m) and installed at 2 % strai
 upper arm moves too, so the fastest mode is faster than the built-in joint's (2/ω = 2.85
 ms); the physics step is the joint's converged 1 ms. The
 joint controller (docs/design.md, "The joint controller") makes the elbow angle (the
-jointpos sensor `joint_angle`) track a sine, with every parameter of `sma-joint-sine`
-(`smamuscle params scenarios/two_link_arm.py`).
+jointpos sensor `joint_angle`) track a sine, with every parameter of `sma-joint-sine` but the built-in joint's
+`joint_spring_N_m_per_rad` (a spring of yours goes on the model's joint and into its
+`Limb`; `smamuscle params scenarios/two_link_arm.py`).
 """
 import mujoco
 

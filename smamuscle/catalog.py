@@ -77,8 +77,9 @@ CATALOG = {
     "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps -15, 0, +15°",
                             {"y_ref_start": -15.0, "y_ref": 15.0, "staircase_levels": 3, "level_steps": 25}),
     "sma-joint-sine": Entry(JOINT, "joint", ANGLE_SINE, f"{ON_JOINT}; the joint angle (deg) tracks a sine, "
-                            "amplitude_deg at frequency_Hz, previewed 2 steps of 0.2 s ahead, on a hinge with a "
-                            "1.5 N m/rad return spring", SINE_JOINT),
+                            f"amplitude_deg at frequency_Hz, previewed {SINE_JOINT['preview_steps']} steps of "
+                            f"{SINE_JOINT['control_period_s']:g} s ahead, on a hinge with a "
+                            f"{SINE_JOINT['joint_spring_N_m_per_rad']:g} N m/rad return spring", SINE_JOINT),
 }
 
 

@@ -66,11 +66,14 @@ class Limb:
         if not (math.isfinite(self.spring_N_m_per_rad) and self.spring_N_m_per_rad >= 0):
             raise ValueError(f"Limb: spring_N_m_per_rad must be a finite number >= 0, got {self.spring_N_m_per_rad!r}")
 
+    def gravity_torque_N_m(self, angle_deg) -> np.ndarray:
+        """τ_0 cos θ: gravity's torque on the link at ``angle_deg`` (+ = flexion)."""
+        return self.level_gravity_torque_N_m * np.cos(np.radians(angle_deg))
+
     def holding_torque_N_m(self, angle_deg) -> np.ndarray:
         """τ_0 cos θ + k θ: the net torque the bundles must supply to hold the link still at
-        ``angle_deg`` (+ = flexion), against gravity and the spring."""
-        angle_rad = np.radians(angle_deg)
-        return self.level_gravity_torque_N_m * np.cos(angle_rad) + self.spring_N_m_per_rad * angle_rad
+        ``angle_deg``, against gravity and the spring."""
+        return self.gravity_torque_N_m(angle_deg) + self.spring_N_m_per_rad * np.radians(angle_deg)
 
 
 @dataclass(frozen=True)

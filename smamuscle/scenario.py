@@ -138,7 +138,7 @@ class PlantBuild:
     plant: Plant
     model: AgentModel
     unit_variance: UnitVariance = None
-    limb: Limb | None = None        # a joint's moment arm and gravity (the joint controller's feed-forward)
+    limb: Limb | None = None        # a joint's moment arm, gravity and spring (the joint controller's feed-forward)
 
 
 @dataclass(frozen=True)

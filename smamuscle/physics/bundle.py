@@ -57,6 +57,9 @@ class BundleGeometry:
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
+        if joint_spring_N_m_per_rad and scene != joint.SCENE:
+            raise ValueError(f"joint_spring_N_m_per_rad is the built-in joint's; {scene} has none (a model of your "
+                             "own carries its springs)")
         length, tendons_wanted = float(np.mean(wire.length_m)), int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO)
         names: tuple[str, ...]
         if isinstance(scene, UserScene):

@@ -94,7 +94,8 @@ def moment_arm_m(spec: mujoco.MjSpec) -> float:
 
 
 def gravity_torque_N_m(model: mujoco.MjModel, angle_rad: float) -> float:
-    """The torque the bundles must supply to hold the link still at ``angle_rad`` (+ = flexion)."""
+    """Gravity's torque on the link at ``angle_rad`` (+ = flexion): what the bundles must supply to hold
+    it still there, besides a spring's."""
     data = mujoco.MjData(model)
     data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, JOINT)]] = angle_rad
     mujoco.mj_forward(model, data)

@@ -384,7 +384,7 @@ class PhysicsPlant:
         if self.rig.physics_step_s >= limit:
             raise ValueError(f"physics_step_s={self.rig.physics_step_s:g} s is past the stable limit "
                              f"{limit * 1e3:.2f} ms of scene {self.rig.scene!r} (2/ω of its fastest mode, "
-                             f"{bundle.fastest_mode_rad_s:.0f} rad/s, the load on austenite wires); "
+                             f"{bundle.fastest_mode_rad_s:.0f} rad/s, the load on austenite wires and springs); "
                              f"use physics_step_s below {limit:.4g} s")
 
     @functools.cached_property

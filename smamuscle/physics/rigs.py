@@ -217,10 +217,6 @@ def _build(scene: str, p: Parameters, user: UserJoint | None = None) -> PlantBui
     bench = (dataclasses.replace(the_rig, scene="isometric", output="force", joint_spring_N_m_per_rad=0.0)
              if is_joint else the_rig)
     if user is not None:                               # its wires cut to their paths, installed stretched
-        if the_rig.joint_spring_N_m_per_rad:
-            raise ParameterError(f"parameter {JOINT_SPRING.name} is the built-in joint's; {user.scene.name} "
-                                 "carries its own springs (a joint's stiffness in its MJCF), which its Limb "
-                                 "(spring_N_m_per_rad) tells the controller")
         wire = user.wire(the_rig.wire, p.physics_step_s)
         bench = dataclasses.replace(bench, wire=wire)
         the_rig = dataclasses.replace(the_rig, scene=user.scene, wire=wire.replace(pre_strain=user.pre_strain))
@@ -245,15 +241,17 @@ def user_joint(scene: UserScene, limb: Limb, pre_strain: float = joint.INSTALLED
     """The joint plant recipe of a model of your own: ``scene`` (a
     :class:`~smamuscle.physics.bundle.UserScene` whose first bundle flexes the joint and
     whose second extends it, with a jointpos sensor ``joint_angle``), its ``limb`` (moment
-    arm, gravity torque), the wires cut to their paths at the model's rest pose and installed
-    at ``pre_strain``; the joint's parameters and defaults. Compose it with the ``joint``
-    controller (:func:`smamuscle.scenario.compose`)."""
+    arm, gravity torque, and the stiffness of any spring the model has on the joint), the
+    wires cut to their paths at the model's rest pose and installed at ``pre_strain``; the
+    joint's parameters and defaults but the built-in joint's spring. Compose it with the
+    ``joint`` controller (:func:`smamuscle.scenario.compose`)."""
     if len(scene.bundles) != 2:
         raise ValueError(f"a joint needs two bundles, the flexor then the extensor; {scene} has {len(scene.bundles)}")
     if not 0.0 <= pre_strain < 0.08:
         raise ValueError(f"pre_strain must be a strain in [0, 0.08), got {pre_strain!r}")
     user = UserJoint(scene, limb, pre_strain)
-    return PlantRecipe(scene.name, _plant_parameters(joint.SCENE), JOINT.y_ref, lambda p: _build(joint.SCENE, p, user),
+    own = tuple(spec for spec in _plant_parameters(joint.SCENE) if spec is not JOINT_SPRING)   # its springs are its own
+    return PlantRecipe(scene.name, own, JOINT.y_ref, lambda p: _build(joint.SCENE, p, user),
                        ISOMETRIC_STEPS, MONTECARLO_STEPS)
 
 

@@ -97,12 +97,13 @@ def test_the_two_link_arm_of_the_users_own_tracks_its_elbow_angle():
     assert 2.0 < trace.y_true[-1, 0] < 12.0                  # the sine's rise, 6 steps in (7.1° at 2.4 s)
 
 
-def test_the_built_in_joints_spring_is_refused_on_a_model_of_the_users(capsys):
+def test_a_model_of_the_users_has_no_built_in_spring(capsys):
     from pathlib import Path
 
     arm = str(Path(__file__).parents[2] / "scenarios" / "two_link_arm.py")
+    assert "joint_spring_N_m_per_rad" not in catalog.load(arm).parameters.as_dict()
     assert cli.main(["run", arm, "--steps", "1", "--set", "joint_spring_N_m_per_rad=1"]) == 2
-    assert "carries its own springs" in capsys.readouterr().err
+    assert "unknown parameter 'joint_spring_N_m_per_rad'" in capsys.readouterr().err
 
 
 def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_and_its_spring_by_hand():
@@ -118,7 +119,9 @@ def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_and_its_spring_by_hand(
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
     row = script.stiffness(0.0, 0.05, at=15, runs=1, seed=0, settings=[])
-    by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1 + 1.5
+    spring = catalog.load("sma-joint-sine").parameters.joint_spring_N_m_per_rad
+    by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1 + spring
+    assert spring == 1.5
     assert row["torque_N_m"] == pytest.approx(0.05 * 9.81 * 0.05, rel=1e-3)
     assert row["stiffness_N_m_per_rad"] == pytest.approx(by_hand, rel=0.05)
 
@@ -138,6 +141,8 @@ def test_the_scenarios_parameters_reach_the_joint_controller():
     policy = setup.policy
     assert (policy.co_contraction, policy.angle_gain_per_deg, policy.preview_steps) == (0.2, 0.07, 2)
     assert policy.limb.spring_N_m_per_rad == 1.5 and setup.plant.rig.control_period_s == 0.2
+    step = catalog.load("sma-joint-step").setup()
+    assert step.policy.limb.spring_N_m_per_rad == 0.0 and step.plant.rig.control_period_s == 0.4
     assert policy.limb.moment_arm_m == 0.005
     assert policy.limb.level_gravity_torque_N_m == pytest.approx(0.02 * 9.81 * 0.05)         # m g r_c
     assert policy.n_units == 50 and catalog.load("sma-joint-step").parameters.preview_steps == 0

@@ -103,7 +103,9 @@ def test_the_return_spring_pulls_the_link_to_0_and_the_step_guard_counts_it():
     """The hinge's spring: MuJoCo's passive torque −k θ, read back by the controller's limb; ω² =
     (K_wires + k) / I, so a spring as stiff as the N = 20 austenite wires, K = r² · 40 · E_A A / L
     = 0.005² · 40 · 75 GPa · π (50 µm)² / 0.1 m = 5.89 N m/rad, shortens 2/ω by √2."""
+    from smamuscle.physics.bundle import BundleGeometry
     from smamuscle.physics.rigs import limb_of
+    from smamuscle.physics.wire import WireParams
 
     k = 0.005 ** 2 * 40 * 75e9 * np.pi * 50e-6 ** 2 / 0.1
     plant = PhysicsPlant(agent_model=markov.two_state(), n_units=20, n_threads=1,
@@ -119,6 +121,11 @@ def test_the_return_spring_pulls_the_link_to_0_and_the_step_guard_counts_it():
     for scene, spring, problem in (("joint", -1.0, ">= 0"), ("isotonic", 1.0, "0 but on the joint scene")):
         with pytest.raises(ValueError, match=problem):
             Rig(scene, "angle" if scene == "joint" else "position", joint_spring_N_m_per_rad=spring)
+    with pytest.raises(ValueError, match="the built-in joint's; spring has none"):
+        BundleGeometry.build("spring", WireParams(), 2, physics_step_s=0.005, joint_spring_N_m_per_rad=1.0)
+    # the calibration's key (Rig.as_dict) names the spring only where there is one: every key before it stays
+    assert "joint_spring_N_m_per_rad" not in RIG.as_dict()
+    assert plant.rig.as_dict() == {**RIG.as_dict(), "joint_spring_N_m_per_rad": k}
 
 
 def test_a_broadcast_of_the_wrong_width_is_refused_by_name():
