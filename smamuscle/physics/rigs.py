@@ -186,8 +186,7 @@ def _plant_parameters(scene: str) -> tuple[Param, ...]:
     unit = RIGS[scene].unit
     return (N_UNITS.replace(maximum=MAX_UNITS), SENSOR_NOISE_SD.replace(unit=unit),
             *(f.replace(unit=unit) if f.unit else f for f in SENSOR_FAULTS), *UNIT_FAULTS, *PHYSICS_FAULTS,
-            *(LOAD_FAULTS if scene in ("isotonic", "joint") else ()), *RUN_PARAMETERS, *rig_parameters(scene).specs,
-            *((JOINT_SPRING,) if scene == joint.SCENE else ()))
+            *(LOAD_FAULTS if scene in ("isotonic", "joint") else ()), *RUN_PARAMETERS, *rig_parameters(scene).specs)
 
 
 @dataclass(frozen=True)
@@ -250,8 +249,7 @@ def user_joint(scene: UserScene, limb: Limb, pre_strain: float = joint.INSTALLED
     if not 0.0 <= pre_strain < 0.08:
         raise ValueError(f"pre_strain must be a strain in [0, 0.08), got {pre_strain!r}")
     user = UserJoint(scene, limb, pre_strain)
-    own = tuple(spec for spec in _plant_parameters(joint.SCENE) if spec is not JOINT_SPRING)   # its springs are its own
-    return PlantRecipe(scene.name, own, JOINT.y_ref, lambda p: _build(joint.SCENE, p, user),
+    return PlantRecipe(scene.name, _plant_parameters(joint.SCENE), JOINT.y_ref, lambda p: _build(joint.SCENE, p, user),
                        ISOMETRIC_STEPS, MONTECARLO_STEPS)
 
 
@@ -278,8 +276,8 @@ def limb_of(model: mujoco.MjModel) -> Limb:
                 float(model.jnt_stiffness[hinge]))
 
 
-def _recipe(scene: str, y_ref: Param) -> PlantRecipe:
-    return PlantRecipe(scene, _plant_parameters(scene), y_ref, lambda p: _build(scene, p),
+def _recipe(scene: str, y_ref: Param, *scene_parameters: Param) -> PlantRecipe:
+    return PlantRecipe(scene, (*_plant_parameters(scene), *scene_parameters), y_ref, lambda p: _build(scene, p),
                        ISOMETRIC_STEPS, MONTECARLO_STEPS)
 
 
@@ -293,4 +291,4 @@ ISOMETRIC = _recipe("isometric", Y_REF.replace(default=47.8, unit="N", help="the
 ISOTONIC = _recipe("isotonic", Y_REF.replace(default=3.5, unit="mm", help="the reference lift of the load"))
 SPRING = _recipe("spring", Y_REF.replace(default=44.0, unit="N", help="the reference load-cell force"))
 JOINT = _recipe("joint", Y_REF.replace(default=15.0, unit="deg", minimum=-REACH_DEG, maximum=REACH_DEG,
-                                       help="the reference joint angle (+ = flexion)"))
+                                       help="the reference joint angle (+ = flexion)"), JOINT_SPRING)
