@@ -60,6 +60,10 @@ JOINT_PARAMETERS = (
           "set-point began (at most a whole bundle); it pushes through the wires' hysteresis, and a moving "
           "reference (a sine) has none", unit="1/(deg step)",
           minimum=0.0, maximum=1.0),
+    Param("angle_integral_band_deg", float, 3.0, "the errors the joint controller's integral sums: those within "
+          "this many degrees of the set-point (a larger one is the move, the proportional law's to close; summed "
+          "through the wires' heating delay it would wind the integral up)", unit="deg", above=0.0,
+          maximum=1e3),
     Param("preview_steps", int, 0, "control steps the joint controller looks ahead on the reference, a "
           "planned trajectory known in advance: its feed-forward and error aim there, which makes up for the "
           "wires' heating delay", unit="control steps", minimum=0, maximum=100),
@@ -160,7 +164,7 @@ def joint(model, n_units, p, unit_variance, *, limb) -> tuple[Estimator, Policy]
     bundle = estimate.Kalman(counting, n_units, "estimated", broadcast_loss=q)     # predictions only: Q, not R
     policy = joint_control.JointPolicy(control.LookAhead(counting, "K-step", q), n_units, limb, max(model.force_row),
                                        p.co_contraction, p.angle_gain_per_deg, p.preview_steps,
-                                       p.angle_integral_gain_per_deg)
+                                       p.angle_integral_gain_per_deg, p.angle_integral_band_deg)
     return joint_control.JointEstimator(bundle), policy
 
 

@@ -21,7 +21,10 @@ It is a cascade:
   g_I Σ (θ_ref − θ), the integral of the angle errors measured after that step, clipped
   to ±1: it pushes through the wires' hysteresis, which leaves a proportional law 1-3°
   short of a set-point, and it starts from 0 at every new set-point, so it never winds up
-  across a reference that moves;
+  across a reference that moves. It sums only the errors within ±``angle_integral_band_deg``
+  (conditional integration): a larger error is the move itself, the proportional law's to
+  close, and summed through the wires' ~1 s heating delay it would wind the integral up
+  into an overshoot the cooling wires take seconds to undo;
 - inner, per bundle, the paper's recruitment: the K-step look-ahead (eq 26-28) on the
   bundle's calibrated refractory model, in units of one contracted unit, steers the
   predicted count of contracted units to k; the count N̂ is the Kalman filter's (eq 18)
@@ -147,7 +150,8 @@ class JointPolicy:
     """The cascade of the module docstring: ``bundle`` is the recruitment policy (in units
     of one contracted unit) of each of the two bundles of ``n_units``, the flexor first.
     ``unit_force_N`` is F_c, one contracted unit's calibrated pull; ``angle_integral_gain_per_deg``
-    g_I acts while the reference holds a set-point (per degree and control step)."""
+    g_I acts while the reference holds a set-point (per degree and control step), on the errors
+    within ±``angle_integral_band_deg``."""
 
     bundle: Policy
     n_units: int
@@ -157,6 +161,7 @@ class JointPolicy:
     angle_gain_per_deg: float = 0.1
     preview_steps: int = 0
     angle_integral_gain_per_deg: float = 0.03
+    angle_integral_band_deg: float = math.inf
 
     def __post_init__(self):
         if not 0.0 <= self.co_contraction <= 1.0:
@@ -164,6 +169,9 @@ class JointPolicy:
         for name in ("angle_gain_per_deg", "angle_integral_gain_per_deg"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {getattr(self, name)!r}")
+        if not self.angle_integral_band_deg > 0:
+            raise ValueError("angle_integral_band_deg must be > 0 (inf: every error), got "
+                             f"{self.angle_integral_band_deg!r}")
         if not (math.isfinite(self.unit_force_N) and self.unit_force_N > 0):
             raise ValueError(f"unit_force_N must be a finite number > 0, got {self.unit_force_N!r}")
         if isinstance(self.preview_steps, bool) or int(self.preview_steps) != self.preview_steps \
@@ -191,7 +199,8 @@ class JointPolicy:
 
     def integral(self, angles_deg: np.ndarray, profile: np.ndarray, t: int) -> np.ndarray:
         """g_I Σ (θ_ref − θ_s) over the angles θ_s measured after the step at which the profile
-        took the value it holds through step t + L, clipped to ±1; 0 unless that value is a
+        took the value it holds through step t + L, those within ±``angle_integral_band_deg`` of
+        it, clipped to ±1; 0 unless that value is a
         set-point, held for at least :data:`~smamuscle.metrics.WINDOW` steps (the settling
         window; a sampled sine holds a value for two steps at most, at its peaks)."""
         ahead = min(t + self.preview_steps, len(profile) - 1)
@@ -205,8 +214,9 @@ class JointPolicy:
             end += 1
         if end - start < metrics.WINDOW:
             return np.zeros(len(angles_deg))
-        held = angles_deg[:, angles_deg.shape[1] - min(t - start, angles_deg.shape[1]):]
-        return np.clip(self.angle_integral_gain_per_deg * (value - held).sum(axis=1), -1.0, 1.0)
+        errors = value - angles_deg[:, angles_deg.shape[1] - min(t - start, angles_deg.shape[1]):]
+        near = np.where(np.abs(errors) <= self.angle_integral_band_deg, errors, 0.0)
+        return np.clip(self.angle_integral_gain_per_deg * near.sum(axis=1), -1.0, 1.0)
 
     def choose_from(self, state: EstimatorState, profile: np.ndarray, t: int) -> np.ndarray:
         """The broadcasts of both bundles ``(n_runs, 2 · n_params)`` from the estimate and the

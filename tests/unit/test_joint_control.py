@@ -1,5 +1,7 @@
 """The joint's cascade without the physics: targets derived by hand, the estimator's bundle
 layout, the dispatch of the loop, and the absolute settling band of an angle."""
+import math
+
 import numpy as np
 import pytest
 
@@ -185,6 +187,19 @@ def test_the_integral_sums_the_errors_since_the_set_point_began_and_only_while_i
     # the targets carry it: a = ff + g (θ_ref − θ) + integral
     a = policy.activation(np.array([5.0]), np.array([10.0]), policy.integral(angles, profile, 4))
     np.testing.assert_allclose(a, policy.activation(np.array([5.0]), np.array([10.0])) + 0.11, rtol=1e-12)
+
+
+def test_the_integral_sums_only_the_errors_within_its_band():
+    """Profile 0, 0, 10, 10, 10 and angles 0, 0, 2, 4, 5 at t = 4: the errors since the set-point
+    began are 6° and 5°; a 5.5° band sums only the 5° (5 g_I), a 6° band both (11 g_I), a 4°
+    band neither; no band (inf, the policy's default) both; a band must be > 0."""
+    profile, angles = np.array([0.0, 0.0, 10.0, 10.0, 10.0]), np.array([[0.0, 0.0, 2.0, 4.0, 5.0]])
+    for band, sum_deg in ((5.5, 5.0), (6.0, 11.0), (4.0, 0.0), (math.inf, 11.0)):
+        policy = _policy(angle_integral_gain_per_deg=0.01, angle_integral_band_deg=band)
+        assert policy.integral(angles, profile, 4) == pytest.approx([0.01 * sum_deg], rel=1e-12, abs=1e-15)
+    for band in (0.0, -1.0, math.nan):
+        with pytest.raises(ValueError, match="angle_integral_band_deg"):
+            _policy(angle_integral_band_deg=band)
 
 
 def test_the_bandwidth_script_interpolates_the_minus_3dB_crossing_in_log_frequency():
