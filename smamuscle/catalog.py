@@ -38,9 +38,14 @@ ON_JOINT = ("a link on a hinge, turned by a flexor and an extensor bundle over a
             "the angle, co_contraction), which the K-step look-ahead steers on each bundle's Kalman prediction")
 ON_PAPER = "on the six-state Markov plant"
 ON_CELL = "on the SMA physics, isometric load cell"
-#: the sine's joint (docs/design.md, "The joint controller"; the staircase's ±15° needs a bundle's whole
-#: pull, 0.40 N m, which this spring would take at 15°)
-SINE_JOINT = {"joint_spring_N_m_per_rad": 1.5, "co_contraction": 0.1, "control_period_s": 0.2, "preview_steps": 2}
+#: the joint scenarios' joint and controller (docs/design.md, "The joint controller", "The return spring")
+SPRUNG_JOINT = {"joint_spring_N_m_per_rad": 1.5, "co_contraction": 0.1, "control_period_s": 0.2, "preview_steps": 2}
+#: the staircase: one 15° step inside the spring's reach (at ±15° it would take a bundle's whole pull, 0.40 N m),
+#: 10 s a level, on a gentler angle gain (docs/design.md, "The staircase")
+STEP_JOINT = {**SPRUNG_JOINT, "y_ref_start": -7.5, "y_ref": 7.5, "staircase_levels": 2, "level_steps": 50,
+              "angle_gain_per_deg": 0.02}
+_ON_SPRUNG = (f"previewed {SPRUNG_JOINT['preview_steps']} steps of {SPRUNG_JOINT['control_period_s']:g} s ahead, "
+              f"on a hinge with a {SPRUNG_JOINT['joint_spring_N_m_per_rad']:g} N m/rad return spring")
 #: name -> Entry
 CATALOG = {
     "paper-two-state": Entry(PAPER, "two-state", CONSTANT, "Odhner & Asada 2009, Sec. V, policy 1: two-state "
@@ -74,12 +79,10 @@ CATALOG = {
                                     "position (mm) tracks a rising staircase", {"y_ref_start": 0.5}),
     "sma-spring-staircase": Entry(SPRING, "kalman", STAIRCASE, "policy 2 against a bias spring: load-cell force "
                                   "(N) tracks a rising staircase", {"y_ref_start": 28.0}),
-    "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps -15, 0, +15°",
-                            {"y_ref_start": -15.0, "y_ref": 15.0, "staircase_levels": 3, "level_steps": 25}),
+    "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps from rest to "
+                            f"{STEP_JOINT['y_ref_start']:g}° then {STEP_JOINT['y_ref']:g}°, {_ON_SPRUNG}", STEP_JOINT),
     "sma-joint-sine": Entry(JOINT, "joint", ANGLE_SINE, f"{ON_JOINT}; the joint angle (deg) tracks a sine, "
-                            f"amplitude_deg at frequency_Hz, previewed {SINE_JOINT['preview_steps']} steps of "
-                            f"{SINE_JOINT['control_period_s']:g} s ahead, on a hinge with a "
-                            f"{SINE_JOINT['joint_spring_N_m_per_rad']:g} N m/rad return spring", SINE_JOINT),
+                            f"amplitude_deg at frequency_Hz, {_ON_SPRUNG}", SPRUNG_JOINT),
 }
 
 

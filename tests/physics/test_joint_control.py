@@ -12,32 +12,45 @@ pytestmark = pytest.mark.physics
 LIMIT_DEG = 25.0                                              # models/scene_joint.xml
 
 
+LEVEL_STEPS = 50                                              # sma-joint-step: 10 s at 0.2 s
+
+
 @pytest.fixture(scope="module")
 def first_level():
-    """The first 15° step of sma-joint-step (rest at 0° to -15°), runs 0 and 1."""
-    return simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1), n_steps=25)
+    """The first level of sma-joint-step (rest at 0° to -7.5°), runs 0 and 1."""
+    return simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1), n_steps=LEVEL_STEPS)
 
 
 def test_the_cascade_turns_the_link_to_the_reference_and_holds_it(first_level):
-    """From rest, -15°: the extensor is recruited, the link turns past -12° within 10 s and
-    stays within ±5° of the reference over the level's last 4 s (a broken feedback sign, or no
+    """From rest, -7.5°: the extensor is recruited, the link turns past -6° within 2 s and
+    stays within ±2° of the reference over the level's last 4 s (a broken feedback sign, or no
     recruitment, leaves it at 0°)."""
     angle = first_level.y_true
-    assert first_level.metadata["output_unit"] == "deg" and np.all(first_level.y_ref == -15.0)
-    assert np.all(angle.min(axis=0) < -12.0)
-    assert np.all(np.abs(angle[-10:] + 15.0) < 5.0)
+    assert first_level.metadata["output_unit"] == "deg" and np.all(first_level.y_ref == -7.5)
+    assert np.all(angle[:10].min(axis=0) < -6.0)
+    assert np.all(np.abs(angle[-20:] + 7.5) < 2.0)
 
 
 def test_the_integral_action_settles_the_set_point_the_proportional_law_stops_short_of(first_level):
-    """The first level, -15°: with the integral (0.03 per deg and step, the default) both runs
-    end within ±0.5° of it; without it (the cascade as it was) run 1 stays more than 0.5° off:
-    the wires' hysteresis holds the link short of the set-point."""
+    """The first level, -7.5°: with the integral (0.03 per deg and step, the default) both runs
+    end within ±0.5° of it; without it run 1 stays more than 0.5° off: the wires' hysteresis
+    holds the link short of the set-point."""
     settled = first_level.step_settling_steps()[0]
-    assert np.all((settled >= 0) & (settled <= 20)) and np.all(np.abs(first_level.y_true[-1] + 15.0) <= 0.5)
+    assert np.all((settled >= 0) & (settled <= 25)) and np.all(np.abs(first_level.y_true[-1] + 7.5) <= 0.5)
     proportional = simulate(catalog.load("sma-joint-step").with_parameters(angle_integral_gain_per_deg=0.0),
-                            seed=0, runs=(0, 1), n_steps=25)
-    assert np.abs(proportional.y_true[-1] + 15.0).max() > 0.5
+                            seed=0, runs=(0, 1), n_steps=LEVEL_STEPS)
+    assert np.abs(proportional.y_true[-1] + 7.5).max() > 0.5
     assert proportional.step_settling_steps()[0, 1] < 0
+
+
+def test_summing_only_the_errors_near_the_set_point_keeps_the_integral_from_winding_up(first_level):
+    """The integral over every error since the step (no band, as it was) sums the move's
+    7.5° through the wires' ~1 s heating delay: both runs swing past -12° (4.5° over); summing
+    only those within the 3° band (the default) they stay within 2° of -7.5°."""
+    assert np.all(first_level.y_true.min(axis=0) > -9.5)
+    every_error = simulate(catalog.load("sma-joint-step").with_parameters(angle_integral_band_deg=1e3),
+                           seed=0, runs=(0, 1), n_steps=LEVEL_STEPS)
+    assert np.all(every_error.y_true.min(axis=0) < -12.0)
 
 
 def test_the_link_never_reaches_its_limits(first_level):
@@ -45,7 +58,7 @@ def test_the_link_never_reaches_its_limits(first_level):
 
 
 def test_a_run_is_the_same_alone_and_in_a_batch(first_level):
-    alone = simulate(catalog.load("sma-joint-step"), seed=0, runs=(1,), n_steps=25)
+    alone = simulate(catalog.load("sma-joint-step"), seed=0, runs=(1,), n_steps=LEVEL_STEPS)
     np.testing.assert_array_equal(alone.y_true[:, 0], first_level.y_true[:, 1])
     np.testing.assert_array_equal(alone.broadcast[:, 0], first_level.broadcast[:, 1])
 
@@ -55,17 +68,18 @@ def test_the_run_json_reports_the_angle_and_each_step_settling(tmp_path, capsys)
     assert cli.main(["run", "sma-joint-step", "--steps", "6", "--set", "level_steps=2", "--json", str(out)]) == 0
     run = json.loads(out.read_text())
     assert run["output_unit"] == "deg" and run["reference"] == "tracking"
-    assert len(run["step_settling_s"]) == 3 and run["peak_stress_MPa"] > 0 and run["joule_energy_J"] > 0
+    assert len(run["step_settling_s"]) == 2 and run["peak_stress_MPa"] > 0 and run["joule_energy_J"] > 0
     assert "deg" in capsys.readouterr().out
 
 
 def test_the_monte_carlo_reports_how_many_levels_settle_as_the_traces_do(first_level, tmp_path, capsys):
-    """The first level (25 steps) and the second's first 5, runs 0 and 1: the Monte Carlo's
+    """The first level (50 steps) and the second's first 5, runs 0 and 1: the Monte Carlo's
     per-level settling is the traces' (the first level settles in both runs)."""
     out = tmp_path / "mc.json"
-    assert cli.main(["montecarlo", "sma-joint-step", "--runs", "2", "--steps", "30", "--json", str(out)]) == 0
+    steps = LEVEL_STEPS + 5
+    assert cli.main(["montecarlo", "sma-joint-step", "--runs", "2", "--steps", str(steps), "--json", str(out)]) == 0
     run = json.loads(out.read_text())
-    trace = simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1), n_steps=30)
+    trace = simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1), n_steps=steps)
     assert run["level_settling_steps"] == trace.step_settling_steps().T.tolist()
     levels = run["level_settling_step"]
     assert levels["levels"] == 2 and levels["steps"] == 4 and levels["settled"] >= 2
@@ -142,7 +156,8 @@ def test_the_scenarios_parameters_reach_the_joint_controller():
     assert (policy.co_contraction, policy.angle_gain_per_deg, policy.preview_steps) == (0.2, 0.07, 2)
     assert policy.limb.spring_N_m_per_rad == 1.5 and setup.plant.rig.control_period_s == 0.2
     step = catalog.load("sma-joint-step").setup()
-    assert step.policy.limb.spring_N_m_per_rad == 0.0 and step.plant.rig.control_period_s == 0.4
+    assert step.policy.limb.spring_N_m_per_rad == 1.5 and step.plant.rig.control_period_s == 0.2
+    assert (step.policy.angle_gain_per_deg, step.policy.angle_integral_band_deg) == (0.02, 3.0)
     assert policy.limb.moment_arm_m == 0.005
     assert policy.limb.level_gravity_torque_N_m == pytest.approx(0.02 * 9.81 * 0.05)         # m g r_c
-    assert policy.n_units == 50 and catalog.load("sma-joint-step").parameters.preview_steps == 0
+    assert policy.n_units == 50 and catalog.load("sma-joint-step").parameters.preview_steps == 2

@@ -214,11 +214,12 @@ def test_an_agent_drives_both_bundles_of_a_joint():
     counts: the joint controller acting through the environment reproduces the scenario's run."""
     env = gymnasium.make("smamuscle/Recruitment-v0", scenario="sma-joint-step", observe="estimate")
     setup = catalog.load("sma-joint-step").setup()
-    assert env.action_space.shape == (4,) and env.observation_space.shape == (2 + 2 * 2 * 6,)
+    m = setup.policy.model.n_states                     # the bundle's calibrated states (10 at 0.2 s)
+    assert m == 10 and env.action_space.shape == (4,) and env.observation_space.shape == (2 + 2 * 2 * m,)
     trace = simulate(catalog.load("sma-joint-step"), seed=0, runs=[0], n_steps=4)
     env.reset(seed=0, options={"run_index": 0})
     for t in range(3):
         obs, *_ = env.step(trace.broadcast[t, 0])
         np.testing.assert_array_equal(obs[0], trace.y[t + 1, 0])
-        np.testing.assert_array_equal(obs[2:14], trace.estimates[t + 1, 0])
+        np.testing.assert_array_equal(obs[2:2 + 2 * m], trace.estimates[t + 1, 0])
     assert setup.plant.n_units == 50
