@@ -44,7 +44,8 @@ class BundleGeometry:
 
     @classmethod
     def build(cls, scene: str | UserScene, wire: WireParams, n_units: int, *, physics_step_s: float,
-              fascicles: int = 0, joint_spring_N_m_per_rad: float = 0.0) -> BundleGeometry:
+              fascicles: int = 0, joint_spring_N_m_per_rad: float = 0.0,
+              joint_pre_strain: float = joint.INSTALLED_STRAIN) -> BundleGeometry:
         """The bundles of ``n_units`` wires each in ``scene``: a bench rig (one, ``muscle``),
         the joint (the flexor and the extensor) or a :class:`UserScene`. The bench rigs, whose
         wires lie side by side, get one tendon per wire up to
@@ -52,14 +53,19 @@ class BundleGeometry:
         joint, whose wires share one path (the same sites and pulley), one tendon a bundle,
         which carries them exactly. ``fascicles``, if set, overrides both: contiguous groups
         of wires whose sizes differ by at most one. A user's bundles have the tendons they
-        were attached with. ``joint_spring_N_m_per_rad`` is the joint's return spring (a user's
-        model carries its own)."""
+        were attached with. ``joint_spring_N_m_per_rad`` is the joint's return spring and
+        ``joint_pre_strain`` the strain its wires are installed at, at 0° (a user's model
+        carries its own springs; :func:`~smamuscle.physics.rigs.user_joint` sets its wires')."""
         if isinstance(fascicles, bool) or int(fascicles) != fascicles or not 0 <= fascicles <= n_units:
             raise ValueError(f"fascicles must be an integer from 0 (automatic) to n_units={n_units}, "
                              f"got {fascicles!r}")
-        if joint_spring_N_m_per_rad and scene != joint.SCENE:
-            raise ValueError(f"joint_spring_N_m_per_rad is the built-in joint's; {scene} has none (a model of your "
-                             "own carries its springs)")
+        joint_only = [name for name, value, default in (("joint_spring_N_m_per_rad", joint_spring_N_m_per_rad, 0.0),
+                                                        ("joint_pre_strain", joint_pre_strain, joint.INSTALLED_STRAIN))
+                      if value != default]
+        if joint_only and scene != joint.SCENE:
+            raise ValueError(f"{' and '.join(joint_only)} {'is' if len(joint_only) == 1 else 'are'} the built-in "
+                             f"joint's; {scene} has none (a model of your own carries its springs, and "
+                             "physics.rigs.user_joint sets its wires' pre-strain)")
         length, tendons_wanted = float(np.mean(wire.length_m)), int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO)
         names: tuple[str, ...]
         if isinstance(scene, UserScene):
@@ -68,7 +74,7 @@ class BundleGeometry:
             model, _ = joint.build_joint_model(n_units, length, fascicles=int(fascicles) or 1, wire=wire,
                                                timestep_s=physics_step_s,
                                                spring_N_m_per_rad=joint_spring_N_m_per_rad)
-            names, wire = joint.BUNDLES, wire.replace(pre_strain=joint.INSTALLED_STRAIN)
+            names, wire = joint.BUNDLES, wire.replace(pre_strain=joint_pre_strain)
         else:
             model = mjcf.build_model(scene, tendons_wanted, length, timestep_s=physics_step_s, n_wires=n_units,
                                      wire=wire)

@@ -22,6 +22,8 @@ SCENE, SCENE_FILE = "joint", "scene_joint.xml"
 #: recommended cyclic strain, so that either can recover 2 % (23° of the joint at r = 5 mm)
 #: while its antagonist is stretched by as much
 INSTALLED_STRAIN = 0.02
+#: the most a joint's wires may be installed at (`joint_pre_strain_percent`): Flexinol's 4 % cyclic strain
+MAX_PRE_STRAIN = 0.04
 #: the bundles, in the order of their tendons, broadcasts and force outputs
 BUNDLES = ("flexor", "extensor")
 JOINT, ANGLE_SENSOR, PULLEY = "elbow", "joint_angle", "pulley"

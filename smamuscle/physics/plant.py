@@ -130,6 +130,7 @@ class Rig:
     drive: str = "current"
     supply_voltage_V: float = 2.5
     joint_spring_N_m_per_rad: float = 0.0       # the joint scene's return spring on its hinge
+    joint_pre_strain: float = joint.INSTALLED_STRAIN   # the joint scene's wires' strain at 0°
 
     def __post_init__(self):
         if not isinstance(self.scene, UserScene) and self.scene not in SCENES:
@@ -159,6 +160,12 @@ class Rig:
         if not (np.isfinite(spring) and spring >= 0) or (spring and self.scene != joint.SCENE):
             raise ValueError(f"joint_spring_N_m_per_rad must be a finite number >= 0, and 0 but on the joint "
                              f"scene (a model of your own carries its springs), got {spring!r} on {self.scene}")
+        pre = self.joint_pre_strain
+        if not (np.isfinite(pre) and 0 < pre <= joint.MAX_PRE_STRAIN) or (
+                pre != joint.INSTALLED_STRAIN and self.scene != joint.SCENE):
+            raise ValueError(f"joint_pre_strain must be a strain in (0, {joint.MAX_PRE_STRAIN:g}], and the default "
+                             f"{joint.INSTALLED_STRAIN:g} but on the joint scene (a model of your own sets its "
+                             f"wires' pre-strain in physics.rigs.user_joint), got {pre!r} on {self.scene}")
         ratio = self.control_period_s / self.physics_step_s
         n_sub = int(round(ratio))
         if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:
@@ -196,6 +203,8 @@ class Rig:
                 "drive": self.drive, **limit, "hold_temperature_C": self.hold_temperature_C,
                 "variability": vars(self.variability),
                 **({"joint_spring_N_m_per_rad": self.joint_spring_N_m_per_rad} if self.joint_spring_N_m_per_rad
+                   else {}),
+                **({"joint_pre_strain": self.joint_pre_strain} if self.joint_pre_strain != joint.INSTALLED_STRAIN
                    else {})}
 
 
@@ -392,7 +401,8 @@ class PhysicsPlant:
         """The bundle in its scene, derived from the configuration once."""
         return BundleGeometry.build(self.rig.scene, self.rig.wire, self.n_units,
                                     physics_step_s=self.rig.physics_step_s, fascicles=self.fascicles,
-                                    joint_spring_N_m_per_rad=self.rig.joint_spring_N_m_per_rad)
+                                    joint_spring_N_m_per_rad=self.rig.joint_spring_N_m_per_rad,
+                                    joint_pre_strain=self.rig.joint_pre_strain)
 
     @property
     def output_unit(self) -> str:

@@ -150,6 +150,14 @@ JOINT_SPRING = Param("joint_spring_N_m_per_rad", float, 0.0, "a return spring on
                      "(torque −k θ): the angle becomes a steady function of the two bundles' pulls, which otherwise "
                      "hold it wherever a move stopped; the joint controller feeds its torque forward",
                      unit="N m/rad", minimum=0.0, maximum=10.0)
+#: the strain the built-in joint's wires are installed at (models/README.md)
+JOINT_PRE_STRAIN = Param("joint_pre_strain_percent", float, joint.INSTALLED_STRAIN * 100, "the strain both of the "
+                         "joint's bundles are installed at, at 0°: what either can recover while the other is "
+                         "stretched (the joint's reach, ±20° at 2 %, shrinks with a smaller one). Heated against a "
+                         "stretched antagonist a wire installed at 2 % stays part-transformed, a force that hardly "
+                         "depends on its length; installed at 0.5 % it recovers nearly fully and is elastic, which "
+                         "is what lets co-contraction stiffen the joint (scenarios/joint_stiffness.py)", unit="%",
+                         above=0.0, maximum=joint.MAX_PRE_STRAIN * 100)
 #: the most wires a physics scenario builds
 MAX_UNITS = 10_000
 RUN_PARAMETERS = (
@@ -178,7 +186,13 @@ def rig(scene: str, p: Parameters) -> Rig:
     return Rig(scene, defaults.output, wire, control_period_s=p.control_period_s, physics_step_s=p.physics_step_s,
                heater_current_A=p.heater_current_A, hold_temperature_C=p.hold_temperature_C,
                variability=Variability(p.diameter_cv, p.length_cv, p.temperature_sd_K), drive=p.drive,
-               supply_voltage_V=p.supply_voltage_V, joint_spring_N_m_per_rad=p.get(JOINT_SPRING.name) or 0.0)
+               supply_voltage_V=p.supply_voltage_V, joint_spring_N_m_per_rad=p.get(JOINT_SPRING.name) or 0.0,
+               joint_pre_strain=_joint_pre_strain(p))
+
+
+def _joint_pre_strain(p: Parameters) -> float:
+    percent = p.get(JOINT_PRE_STRAIN.name)
+    return joint.INSTALLED_STRAIN if percent is None else percent / 100
 
 
 def _plant_parameters(scene: str) -> tuple[Param, ...]:
@@ -213,7 +227,8 @@ def _build(scene: str, p: Parameters, user: UserJoint | None = None) -> PlantBui
     its limb is handed over too."""
     the_rig = rig(scene, p)
     is_joint = scene == joint.SCENE
-    bench = (dataclasses.replace(the_rig, scene="isometric", output="force", joint_spring_N_m_per_rad=0.0)
+    bench = (dataclasses.replace(the_rig, scene="isometric", output="force", joint_spring_N_m_per_rad=0.0,
+                                 joint_pre_strain=joint.INSTALLED_STRAIN)
              if is_joint else the_rig)
     if user is not None:                               # its wires cut to their paths, installed stretched
         wire = user.wire(the_rig.wire, p.physics_step_s)
@@ -222,7 +237,7 @@ def _build(scene: str, p: Parameters, user: UserJoint | None = None) -> PlantBui
     cal = cached_calibration(bench).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
     if is_joint:
-        check_angles(p)
+        check_angles(p, user.pre_strain if user else the_rig.joint_pre_strain, named=user is None)
     else:
         check_reachable(p, units.force_row)
     faults = FaultSchedule(dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss,
@@ -242,7 +257,7 @@ def user_joint(scene: UserScene, limb: Limb, pre_strain: float = joint.INSTALLED
     whose second extends it, with a jointpos sensor ``joint_angle``), its ``limb`` (moment
     arm, gravity torque, and the stiffness of any spring the model has on the joint), the
     wires cut to their paths at the model's rest pose and installed at ``pre_strain``; the
-    joint's parameters and defaults but the built-in joint's spring. Compose it with the
+    joint's parameters and defaults but the built-in joint's spring and pre-strain. Compose it with the
     ``joint`` controller (:func:`smamuscle.scenario.compose`)."""
     if len(scene.bundles) != 2:
         raise ValueError(f"a joint needs two bundles, the flexor then the extensor; {scene} has {len(scene.bundles)}")
@@ -254,18 +269,27 @@ def user_joint(scene: UserScene, limb: Limb, pre_strain: float = joint.INSTALLED
 
 
 #: the joint angles a reference may ask for: inside the ±25° limits, where either bundle,
-#: heated against the cold other, turns the link by ~21° (models/README.md)
+#: heated against the cold other, turns the link by ~21° (models/README.md), at the 2 %
+#: pre-strain; in proportion to a smaller one, which is all a wire can recover
 REACH_DEG = 20.0
 
 
-def check_angles(p: Parameters) -> None:
-    """Refuse a joint reference beyond :data:`REACH_DEG`."""
+def reach_deg(pre_strain: float) -> float:
+    """:data:`REACH_DEG`, scaled down with a pre-strain below the default 2 % (not up with a larger one)."""
+    return REACH_DEG * min(1.0, pre_strain / joint.INSTALLED_STRAIN)
+
+
+def check_angles(p: Parameters, pre_strain: float, named: bool = True) -> None:
+    """Refuse a joint reference beyond :func:`reach_deg` of the wires' ``pre_strain`` (``named``:
+    the built-in joint's, set by ``joint_pre_strain_percent``)."""
+    reach = reach_deg(pre_strain)
+    at = f"joint_pre_strain_percent={pre_strain * 100:g}" if named else f"a {pre_strain * 100:g} % pre-strain"
     for name in ("y_ref", "y_ref_start", "amplitude_deg"):
         value = p.get(name)
-        if value is not None and abs(value) > REACH_DEG:
+        if value is not None and abs(value) > reach:
             raise ParameterError(f"parameter {name}={value:g} deg is out of the joint's reach: the bundles turn "
-                                 f"the link by at most ±{REACH_DEG:g}° (its limits are ±25°); choose |{name}| <= "
-                                 f"{REACH_DEG:g}")
+                                 f"the link by at most ±{reach:g}° at {at} (its limits are ±25°); choose "
+                                 f"|{name}| <= {reach:g}")
 
 
 def limb_of(model: mujoco.MjModel) -> Limb:
@@ -291,4 +315,4 @@ ISOMETRIC = _recipe("isometric", Y_REF.replace(default=47.8, unit="N", help="the
 ISOTONIC = _recipe("isotonic", Y_REF.replace(default=3.5, unit="mm", help="the reference lift of the load"))
 SPRING = _recipe("spring", Y_REF.replace(default=44.0, unit="N", help="the reference load-cell force"))
 JOINT = _recipe("joint", Y_REF.replace(default=15.0, unit="deg", minimum=-REACH_DEG, maximum=REACH_DEG,
-                                       help="the reference joint angle (+ = flexion)"), JOINT_SPRING)
+                                       help="the reference joint angle (+ = flexion)"), JOINT_SPRING, JOINT_PRE_STRAIN)

@@ -121,8 +121,15 @@ def test_the_return_spring_pulls_the_link_to_0_and_the_step_guard_counts_it():
     for scene, spring, problem in (("joint", -1.0, ">= 0"), ("isotonic", 1.0, "0 but on the joint scene")):
         with pytest.raises(ValueError, match=problem):
             Rig(scene, "angle" if scene == "joint" else "position", joint_spring_N_m_per_rad=spring)
-    with pytest.raises(ValueError, match="the built-in joint's; spring has none"):
+    with pytest.raises(ValueError, match="joint_spring_N_m_per_rad is the built-in joint's; spring has none"):
         BundleGeometry.build("spring", WireParams(), 2, physics_step_s=0.005, joint_spring_N_m_per_rad=1.0)
+    # the installed strain likewise: the joint's own, and within (0, 4 %]
+    for scene, pre, problem in (("joint", 0.05, r"\(0, 0.04\]"), ("joint", 0.0, r"\(0, 0.04\]"),
+                                ("isotonic", 0.01, "the default 0.02 but on the joint scene")):
+        with pytest.raises(ValueError, match=problem):
+            Rig(scene, "angle" if scene == "joint" else "position", joint_pre_strain=pre)
+    with pytest.raises(ValueError, match="joint_pre_strain is the built-in joint's; spring has none"):
+        BundleGeometry.build("spring", WireParams(), 2, physics_step_s=0.005, joint_pre_strain=0.01)
     # the calibration's key (Rig.as_dict) names the spring only where there is one: every key before it stays
     assert "joint_spring_N_m_per_rad" not in RIG.as_dict()
     assert plant.rig.as_dict() == {**RIG.as_dict(), "joint_spring_N_m_per_rad": k}
