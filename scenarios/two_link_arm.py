@@ -10,8 +10,8 @@ upper arm moves too, so the fastest mode is faster than the built-in joint's (2/
 ms); the physics step is the joint's converged 1 ms. The
 joint controller (docs/design.md, "The joint controller") makes the elbow angle (the
 jointpos sensor `joint_angle`) track a sine, with every parameter of `sma-joint-sine` but the built-in joint's
-`joint_spring_N_m_per_rad` (a spring of yours goes on the model's joint and into its
-`Limb`; `smamuscle params scenarios/two_link_arm.py`).
+`joint_spring_N_m_per_rad` and `joint_pre_strain_percent` (a spring of yours goes on the model's joint and
+into its `Limb`, your wires' pre-strain into `user_joint`; `smamuscle params scenarios/two_link_arm.py`).
 """
 import mujoco
 

@@ -40,7 +40,7 @@ ON_PAPER = "on the six-state Markov plant"
 ON_CELL = "on the SMA physics, isometric load cell"
 #: the joint scenarios' joint and controller (docs/design.md, "The joint controller", "The return spring")
 SPRUNG_JOINT = {"joint_spring_N_m_per_rad": 1.5, "co_contraction": 0.1, "control_period_s": 0.2, "preview_steps": 2}
-#: the staircase: one 15° step inside the spring's reach (at ±15° it would take a bundle's whole pull, 0.40 N m),
+#: the staircase: one 15° step inside the spring's reach (at ±15° it would take 90 % of a bundle's pull, 0.44 N m),
 #: 10 s a level, on a gentler angle gain (docs/design.md, "The staircase")
 STEP_JOINT = {**SPRUNG_JOINT, "y_ref_start": -7.5, "y_ref": 7.5, "staircase_levels": 2, "level_steps": 50,
               "angle_gain_per_deg": 0.02}
@@ -80,7 +80,8 @@ CATALOG = {
     "sma-spring-staircase": Entry(SPRING, "kalman", STAIRCASE, "policy 2 against a bias spring: load-cell force "
                                   "(N) tracks a rising staircase", {"y_ref_start": 28.0}),
     "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps from rest to "
-                            f"{STEP_JOINT['y_ref_start']:g}° then {STEP_JOINT['y_ref']:g}°, {_ON_SPRUNG}", STEP_JOINT),
+                            f"{STEP_JOINT['y_ref_start']:+g}° then {STEP_JOINT['y_ref']:+g}°, {_ON_SPRUNG}",
+                            STEP_JOINT),
     "sma-joint-sine": Entry(JOINT, "joint", ANGLE_SINE, f"{ON_JOINT}; the joint angle (deg) tracks a sine, "
                             f"amplitude_deg at frequency_Hz, {_ON_SPRUNG}", SPRUNG_JOINT),
 }

@@ -49,7 +49,8 @@ KALMAN_PARAMETERS = (PROCESS_NOISE, *DEAD_ESTIMATE)
 JOINT_PARAMETERS = (
     Param("co_contraction", float, 0.3, "fraction of each bundle's units the joint controller keeps recruited "
           "at zero angle error: both bundles pull against each other, which makes the angle follow the counts "
-          "(it adds little stiffness, scenarios/joint_stiffness.py measures)", minimum=0.0,
+          "(it stiffens the joint only with the wires installed low, joint_pre_strain_percent 0.5: "
+          "scenarios/joint_stiffness.py measures)", minimum=0.0,
           maximum=1.0),
     Param("angle_gain_per_deg", float, 0.1, "the joint controller's feedback: fraction of the pulling bundle's "
           "units recruited per degree of angle error (the antagonist stays at co_contraction)", unit="1/deg",

@@ -161,7 +161,7 @@ class JointPolicy:
     angle_gain_per_deg: float = 0.1
     preview_steps: int = 0
     angle_integral_gain_per_deg: float = 0.03
-    angle_integral_band_deg: float = math.inf
+    angle_integral_band_deg: float = 3.0
 
     def __post_init__(self):
         if not 0.0 <= self.co_contraction <= 1.0:
@@ -200,9 +200,9 @@ class JointPolicy:
     def integral(self, angles_deg: np.ndarray, profile: np.ndarray, t: int) -> np.ndarray:
         """g_I Σ (θ_ref − θ_s) over the angles θ_s measured after the step at which the profile
         took the value it holds through step t + L, those within ±``angle_integral_band_deg`` of
-        it, clipped to ±1; 0 unless that value is a
-        set-point, held for at least :data:`~smamuscle.metrics.WINDOW` steps (the settling
-        window; a sampled sine holds a value for two steps at most, at its peaks)."""
+        it, clipped to ±1; 0 unless that value is a set-point, held for at least
+        :data:`~smamuscle.metrics.WINDOW` steps (the settling window; a sampled sine holds a
+        value for two steps at most, at its peaks)."""
         ahead = min(t + self.preview_steps, len(profile) - 1)
         value = profile[ahead]
         if self.angle_integral_gain_per_deg == 0.0 or np.any(profile[t:ahead + 1] != value):

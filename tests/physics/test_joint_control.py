@@ -120,11 +120,7 @@ def test_a_model_of_the_users_has_no_built_in_spring(capsys):
     assert "unknown parameter 'joint_spring_N_m_per_rad'" in capsys.readouterr().err
 
 
-def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_and_its_spring_by_hand():
-    """scenarios/joint_stiffness.py at co_contraction 0: a 50 g mass on the link (Δτ = Δm g r_c)
-    deflects it by Δτ / K one period later, before the controller answers, with K = the cold
-    wires' elasticity on both sides of the pulley, r² · 100 wires · E_M A / L = 0.005² · 100 ·
-    28 GPa · π (50 µm)² / 0.1 m = 5.50 N m/rad, plus the sine's 1.5 N m/rad return spring."""
+def _stiffness_script():
     import importlib.util
     from pathlib import Path
 
@@ -132,12 +128,77 @@ def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_and_its_spring_by_hand(
     spec = importlib.util.spec_from_file_location("joint_stiffness", path)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
-    row = script.stiffness(0.0, 0.05, at=15, runs=1, seed=0, settings=[])
+    return script
+
+
+#: one co-contracted wire, elastic when heated, in place of a cold one: r² (E_A − E_M) A / L
+ELASTIC_WIRE_N_M_PER_RAD = 0.005 ** 2 * (75e9 - 28e9) * np.pi * 50e-6 ** 2 / 0.1
+
+
+def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_and_its_spring_by_hand():
+    """scenarios/joint_stiffness.py at co_contraction 0: a 50 g mass on the link (Δτ = Δm g r_c)
+    deflects it by Δτ / K one period later, before the controller answers, with K = the cold
+    wires' elasticity on both sides of the pulley, r² · 100 wires · E_M A / L = 0.005² · 100 ·
+    28 GPa · π (50 µm)² / 0.1 m = 5.50 N m/rad, plus the sine's 1.5 N m/rad return spring."""
+    row = _stiffness_script().stiffness(0.0, 2.0, 0.05, at=15, runs=1, seed=0, settings=[])
     spring = catalog.load("sma-joint-sine").parameters.joint_spring_N_m_per_rad
     by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1 + spring
     assert spring == 1.5
     assert row["torque_N_m"] == pytest.approx(0.05 * 9.81 * 0.05, rel=1e-3)
     assert row["stiffness_N_m_per_rad"] == pytest.approx(by_hand, rel=0.05)
+
+
+def test_co_contraction_stiffens_the_joint_only_where_its_heated_wires_are_elastic():
+    """Co-contraction c heats 2 c N = 30 wires at c = 0.3. Installed at 2 %, a heated wire held
+    stretched by its antagonist stays part-transformed (martensite fraction > 0.4): a force that
+    hardly depends on its length, so the joint is no stiffer than at c = 0 (it softens a little,
+    a cold elastic wire traded for a plateau). Installed at 0.5 % it recovers (fraction < 0.2)
+    and is elastic: the joint stiffens by more than 0.8 N m/rad, and by less than the bound of
+    30 fully elastic wires in place of cold ones, 30 r² (E_A − E_M) A / L = 2.77 N m/rad (the
+    remaining few percent of martensite soften it)."""
+    script = _stiffness_script()
+    rise = {}
+    for pre in (2.0, 0.5):
+        relaxed, co_contracted = (script.stiffness(c, pre, 0.05, at=15, runs=1, seed=0, settings=[])
+                                  for c in (0.0, 0.3))
+        rise[pre] = co_contracted["stiffness_N_m_per_rad"] - relaxed["stiffness_N_m_per_rad"]
+    assert rise[2.0] < 0.25
+    assert 0.8 < rise[0.5] < 30 * ELASTIC_WIRE_N_M_PER_RAD
+    fractions = {}
+    for pre in (2.0, 0.5):
+        sc = catalog.load("sma-joint-sine").with_parameters(angle_integral_gain_per_deg=0.0, control_period_s=0.4,
+                                                            amplitude_deg=0.0, co_contraction=0.3,
+                                                            joint_pre_strain_percent=pre)
+
+        def heated(step, pre=pre):
+            if step.t == 15:
+                xi = step.plant.unit_signals()["martensite_fraction"][0]
+                fractions[pre] = xi[xi < 0.9]
+        simulate(sc, seed=0, runs=(0,), observers=[heated], n_steps=16)
+    assert len(fractions[2.0]) >= 25 and fractions[2.0].min() > 0.4
+    assert len(fractions[0.5]) >= 25 and fractions[0.5].max() < 0.2
+
+
+def test_the_pre_strain_is_the_built_in_joints_and_scales_its_reach(capsys):
+    """joint_pre_strain_percent reaches the wires, not their calibration (the isometric bench's,
+    the same F_c at 0.5 % as at 2 %); the plant's settings name it only off its default; at 0.5 %
+    the reach is a quarter of 20°, and a sine beyond it is refused with exit code 2."""
+    low = catalog.load("sma-joint-sine").with_parameters(joint_pre_strain_percent=0.5, amplitude_deg=4.0).setup()
+    default = catalog.load("sma-joint-sine").setup()
+    assert low.plant.rig.joint_pre_strain == 0.005 and low.plant.bundle.wire.pre_strain == 0.005
+    assert default.plant.bundle.wire.pre_strain == 0.02
+    assert low.policy.unit_force_N == default.policy.unit_force_N
+    assert low.plant.rig.as_dict()["joint_pre_strain"] == 0.005
+    assert "joint_pre_strain" not in default.plant.rig.as_dict()
+    assert cli.main(["run", "sma-joint-sine", "--steps", "1", "--set", "joint_pre_strain_percent=0.5"]) == 2
+    assert "at most ±5° at joint_pre_strain_percent=0.5" in capsys.readouterr().err
+    from pathlib import Path
+
+    arm = str(Path(__file__).parents[2] / "scenarios" / "two_link_arm.py")
+    assert cli.main(["run", arm, "--steps", "1", "--set", "joint_pre_strain_percent=1"]) == 2
+    assert "unknown parameter 'joint_pre_strain_percent'" in capsys.readouterr().err
+    assert cli.main(["run", arm, "--steps", "1", "--set", "amplitude_deg=21"]) == 2     # its own wires' reach
+    assert "at most ±20° at a 2 % pre-strain" in capsys.readouterr().err
 
 
 def test_the_readmes_ten_lines_are_the_two_link_arm_script():

@@ -17,6 +17,11 @@ def _policy(**settings):
     return JointPolicy(control.LookAhead(COUNTING, "K-step"), N, Limb(R, TAU0), F_C, **settings)
 
 
+def _every_error(**settings):
+    """The policy whose integral sums every error (no band)."""
+    return _policy(angle_integral_band_deg=math.inf, **settings)
+
+
 def test_targets_are_the_feed_forward_of_gravity_plus_the_angle_feedback():
     """a = τ_0 cos θ_ref / (r N F_c) + g (θ_ref − θ); k_flexor = N (c + a⁺), k_extensor = N (c + a⁻)."""
     policy = _policy(co_contraction=0.3, angle_gain_per_deg=0.1)
@@ -170,20 +175,20 @@ def test_the_integral_sums_the_errors_since_the_set_point_began_and_only_while_i
     g_I ((10 − 4) + (10 − 5)) = 11 g_I; none while the reference moves (a sine, even where
     it holds a peak for two steps), nor on a value held for less than the settling window,
     nor at the step it changes, nor where the preview already sees the next value; clipped
-    at a whole bundle."""
+    at a whole bundle (every error summed: no band)."""
     profile, angles = np.array([0.0, 0.0, 10.0, 10.0, 10.0]), np.array([[0.0, 0.0, 2.0, 4.0, 5.0]])
-    policy = _policy(angle_integral_gain_per_deg=0.01)
+    policy = _every_error(angle_integral_gain_per_deg=0.01)
     assert policy.integral(angles, profile, 4) == pytest.approx([0.11], rel=1e-12)
     assert policy.integral(angles[:, :3], profile, 2) == 0.0                             # it has just changed
     assert policy.integral(angles[:, :2], profile, 1) == pytest.approx([0.0])            # 0 = 0: no error
-    assert _policy(angle_integral_gain_per_deg=0.01, preview_steps=1).integral(angles[:, :2], profile, 1) == 0.0
+    assert _every_error(angle_integral_gain_per_deg=0.01, preview_steps=1).integral(angles[:, :2], profile, 1) == 0.0
     sine = np.sin(2 * np.pi * np.arange(60) / 50)      # sampled, it holds its peaks for two steps
     assert sine[12] == sine[13]
     assert all(np.all(policy.integral(np.zeros((1, t + 1)), sine, t) == 0.0) for t in range(60))
     short = np.array([0.0, 10.0, 10.0, 0.0])                      # a value held for less than the window
     assert policy.integral(np.zeros((1, 3)), short, 2) == 0.0
-    assert _policy(angle_integral_gain_per_deg=1.0).integral(angles, profile, 4) == pytest.approx([1.0])
-    assert _policy(angle_integral_gain_per_deg=0.0).integral(angles, profile, 4) == pytest.approx([0.0])
+    assert _every_error(angle_integral_gain_per_deg=1.0).integral(angles, profile, 4) == pytest.approx([1.0])
+    assert _every_error(angle_integral_gain_per_deg=0.0).integral(angles, profile, 4) == pytest.approx([0.0])
     # the targets carry it: a = ff + g (θ_ref − θ) + integral
     a = policy.activation(np.array([5.0]), np.array([10.0]), policy.integral(angles, profile, 4))
     np.testing.assert_allclose(a, policy.activation(np.array([5.0]), np.array([10.0])) + 0.11, rtol=1e-12)
@@ -192,11 +197,12 @@ def test_the_integral_sums_the_errors_since_the_set_point_began_and_only_while_i
 def test_the_integral_sums_only_the_errors_within_its_band():
     """Profile 0, 0, 10, 10, 10 and angles 0, 0, 2, 4, 5 at t = 4: the errors since the set-point
     began are 6° and 5°; a 5.5° band sums only the 5° (5 g_I), a 6° band both (11 g_I), a 4°
-    band neither; no band (inf, the policy's default) both; a band must be > 0."""
+    band neither, nor the default 3°; no band (inf) both; a band must be > 0."""
     profile, angles = np.array([0.0, 0.0, 10.0, 10.0, 10.0]), np.array([[0.0, 0.0, 2.0, 4.0, 5.0]])
     for band, sum_deg in ((5.5, 5.0), (6.0, 11.0), (4.0, 0.0), (math.inf, 11.0)):
         policy = _policy(angle_integral_gain_per_deg=0.01, angle_integral_band_deg=band)
         assert policy.integral(angles, profile, 4) == pytest.approx([0.01 * sum_deg], rel=1e-12, abs=1e-15)
+    assert _policy(angle_integral_gain_per_deg=0.01).integral(angles, profile, 4) == pytest.approx([0.0])
     for band in (0.0, -1.0, math.nan):
         with pytest.raises(ValueError, match="angle_integral_band_deg"):
             _policy(angle_integral_band_deg=band)
