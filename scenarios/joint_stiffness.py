@@ -36,6 +36,8 @@ from smamuscle.simulate import simulate
 
 CO_CONTRACTIONS = (0.0, 0.1, 0.2, 0.3, 0.5)
 PRE_STRAINS_PERCENT = (2.0, 0.5)
+#: what the script sets itself, from its own flags
+OWN_PARAMETERS = ("amplitude_deg", "co_contraction", "joint_pre_strain_percent", "load_step_kg", "load_step_at")
 
 
 def held_joint(co_contraction: float, pre_strain_percent: float, mass_kg: float, at: int, settings):
@@ -103,10 +105,15 @@ if __name__ == "__main__":
                      f"{args.co_contractions!r} and {args.pre_strains!r}")
     if args.runs < 1 or args.seed < 0 or args.at < 1 or not (math.isfinite(args.mass_kg) and args.mass_kg > 0):
         parser.error("--runs must be >= 1, --seed >= 0, --at >= 1 and --mass-kg > 0")
+    set_here = [s for s in args.set if s.split("=")[0].strip() in OWN_PARAMETERS]
+    if set_here:
+        parser.error(f"--set {', '.join(set_here)}: the script sets {', '.join(OWN_PARAMETERS)} itself "
+                     "(--co-contractions, --pre-strains, --mass-kg, --at)")
     try:                                  # refuse a bad setting before the first run
         for pre in pre_strains:
             for c in levels:
                 held_joint(c, pre, args.mass_kg, args.at, args.set)
+            held_joint(levels[0], pre, args.mass_kg, args.at, args.set).setup()
     except ConfigError as problem:
         parser.error(str(problem))
     out = Path("out")

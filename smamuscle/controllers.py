@@ -49,7 +49,7 @@ KALMAN_PARAMETERS = (PROCESS_NOISE, *DEAD_ESTIMATE)
 JOINT_PARAMETERS = (
     Param("co_contraction", float, 0.3, "fraction of each bundle's units the joint controller keeps recruited "
           "at zero angle error: both bundles pull against each other, which makes the angle follow the counts "
-          "(it stiffens the joint only with the wires installed low, joint_pre_strain_percent 0.5: "
+          "(it stiffens the joint only with the wires installed low, e.g. joint_pre_strain_percent 0.5: "
           "scenarios/joint_stiffness.py measures)", minimum=0.0,
           maximum=1.0),
     Param("angle_gain_per_deg", float, 0.1, "the joint controller's feedback: fraction of the pulling bundle's "

@@ -64,8 +64,9 @@ class BundleGeometry:
                       if value != default]
         if joint_only and scene != joint.SCENE:
             raise ValueError(f"{' and '.join(joint_only)} {'is' if len(joint_only) == 1 else 'are'} the built-in "
-                             f"joint's; {scene} has none (a model of your own carries its springs, and "
-                             "physics.rigs.user_joint sets its wires' pre-strain)")
+                             f"joint's; {scene} has none (a model of your own carries its springs and sets its wires' "
+                             "pre-strain in physics.rigs.user_joint; a bench rig's pre-strain is its wire file's "
+                             "pre_strain_percent)")
         length, tendons_wanted = float(np.mean(wire.length_m)), int(fascicles) or min(n_units, mjcf.FASCICLES_AUTO)
         names: tuple[str, ...]
         if isinstance(scene, UserScene):

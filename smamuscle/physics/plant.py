@@ -165,7 +165,8 @@ class Rig:
                 pre != joint.INSTALLED_STRAIN and self.scene != joint.SCENE):
             raise ValueError(f"joint_pre_strain must be a strain in (0, {joint.MAX_PRE_STRAIN:g}], and the default "
                              f"{joint.INSTALLED_STRAIN:g} but on the joint scene (a model of your own sets its "
-                             f"wires' pre-strain in physics.rigs.user_joint), got {pre!r} on {self.scene}")
+                             f"wires' pre-strain in physics.rigs.user_joint, a bench rig's wire file its "
+                             f"pre_strain_percent), got {pre!r} on {self.scene}")
         ratio = self.control_period_s / self.physics_step_s
         n_sub = int(round(ratio))
         if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:

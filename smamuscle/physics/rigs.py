@@ -237,7 +237,7 @@ def _build(scene: str, p: Parameters, user: UserJoint | None = None) -> PlantBui
     cal = cached_calibration(bench).for_units(p.n_units)
     units = cal.agent_model()                           # the plant's FSM, output row in N or mm
     if is_joint:
-        check_angles(p, user.pre_strain if user else the_rig.joint_pre_strain, named=user is None)
+        check_angles(p, the_rig.joint_pre_strain if user is None else None)
     else:
         check_reachable(p, units.force_row)
     faults = FaultSchedule(dead_fraction=p.dead_fraction, broadcast_loss=p.broadcast_loss,
@@ -279,16 +279,17 @@ def reach_deg(pre_strain: float) -> float:
     return REACH_DEG * min(1.0, pre_strain / joint.INSTALLED_STRAIN)
 
 
-def check_angles(p: Parameters, pre_strain: float, named: bool = True) -> None:
-    """Refuse a joint reference beyond :func:`reach_deg` of the wires' ``pre_strain`` (``named``:
-    the built-in joint's, set by ``joint_pre_strain_percent``)."""
-    reach = reach_deg(pre_strain)
-    at = f"joint_pre_strain_percent={pre_strain * 100:g}" if named else f"a {pre_strain * 100:g} % pre-strain"
+def check_angles(p: Parameters, pre_strain: float | None) -> None:
+    """Refuse a joint reference beyond :func:`reach_deg` of the built-in joint's ``pre_strain``
+    (``joint_pre_strain_percent``), or :data:`REACH_DEG` on a model of your own (None: its arm and
+    wires are its own, so the built-in joint's scaling does not apply)."""
+    reach = REACH_DEG if pre_strain is None else reach_deg(pre_strain)
+    at = "" if pre_strain is None else f" at joint_pre_strain_percent={pre_strain * 100:g}"
     for name in ("y_ref", "y_ref_start", "amplitude_deg"):
         value = p.get(name)
         if value is not None and abs(value) > reach:
             raise ParameterError(f"parameter {name}={value:g} deg is out of the joint's reach: the bundles turn "
-                                 f"the link by at most ±{reach:g}° at {at} (its limits are ±25°); choose "
+                                 f"the link by at most ±{reach:g}°{at} (its limits are ±25°); choose "
                                  f"|{name}| <= {reach:g}")
 
 

@@ -197,8 +197,9 @@ def test_the_pre_strain_is_the_built_in_joints_and_scales_its_reach(capsys):
     arm = str(Path(__file__).parents[2] / "scenarios" / "two_link_arm.py")
     assert cli.main(["run", arm, "--steps", "1", "--set", "joint_pre_strain_percent=1"]) == 2
     assert "unknown parameter 'joint_pre_strain_percent'" in capsys.readouterr().err
-    assert cli.main(["run", arm, "--steps", "1", "--set", "amplitude_deg=21"]) == 2     # its own wires' reach
-    assert "at most ±20° at a 2 % pre-strain" in capsys.readouterr().err
+    assert cli.main(["run", arm, "--steps", "1", "--set", "amplitude_deg=21"]) == 2     # the unscaled reach
+    err = capsys.readouterr().err
+    assert "at most ±20° (its limits" in err and "joint_pre_strain_percent" not in err
 
 
 def test_the_readmes_ten_lines_are_the_two_link_arm_script():
