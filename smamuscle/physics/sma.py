@@ -62,8 +62,8 @@ a wire at a temperature (docs/physics.md §2).
 
 Speed: no loop over units in NumPy. Every wire gets the thermal step, its stress and its
 band test; the phase and detwinning steps only the wires that can move, gathered by
-index. With numba (the ``fast`` extra) the phase step's class-level kernels run compiled,
-one wire at a time, with the same bits (:mod:`smamuscle.physics.compiled`). The cosine is
+index. With numba (the ``fast`` extra) the whole step and the driver run compiled, one
+wire at a time, with the same bits (:mod:`smamuscle.physics.compiled`). The cosine is
 an exact-to-1e-11 polynomial, h(T)'s sixth root a table of |ΔT|.
 """
 from __future__ import annotations
@@ -283,9 +283,14 @@ def _offsets(k, s_plus):
 
 def _classes(state: SMAState, n: int) -> np.ndarray:
     """``state``'s class fractions, shape + (n,) (every class at ξ when not kept)."""
-    if state.class_fractions is not None:
-        return state.class_fractions
-    return np.broadcast_to(np.asarray(state.martensite_fraction)[..., None], np.shape(state.martensite_fraction) + (n,))
+    return _classes_of(state.martensite_fraction, state.class_fractions, n)
+
+
+def _classes_of(xi, classes, n: int) -> np.ndarray:
+    """The class fractions ``classes``, or every class at ``xi`` when they are None, shape + (n,)."""
+    if classes is not None:
+        return classes
+    return np.broadcast_to(np.asarray(xi)[..., None], np.shape(xi) + (n,))
 
 
 def _column(value):
@@ -366,10 +371,21 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     # C-ordered float64 copies: the phase steps index the flattened arrays in place
     T, xi, eta = (np.ascontiguousarray(a, dtype=np.float64) for a in (
         state.temperature_K, state.martensite_fraction, state.detwinned_fraction))
-    shape = T.shape
-    if np.shape(current_A) != shape or np.shape(strain) != shape:
-        _check_broadcast(shape, current_A, strain)
+    if np.shape(current_A) != T.shape or np.shape(strain) != T.shape:
+        _check_broadcast(T.shape, current_A, strain)
+    k = _kinetics(params)
+    stepped = _kernels().step(c, k, T, xi, eta, state.class_fractions, current_A, strain)
+    T_new, xi_new, eta_new, classes, tension = stepped or _step_numpy(c, k, T, xi, eta, state.class_fractions,
+                                                                      current_A, strain)
+    return SMAState(_frozen(T_new), _frozen(xi_new), _frozen(eta_new),
+                    None if classes is None else _frozen(classes)), tension
 
+
+def _step_numpy(c, k, T, xi, eta, classes, current_A, strain):
+    """Steps 1-4 of the scheme (module docstring) on the wires ``T``, ``xi``, ``eta`` (C-ordered
+    float64 arrays, not changed) and ``classes`` (the state's class fractions, or None);
+    returns (T, ξ, η, the class fractions or None, tension) after the step."""
+    shape = T.shape
     # 1. thermal (eq T): exponential step, Joule power at the start-of-step ξ
     if c.decay is None:                             # h(T), frozen at the start-of-step T
         T_new, tmp, inverse_phi = _exponential_euler(c, T, xi, current_A)
@@ -390,34 +406,32 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
     s_plus = np.maximum(sigma, 0.0)
     #    of its first class to transform each way (eq P; offsets that grow with σ⁺ are bounded
     #    by the least slope of any class on heating and the most on cooling: never too few)
-    k = _kinetics(params)
     z_A = np.multiply(s_plus, -(c.inv_CA + k.min_slope))
     z_A += T_new
     z_A -= k.a_s_first
     z_M = np.multiply(s_plus, c.inv_CM + k.max_slope, out=s_plus)
     z_M -= T_new
     z_M += k.m_s_first
-    xi_new, eta_new, classes = xi.copy(), eta.copy(), state.class_fractions
+    xi_new, eta_new = xi.copy(), eta.copy()
     can = np.greater(z_A, 0.0)
     can &= xi > 0.0
     can |= (z_M > 0.0) & (xi < 1.0)
     moving = np.flatnonzero(can)
     if moving.size:
         if k.n > 1:                                 # a new copy of every class fraction
-            classes = np.array(_classes(state, k.n), dtype=np.float64, order="C")
+            classes = np.array(_classes_of(xi, classes, k.n), dtype=np.float64, order="C")
         # (inverse_phi may be a pooled work array of the thermal step: _at gathers a copy
         # before anything else takes the pool)
-        _transform(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes,
-                   _at(inverse_phi, shape, moving))
+        _transform_numpy(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes,
+                         _at(inverse_phi, shape, moving))
 
     # 3. detwinning (eq D): stressed wires below M_s⁰ whose martensite is not all oriented
     twinned = np.flatnonzero((sigma > c.sig_s) & (eta_new < xi_new) & (T_new < c.m_s))
     if twinned.size:
-        _detwin(c, twinned, xi_new, eta_new, sigma)
+        _detwin_numpy(c, twinned, xi_new, eta_new, sigma)
     tension = np.maximum(sigma, 0.0)
     tension *= c.area
-    return SMAState(_frozen(T_new), _frozen(xi_new), _frozen(eta_new),
-                    None if classes is None else _frozen(classes)), tension
+    return T_new, xi_new, eta_new, classes, tension
 
 
 def _reshaped(state: SMAState, shape) -> SMAState:
@@ -467,7 +481,7 @@ def _at(value, shape, idx):
 ROOT_STEPS, ROOT_TOLERANCE = 60, 1e-13
 
 
-def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_phi):
+def _transform_numpy(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_phi):
     """The implicit phase step (eq P with latent heat, the work of the transformation
     strain and stress feedback) of the wires ``at`` (flat indices); ``z_A`` = x − A_s⁰
     and ``z_M`` = M_s⁰ − y (K) of each wire's first class; ``xi``, ``T`` (holding T*),
@@ -503,8 +517,7 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
         s_column = np.maximum(sig, 0.0)[:, None]
         x += s_column * (k.min_slope - k.slope)
         y += s_column * (k.slope - k.max_slope)
-    kernels = _kernels()
-    heating = kernels.heating(x, gA, before)                 # a class beyond its heating bound
+    heating = _heating_numpy(x, gA, before)                 # a class beyond its heating bound
     per_K = np.where(heating, gA, gM)
     # heat per unit ξ over c that the wire keeps, K: φ(q) (ΔH/c + σ⁺ ε_L (dη/dξ)/(ρ c), the work)
     share_A, g = eta0 / np.maximum(xi0, 1e-300), _oriented(c, sig)[0]
@@ -522,7 +535,7 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
     # offsets that grow with σ⁺ move each class's u by (σ⁺(m) − σ⁺*) · this as the step's stress changes
     offset_rate = np.where(heating[:, None], -k.slope, k.slope) if k.grows else None
     root = _Root(x, y, heating, before, per_K, sig, rate, L_c, work, s0, inv_C, offset_rate)
-    after, xi_new = kernels.phase_root(root)                 # the classes and ξ at the root
+    after, xi_new = _phase_root_numpy(root)                 # the classes and ξ at the root
     dxi = xi_new - xi0
     T_new = T1 + _heat(root, np.abs(dxi))[0] * dxi    # latent heat and work, what is left of them (S4)
     eta_new = np.minimum(eta0 + share * dxi, xi_new)
@@ -533,7 +546,7 @@ def _transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_p
 
 
 class _Root(NamedTuple):
-    """The transforming wires' terms of the root of :func:`_transform`, one row per wire:
+    """The transforming wires' terms of the root of :func:`_transform_numpy`, one row per wire:
     x − A_s⁰ and M_s⁰ − y of each class (shape (wires, K)), which way the wire transforms,
     the classes' ξ_k, 1/width of the band it moves in, σ*, dσ⁺/dm where it opposes the
     step, L's latent part, the work per Pa, σ⁺*, 1/C, and the classes' offset growth
@@ -608,7 +621,7 @@ def _moved(a: _Root, b: _Bands, m, r=slice(None)):
 
 
 def _phase_root_numpy(a: _Root) -> tuple[np.ndarray, np.ndarray]:
-    """The classes ξ_k and ξ at the root of :func:`_transform`: safeguarded Newton on
+    """The classes ξ_k and ξ at the root of :func:`_transform_numpy`: safeguarded Newton on
     f(m) = m − |mean move(m)|, which rises, from the linear step, on the wires not yet
     converged; then each class moves by |move_k(m)| (heating lowers ξ_k, cooling raises it)."""
     h = a.heating[:, None]
@@ -639,19 +652,20 @@ def _phase_root_numpy(a: _Root) -> tuple[np.ndarray, np.ndarray]:
 
 @functools.cache
 def _kernels() -> SimpleNamespace:
-    """The heating test and the root (``heating``, ``phase_root``): compiled
-    (:mod:`smamuscle.physics.compiled`, the same bits) where numba is installed, unless
-    ``SMAMUSCLE_NUMBA=0``; else the NumPy ones."""
+    """The wire step and the driver (``step``, ``driver``; :func:`_step_numpy`,
+    :func:`_driver_numpy`): compiled (:mod:`smamuscle.physics.compiled`, the same bits) where
+    numba is installed, unless ``SMAMUSCLE_NUMBA=0``; else the NumPy ones. A compiled one
+    returns None for what it leaves to NumPy (module docstring of ``compiled``)."""
     if os.environ.get("SMAMUSCLE_NUMBA", "").strip() != "0":
         try:
             from . import compiled
-            return SimpleNamespace(heating=compiled.heating, phase_root=compiled.phase_root)
+            return SimpleNamespace(step=compiled.step, driver=compiled.driver)
         except ImportError:                                   # numba is not installed
             pass
         except Exception as problem:                          # e.g. no folder where numba can cache
             print(f"smamuscle: the compiled phase step is unavailable ({problem}); the NumPy one runs "
                   "(the same numbers, slower); set SMAMUSCLE_NUMBA=0 to skip numba", file=sys.stderr)
-    return SimpleNamespace(heating=_heating_numpy, phase_root=_phase_root_numpy)
+    return SimpleNamespace(step=_step_numpy, driver=_driver_numpy)
 
 
 def _oriented(c, sigma):
@@ -660,7 +674,7 @@ def _oriented(c, sigma):
     return g, np.pi * half_sin * c.g_sig
 
 
-def _detwin(c, at, xi, eta, sigma, iterations: int = ROOT_STEPS, tolerance: float = 1e-12):
+def _detwin_numpy(c, at, xi, eta, sigma, iterations: int = ROOT_STEPS, tolerance: float = 1e-12):
     """The implicit orientation step (eq D) of the wires ``at``, in place: the root of
     f(η) = η − ξ g(σ(η)), σ(η) = σ* − E ε_L (η − η*), by safeguarded Newton. f rises with η,
     f(η*) < 0 where the wire must orient, and f ≥ 0 where σ has fallen to σ_s (g = 0),
@@ -920,7 +934,9 @@ def driver_current_A(params: WireParams, temperature_K, martensite_fraction, hol
     """
     c = _driver_coefficients(params, float(hold_K), float(response_s), float(dt_s))
     if c.step is not None:                                 # h(T) (Churchill–Chu)
-        return _driver_with_convection(params, c, temperature_K, martensite_fraction, max_current_A)
+        current = _kernels().driver(params, c, temperature_K, martensite_fraction, max_current_A)
+        return _driver_numpy(params, c, temperature_K, martensite_fraction, max_current_A) if current is None \
+            else current
     excess = np.asarray(temperature_K) * c.c1              # T_ss − T_amb that lands T on the approach
     excess += c.c0
     excess = np.maximum(excess, 0.0)
@@ -936,7 +952,7 @@ def _driver_coefficients(params: WireParams, hold_K: float, response_s: float, d
     per_params = _DRIVER.setdefault(params, {})
     key = (hold_K, response_s, dt_s)
     c = per_params.get(key)
-    if c is None and params.convection_W_m2K is None:     # h(T): per wire, every step (_driver_with_convection)
+    if c is None and params.convection_W_m2K is None:     # h(T): per wire, every step (_driver_numpy)
         c = per_params[key] = SimpleNamespace(step=_coefficients(params, dt_s), hold_K=hold_K,
                                               response=dt_s / response_s)
     if c is None:
@@ -954,7 +970,7 @@ def _driver_coefficients(params: WireParams, hold_K: float, response_s: float, d
     return c
 
 
-def _driver_with_convection(params: WireParams, c, temperature_K, martensite_fraction, max_current_A):
+def _driver_numpy(params: WireParams, c, temperature_K, martensite_fraction, max_current_A):
     """:func:`driver_current_A` with h(T): the step moves T by (dt/(ρ c A)) (P − H ΔT) φ(q)
     (:func:`_exponential_euler`, H = h(T) π d, q = H dt/(ρ c A)); the approach asks for
     (T_hold − T)(1 − e^{−g}), g = q + dt/τ_d, so P = H ΔT + (T_hold − T) (ρ c A/dt) g φ(g)/φ(q):
