@@ -516,17 +516,22 @@ def montecarlo_workers(scenario: Scenario, n_runs: int, cores: int) -> int:
 
 
 def montecarlo_on_workers(scenario: Scenario, n_runs: int, workers: int | None = None,
-                          batch_size: int = 10_000, **options) -> MonteCarloResult:
+                          batch_size: int | None = None, **options) -> MonteCarloResult:
     """:func:`~smamuscle.montecarlo.montecarlo` (``options`` are its own) on ``workers``
-    processes, by default :func:`montecarlo_workers`'s, each with a block of about
-    ``n_runs / workers`` runs on cores / workers threads (whatever ``n_threads``); in this
-    process for one. The workers are spawned: a script that calls this needs
+    processes, by default :func:`montecarlo_workers`'s, each with blocks of at most
+    ``batch_size`` runs (default :func:`~smamuscle.montecarlo.block_runs` of its threads,
+    and about ``n_runs / workers``) on cores / workers threads (whatever ``n_threads``); in
+    this process for one. The workers are spawned: a script that calls this needs
     ``if __name__ == "__main__":`` around it."""
     from . import campaign_executors as executors
-    from .montecarlo import montecarlo
+    from .montecarlo import block_runs, montecarlo
     workers = min(workers or montecarlo_workers(scenario, n_runs, executors.cores()), n_runs)
     if workers <= 1:
         return montecarlo(scenario, n_runs, batch_size=batch_size, **options)
+    if batch_size is None:
+        if options.get("setup") is None:
+            options["setup"] = scenario.setup()
+        batch_size = block_runs(options["setup"].plant, max(1, executors.cores() // workers))
     pool = executors.Processes(workers)
     try:
         return montecarlo(scenario, n_runs, batch_size=min(batch_size, -(-n_runs // workers)),

@@ -98,6 +98,6 @@ def write_json(path: Path, payload) -> None:
 
 def cache_dir() -> Path:
     """``$SMAMUSCLE_CACHE``, default ``~/.cache/smamuscle`` (also when it is empty or blank):
-    the calibrations and the compiled phase step."""
+    the calibrations and the compiled wire step."""
     folder = os.environ.get("SMAMUSCLE_CACHE", "").strip()
     return Path(folder) if folder else Path.home() / ".cache" / "smamuscle"

@@ -20,7 +20,7 @@ from typing import Protocol
 import numpy as np
 
 from . import metrics
-from .plant import WEAR, run_seeds
+from .plant import WEAR, WiredPlant, run_seeds
 from .progress import ProgressBar
 from .reference import Steps
 from .simulate import closed_loop, run_metadata, wear, wear_entries, wire_rating
@@ -279,20 +279,38 @@ class RunBlocks(Protocol):
     def __call__(self, scenario, seed: int, n_steps: int, blocks: list[np.ndarray]) -> Iterator[dict]: ...
 
 
-def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int = 10_000,
+#: the wires a block of a physics Monte Carlo steps per thread: the step's arrays then stay
+#: in the core's cache (250 joint runs a block, 25,000 wires, took 1.27x as long a run as 50)
+BLOCK_WIRES_PER_THREAD = 10_000
+#: the runs of a block of any other plant
+BLOCK_RUNS = 10_000
+
+
+def block_runs(plant, n_threads: int | None = None) -> int:
+    """The runs a Monte Carlo steps together by default: :data:`BLOCK_WIRES_PER_THREAD`
+    wires for each of ``n_threads`` (default the plant's own) of a physics plant, else
+    :data:`BLOCK_RUNS`; the results do not depend on it."""
+    if not isinstance(plant, WiredPlant):
+        return BLOCK_RUNS
+    return max(1, BLOCK_WIRES_PER_THREAD // plant.wires_per_run) * (n_threads or plant.n_threads)
+
+
+def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int | None = None,
                n_steps: int | None = None, progress: bool = False, setup=None,
                run_blocks: RunBlocks | None = None) -> MonteCarloResult:
     """Settling statistics of ``n_runs`` runs (indices 0..n_runs-1) of ``scenario``.
 
     The horizon is ``n_steps``, else the scenario's Monte Carlo horizon. ``progress``
     shows a progress bar on stderr (when it is a terminal). ``setup`` is
-    ``scenario.setup()``, built here unless given. The runs go in blocks of ``batch_size``,
-    one after another in this process, or on ``run_blocks``: the same numbers either way."""
+    ``scenario.setup()``, built here unless given. The runs go in blocks of ``batch_size``
+    (default :func:`block_runs`), one after another in this process, or on ``run_blocks``:
+    the same numbers either way."""
     if n_runs < 1:
         raise ValueError(f"runs must be >= 1, got {n_runs}")
-    if batch_size < 1:
+    if batch_size is not None and batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     setup = scenario.setup() if setup is None else setup
+    batch_size = block_runs(setup.plant) if batch_size is None else batch_size
     n_steps = n_steps or setup.horizon
     y_ref = setup.reference_values(n_steps)
     tracking = metrics.is_tracking(y_ref)         # a run settled on one level of a staircase goes on

@@ -130,6 +130,21 @@ class SensedPlant(Protocol):
 
 
 @runtime_checkable
+class WiredPlant(Protocol):
+    """A plant that steps wires on threads (the physics plant): what sizes a Monte Carlo's blocks."""
+
+    @property
+    def wires_per_run(self) -> int:
+        """The wires one run steps, every bundle's."""
+        ...
+
+    @property
+    def n_threads(self) -> int:
+        """The threads that step a block of runs."""
+        ...
+
+
+@runtime_checkable
 class MeteredPlant(Protocol):
     """A plant that meters the energy and wear of its runs (the physics plant)."""
 

@@ -273,7 +273,7 @@ def wear_entries(values: dict | None, statistic) -> dict:
 
 def versions() -> dict:
     """The versions of the packages a result depends on (None: not installed); numba's is
-    that of the compiled phase step (the fast extra; the same numbers either way)."""
+    that of the compiled wire step (the fast extra; the same numbers either way)."""
     found: dict[str, str | None] = {}
     for package in ("smamuscle", "numpy", "filterpy", "mujoco", "rerun-sdk", "numba"):
         try:

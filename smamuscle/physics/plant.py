@@ -51,6 +51,7 @@ and cannot go stale. Each physics step of the wires is the pure kernel :func:`wi
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import functools
 from dataclasses import dataclass, field
@@ -527,6 +528,11 @@ class PhysicsPlant:
         ``(n_runs, ...)``; one of :data:`~smamuscle.physics.shards.PERIOD_FIELDS`."""
         return self.shards.gather(lambda s: s.period_data[name])
 
+    @property
+    def wires_per_run(self) -> int:
+        """The wires of one run, every bundle's."""
+        return int(self.bundle.fascicle_of.size)
+
     def unit_signals(self) -> dict:
         """Per-unit physics ``(n_runs, n_units)``: temperature, martensite fraction, tension,
         and the mean Joule power over the last control period (0 before the first)."""
@@ -697,9 +703,12 @@ class PhysicsPlant:
         inverse_length = np.reciprocal(params.length_m)        # once per period, not per step
         strain = bundle.strain(length[rows, tendons], params, inverse_length)
         dead = self._fault_columns(self.faults.n_dead(self.n_units), first=True)
-        turn, meter = self.shards.numpy_turn, _Meter(wires, heater_on & rig.heats)
+        # one shard's NumPy wire step at a time, while the other steps MuJoCo; compiled, it
+        # releases the GIL, and the shards step their wires side by side
+        turn = contextlib.nullcontext() if sma.compiled() else self.shards.numpy_turn
+        meter = _Meter(wires, heater_on & rig.heats)
         for k in range(rig.n_sub):
-            with turn:                          # one shard's NumPy at a time, the other steps MuJoCo
+            with turn:
                 if bundle.moves and k:
                     strain = bundle.strain(length[rows, tendons], params, inverse_length)
                 start_xi = state.martensite_fraction

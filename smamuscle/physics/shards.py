@@ -3,8 +3,9 @@
 The runs are split into up to ``n_threads`` contiguous shards (at least
 :data:`MIN_RUNS_PER_THREAD` runs each), each on its own single-threaded
 :class:`mujoco.batch.Batch` and stepped in its own thread. MuJoCo releases the GIL, and
-the shards take turns in their NumPy part (:attr:`Shards.numpy_turn`), which staggers
-them: on two cores one shard's NumPy overlaps the other's MuJoCo step. A single shard
+the shards take turns in a NumPy part that holds the GIL (:attr:`Shards.numpy_turn`),
+which staggers them: on two cores one shard's NumPy overlaps the other's MuJoCo step (a
+compiled wire step releases the GIL, and needs no turns). A single shard
 uses MuJoCo's own ``n_threads`` threads. Nothing a run computes depends on the split, so
 a run's trace is the same on any number of threads and after other runs retire.
 

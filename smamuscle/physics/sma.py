@@ -663,9 +663,14 @@ def _kernels() -> SimpleNamespace:
         except ImportError:                                   # numba is not installed
             pass
         except Exception as problem:                          # e.g. no folder where numba can cache
-            print(f"smamuscle: the compiled phase step is unavailable ({problem}); the NumPy one runs "
+            print(f"smamuscle: the compiled wire step is unavailable ({problem}); the NumPy one runs "
                   "(the same numbers, slower); set SMAMUSCLE_NUMBA=0 to skip numba", file=sys.stderr)
     return SimpleNamespace(step=_step_numpy, driver=_driver_numpy)
+
+
+def compiled() -> bool:
+    """Whether the wire step runs compiled (numba, :func:`_kernels`): it then releases the GIL."""
+    return _kernels().step is not _step_numpy
 
 
 def _oriented(c, sigma):

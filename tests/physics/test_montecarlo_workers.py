@@ -6,10 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import smamuscle.montecarlo
 from smamuscle import campaign, catalog, scenario
 from smamuscle import campaign_executors as executors
 from smamuscle.cli import main
-from smamuscle.montecarlo import montecarlo
+from smamuscle.montecarlo import block_runs, montecarlo
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -64,3 +65,18 @@ def test_a_physics_scenario_takes_a_worker_per_core_of_64_runs_and_the_paper_non
     assert catalog.load("sma-kalman").source == "sma-kalman"
     script = ROOT / "scenarios" / "faults" / "stuck_heaters.py"
     assert catalog.load(str(script)).source == str(script.resolve())
+
+
+def test_a_physics_block_holds_ten_thousand_wires_a_thread(monkeypatch):
+    """The default block: 10,000 wires for each thread of a physics plant (its arrays stay in
+    cache), 10,000 runs of any other; a worker's block counts its own threads."""
+    joint, bench = (catalog.load(name).setup().plant for name in ("sma-joint-step", "sma-kalman"))
+    assert (joint.wires_per_run, joint.n_threads, bench.wires_per_run) == (100, 2, 50)
+    assert block_runs(joint) == 200 and block_runs(joint, 1) == 100 and block_runs(bench, 3) == 600
+    assert block_runs(catalog.load("paper-kalman").setup().plant) == 10_000
+    asked = {}
+    monkeypatch.setattr(executors, "cores", lambda: 2)
+    monkeypatch.setattr(executors, "Processes", lambda workers: executors.InProcess())
+    monkeypatch.setattr(smamuscle.montecarlo, "montecarlo", lambda sc, runs, **options: asked.update(options))
+    campaign.montecarlo_on_workers(catalog.load("sma-joint-step"), 1000, workers=2)
+    assert asked["batch_size"] == 100                    # one thread a worker: 100 joint runs a block
