@@ -19,7 +19,7 @@ the series of 1/φ(q) (np.expm1) returns None, and the caller runs the NumPy ker
 the whole call. So does a constant convection coefficient (its step is a few NumPy passes).
 
 The compiled code is cached beside the calibrations, in ``$SMAMUSCLE_CACHE/numba`` (unless
-``NUMBA_CACHE_DIR`` is set): it is compiled once per installation (about 10 s), and again
+``NUMBA_CACHE_DIR`` is set): it is compiled once per installation (about 5 s), and again
 when this file or numba changes.
 """
 from __future__ import annotations
