@@ -506,10 +506,11 @@ MIN_RUNS_PER_WORKER = 64
 
 def montecarlo_workers(scenario: Scenario, n_runs: int, cores: int) -> int:
     """The worker processes ``smamuscle montecarlo`` uses by default: one per core for a
-    physics scenario (one with a ``wire``: its wire model holds the GIL, so its threads
-    hardly overlap), at least :data:`MIN_RUNS_PER_WORKER` runs each; one (this process) for
-    the paper's plants, which a process would take longer to start than to run; one for a
-    scenario without a :attr:`~smamuscle.scenario.Scenario.source` to build it from."""
+    physics scenario (one with a ``wire``: in NumPy its wire model holds the GIL, so its
+    threads hardly overlap; compiled, processes and threads are alike), at least
+    :data:`MIN_RUNS_PER_WORKER` runs each; one (this process) for the paper's plants, which
+    a process would take longer to start than to run; one for a scenario without a
+    :attr:`~smamuscle.scenario.Scenario.source` to build it from."""
     if "wire" not in scenario.parameters or scenario.source is None:
         return 1
     return max(1, min(cores, n_runs // MIN_RUNS_PER_WORKER))

@@ -174,7 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--steps", type=positive_int, help="horizon in control steps")
     mc.add_argument("--batch-size", type=positive_int,
                     help="runs stepped together, the same results at any size (default: for a physics scenario "
-                         "10,000 wires a thread, e.g. 100 sma-joint-step runs; else 10,000 runs)")
+                         "10,000 wires a thread, at least 64 runs, e.g. 100 sma-joint-step runs on a worker's one "
+                         "thread; else 10,000 runs)")
     mc.add_argument("--workers", type=positive_int,
                     help="worker processes (default: for a physics scenario, one per core but no more than one "
                          "per 64 runs; else 1); each runs on cores / N threads, whatever n_threads; the results "
@@ -550,7 +551,9 @@ def cmd_montecarlo(args) -> int:
     setup = _setup(scenario)
     _check_memory("--runs", args.runs, 64)    # per-run results (settling, overshoot, horizon)
     if args.steps:
-        _check_memory("--steps", args.steps, 8 * min(args.runs, args.batch_size or args.runs))  # the batch's outputs
+        from .montecarlo import block_runs
+        block = args.batch_size or block_runs(setup.plant)
+        _check_memory("--steps", args.steps, 8 * min(args.runs, block))   # the batch's outputs
     result = _montecarlo_on_workers(scenario, setup, args)
     if args.json:                             # the files first: a closed stdout must not cost them
         _write_json(args.json, result.to_json())

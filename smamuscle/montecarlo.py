@@ -279,20 +279,15 @@ class RunBlocks(Protocol):
     def __call__(self, scenario, seed: int, n_steps: int, blocks: list[np.ndarray]) -> Iterator[dict]: ...
 
 
-#: the wires a block of a physics Monte Carlo steps per thread: the step's arrays then stay
-#: in the core's cache (250 joint runs a block, 25,000 wires, took 1.27x as long a run as 50)
-BLOCK_WIRES_PER_THREAD = 10_000
-#: the runs of a block of any other plant
+#: the runs of a block of a plant without wires
 BLOCK_RUNS = 10_000
 
 
 def block_runs(plant, n_threads: int | None = None) -> int:
-    """The runs a Monte Carlo steps together by default: :data:`BLOCK_WIRES_PER_THREAD`
-    wires for each of ``n_threads`` (default the plant's own) of a physics plant, else
-    :data:`BLOCK_RUNS`; the results do not depend on it."""
-    if not isinstance(plant, WiredPlant):
-        return BLOCK_RUNS
-    return max(1, BLOCK_WIRES_PER_THREAD // plant.wires_per_run) * (n_threads or plant.n_threads)
+    """The runs a Monte Carlo steps together by default: what a physics plant steps best on
+    ``n_threads`` (:meth:`~smamuscle.plant.WiredPlant.block_runs`: 10,000 wires a thread),
+    else :data:`BLOCK_RUNS`; the results do not depend on it."""
+    return plant.block_runs(n_threads) if isinstance(plant, WiredPlant) else BLOCK_RUNS
 
 
 def montecarlo(scenario, n_runs: int, seed: int = 0, batch_size: int | None = None,

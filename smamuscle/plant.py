@@ -131,16 +131,15 @@ class SensedPlant(Protocol):
 
 @runtime_checkable
 class WiredPlant(Protocol):
-    """A plant that steps wires on threads (the physics plant): what sizes a Monte Carlo's blocks."""
+    """A plant that steps wires on threads (the physics plant): it sizes a Monte Carlo's blocks."""
 
     @property
     def wires_per_run(self) -> int:
         """The wires one run steps, every bundle's."""
         ...
 
-    @property
-    def n_threads(self) -> int:
-        """The threads that step a block of runs."""
+    def block_runs(self, n_threads: int | None = None) -> int:
+        """The runs it steps best together on ``n_threads`` (default its own)."""
         ...
 
 

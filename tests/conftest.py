@@ -32,7 +32,7 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.physics)
 
 
-#: the calibrations and numba's compiled phase step (``$SMAMUSCLE_CACHE``, also seen by
+#: the calibrations and numba's compiled wire step (``$SMAMUSCLE_CACHE``, also seen by
 #: subprocesses): a temporary folder, set before any test module imports smamuscle (a
 #: module that imports the compiled kernels at collection fixes numba's cache folder then)
 CACHE_HOME = tempfile.mkdtemp(prefix="smamuscle-cache-")

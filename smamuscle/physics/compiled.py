@@ -16,7 +16,8 @@ wire's iterates are its own in both.
 Two things stay NumPy's, whose SIMD np.power and np.expm1 round differently from libm: a
 call with a wire colder than the air (h(T)'s np.power) or a step long enough to leave
 the series of 1/φ(q) (np.expm1) returns None, and the caller runs the NumPy kernel on
-the whole call. So does a constant convection coefficient (its step is a few NumPy passes).
+the whole call. With a constant convection coefficient only the phase step is compiled
+(the exact exponential and the rest are a few NumPy passes).
 
 The compiled code is cached beside the calibrations, in ``$SMAMUSCLE_CACHE/numba`` (unless
 ``NUMBA_CACHE_DIR`` is set): it is compiled once per installation (about 5 s), and again
@@ -411,10 +412,11 @@ def transform(c, k, strain, at, z_A, z_M, xi, T, eta, sigma, classes, inverse_ph
 
 
 def step(c, k, T, xi, eta, classes, current_A, strain):
-    """sma._step_numpy, compiled: the same arguments, the same bits; None for a constant
-    convection coefficient, or where :func:`_prologue` leaves the step to NumPy."""
+    """sma._step_numpy, compiled: the same arguments, the same bits; None where
+    :func:`_prologue` leaves the step to NumPy. With a constant convection coefficient only
+    the phase step is compiled (the rest is a few NumPy passes)."""
     if c.decay is not None:
-        return None
+        return sma._step_numpy(c, k, T, xi, eta, classes, current_A, strain, transform=transform)
     shape, cv = T.shape, c.convection
     T_new, inverse_phi, sigma, z_A, z_M = (np.empty(shape) for _ in range(5))
     can = np.empty(shape, dtype=np.bool_)

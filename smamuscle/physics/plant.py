@@ -71,7 +71,7 @@ from ..plant import (
     SensorReadings,
     subsystem_seeds,
 )
-from . import joint, mjcf, sma
+from . import joint, mjcf, shards, sma
 from .bundle import BundleGeometry, UserScene
 from .faults import FaultSchedule
 from .shards import Shard, Shards
@@ -359,8 +359,8 @@ class PhysicsPlant:
     ``n_threads``: the runs are split into at most this many shards (of at least
     :data:`~smamuscle.physics.shards.MIN_RUNS_PER_THREAD` runs each), each stepped by its
     own thread on its own single-threaded Batch; fewer runs share one Batch on MuJoCo's own
-    ``n_threads`` threads. Results do not depend on it. The shards' NumPy parts share one
-    GIL, so more than two to four threads do not help.
+    ``n_threads`` threads. Results do not depend on it. In NumPy the shards' wire steps
+    share one GIL, so more than two to four threads do not help; compiled, they release it.
     """
 
     agent_model: AgentModel
@@ -533,6 +533,13 @@ class PhysicsPlant:
         """The wires of one run, every bundle's."""
         return int(self.bundle.fascicle_of.size)
 
+    def block_runs(self, n_threads: int | None = None) -> int:
+        """The runs a Monte Carlo block should hold on ``n_threads`` (default :attr:`n_threads`):
+        :data:`~smamuscle.physics.shards.BLOCK_WIRES_PER_THREAD` wires a thread, at least
+        :data:`~smamuscle.physics.shards.MIN_RUNS_PER_THREAD` runs (one shard a thread)."""
+        per_thread = max(shards.MIN_RUNS_PER_THREAD, shards.BLOCK_WIRES_PER_THREAD // self.wires_per_run)
+        return per_thread * (n_threads or self.n_threads)
+
     def unit_signals(self) -> dict:
         """Per-unit physics ``(n_runs, n_units)``: temperature, martensite fraction, tension,
         and the mean Joule power over the last control period (0 before the first)."""
@@ -703,9 +710,11 @@ class PhysicsPlant:
         inverse_length = np.reciprocal(params.length_m)        # once per period, not per step
         strain = bundle.strain(length[rows, tendons], params, inverse_length)
         dead = self._fault_columns(self.faults.n_dead(self.n_units), first=True)
-        # one shard's NumPy wire step at a time, while the other steps MuJoCo; compiled, it
-        # releases the GIL, and the shards step their wires side by side
-        turn = contextlib.nullcontext() if sma.compiled() else self.shards.numpy_turn
+        # one shard's NumPy wire step at a time, while the other steps MuJoCo; compiled (with
+        # h(T): a constant h keeps its thermal step in NumPy), it releases the GIL, and the
+        # shards step their wires side by side
+        compiled = sma.compiled() and params.convection_W_m2K is None
+        turn = contextlib.nullcontext() if compiled else self.shards.numpy_turn
         meter = _Meter(wires, heater_on & rig.heats)
         for k in range(rig.n_sub):
             with turn:

@@ -26,6 +26,9 @@ import numpy as np
 #: a batch is split into shards of at least this many runs (fewer share one Batch on
 #: MuJoCo's own threads, which is faster for them)
 MIN_RUNS_PER_THREAD = 64
+#: a Monte Carlo block's wires per thread: the wire step's arrays then stay in the core's
+#: cache (250 joint runs a block, 25,000 wires, took 1.27x as long a run as blocks of 50)
+BLOCK_WIRES_PER_THREAD = 10_000
 #: shards that retirement left with fewer runs than this are stepped one after another:
 #: a thread hand-off every physics step costs more than it saves (measured: at 8 runs a
 #: shard 0.87 s threaded vs 0.60 s in turn; at 16, 0.78 vs 0.92; at 32, 1.0 vs 1.6)

@@ -381,10 +381,11 @@ def step(params: WireParams, state: SMAState, current_A, strain, dt_s: float):
                     None if classes is None else _frozen(classes)), tension
 
 
-def _step_numpy(c, k, T, xi, eta, classes, current_A, strain):
+def _step_numpy(c, k, T, xi, eta, classes, current_A, strain, transform=None):
     """Steps 1-4 of the scheme (module docstring) on the wires ``T``, ``xi``, ``eta`` (C-ordered
     float64 arrays, not changed) and ``classes`` (the state's class fractions, or None);
-    returns (T, ξ, η, the class fractions or None, tension) after the step."""
+    returns (T, ξ, η, the class fractions or None, tension) after the step. ``transform``
+    is the phase step (default :func:`_transform_numpy`; the compiled one, the same bits)."""
     shape = T.shape
     # 1. thermal (eq T): exponential step, Joule power at the start-of-step ξ
     if c.decay is None:                             # h(T), frozen at the start-of-step T
@@ -422,8 +423,8 @@ def _step_numpy(c, k, T, xi, eta, classes, current_A, strain):
             classes = np.array(_classes_of(xi, classes, k.n), dtype=np.float64, order="C")
         # (inverse_phi may be a pooled work array of the thermal step: _at gathers a copy
         # before anything else takes the pool)
-        _transform_numpy(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes,
-                         _at(inverse_phi, shape, moving))
+        (transform or _transform_numpy)(c, k, strain, moving, z_A, z_M, xi_new, T_new, eta_new, sigma, classes,
+                                        _at(inverse_phi, shape, moving))
 
     # 3. detwinning (eq D): stressed wires below M_s⁰ whose martensite is not all oriented
     twinned = np.flatnonzero((sigma > c.sig_s) & (eta_new < xi_new) & (T_new < c.m_s))

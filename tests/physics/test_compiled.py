@@ -103,9 +103,6 @@ def test_the_compiled_step_and_driver_give_the_numpy_bits(name, monkeypatch):
     assert 0.1 < np.mean(np.concatenate(heated)) < 0.9                           # both ways
     for args in transforms:
         _assert_same_bits(*_both_ways(sma._transform_numpy, compiled.transform, args))
-    if constant:
-        assert all(compiled.step(*args) is None for args in steps)
-        return
     for args in steps:
         numpy_result, compiled_result = _both_ways(sma._step_numpy, compiled.step, args)
         assert compiled_result[0] is not None
@@ -116,10 +113,10 @@ def test_the_compiled_step_and_driver_give_the_numpy_bits(name, monkeypatch):
         assert compiled_current[0] is not None
         _assert_same_bits(numpy_current, compiled_current)
         held += np.sum((compiled_current[0] > 0.0) & (compiled_current[0] < 0.25))
-    assert held > 10_000
+    assert constant or held > 10_000                               # (a constant h: a closed-form driver)
 
 
-def test_a_wire_colder_than_the_air_or_a_long_step_is_left_to_numpy():
+def test_a_wire_colder_than_the_air_or_a_long_step_is_left_to_numpy(monkeypatch):
     """np.power and np.expm1 (SIMD in NumPy) give other bits than the compiled code's libm:
     a step that needs them is NumPy's, whole."""
     params = WIRES["eight classes"]
@@ -133,6 +130,7 @@ def test_a_wire_colder_than_the_air_or_a_long_step_is_left_to_numpy():
         assert compiled.step(*args) is None
         driver = sma._driver_coefficients(params, 363.15, 0.1, dt_s)
         assert compiled.driver(params, driver, wires.temperature_K, wires.martensite_fraction, 0.2) is None
+        monkeypatch.delenv("SMAMUSCLE_NUMBA", raising=False)
         sma._kernels.cache_clear()
         try:
             assert sma._kernels().step is compiled.step

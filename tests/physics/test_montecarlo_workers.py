@@ -69,11 +69,14 @@ def test_a_physics_scenario_takes_a_worker_per_core_of_64_runs_and_the_paper_non
 
 def test_a_physics_block_holds_ten_thousand_wires_a_thread(monkeypatch):
     """The default block: 10,000 wires for each thread of a physics plant (its arrays stay in
-    cache), 10,000 runs of any other; a worker's block counts its own threads."""
+    cache), but at least a shard's 64 runs, and 10,000 runs of any other; a worker's block
+    counts its own threads."""
     joint, bench = (catalog.load(name).setup().plant for name in ("sma-joint-step", "sma-kalman"))
     assert (joint.wires_per_run, joint.n_threads, bench.wires_per_run) == (100, 2, 50)
     assert block_runs(joint) == 200 and block_runs(joint, 1) == 100 and block_runs(bench, 3) == 600
     assert block_runs(catalog.load("paper-kalman").setup().plant) == 10_000
+    big = catalog.load("sma-kalman").with_parameters(n_units=400).setup().plant
+    assert block_runs(big, 1) == 64 and block_runs(big) == 128             # a shard a thread: 64 runs at least
     asked = {}
     monkeypatch.setattr(executors, "cores", lambda: 2)
     monkeypatch.setattr(executors, "Processes", lambda workers: executors.InProcess())

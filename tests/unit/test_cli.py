@@ -192,7 +192,7 @@ def test_bench_rows_by_id_as_json(tmp_path, capsys):
     assert main(["bench", "--runs", "20", "--json", str(path), "paper_mc_two_state_10k"]) == 0
     data = json.loads(path.read_text())
     assert set(data["machine"]) >= {"platform", "cpus", "python", "versions"}
-    installed = importlib.util.find_spec("numba") is not None          # the compiled phase step's
+    installed = importlib.util.find_spec("numba") is not None          # the compiled wire step's
     assert (data["machine"]["versions"]["numba"] is not None) == installed
     (row,) = data["rows"]
     assert set(row) == {"id", "what", "value", "unit", "reference", "reference_value", "ratio"}
