@@ -263,9 +263,16 @@ def _detwin(x, e0, s0, E_A, dE, eps_L, sig_s, g_sig, iterations, tolerance):
 
 
 @_inline
-def _conductance(T, T_amb, intercept, slope, bits, root, k_a, k_b):
-    """sma._conductance of one wire warmer than the air (or by less than _COLDER_K colder):
-    (H, ΔT); ``bits`` a float64 buffer of one value and its int64 view."""
+def _bits():
+    """A float64 buffer of one value and its int64 view, for :func:`_conductance`."""
+    buffer = np.empty(1)
+    return buffer, buffer.view(np.int64)
+
+
+@_inline
+def _conductance(T, T_amb, intercept, slope, bits, root, k_a, k_b, heat):
+    """sma._conductance of one wire warmer than the air (or by less than _COLDER_K colder),
+    and the step's q = H dt/(ρ c A) (``heat`` = dt/(ρ c A)): (H, ΔT, q); ``bits`` :func:`_bits`."""
     delta = T - T_amb
     size = np.abs(delta)
     bits[0][0] = size
@@ -274,7 +281,8 @@ def _conductance(T, T_amb, intercept, slope, bits, root, k_a, k_b):
     H = slope[index] * size + intercept[index]                  # x^(1/6)
     H = H * root + 0.60
     H = H * H                                                   # Nu
-    return H * (T * k_b + k_a), delta
+    H *= T * k_b + k_a
+    return H, delta, H * heat
 
 
 @_inline
@@ -299,14 +307,11 @@ def _prologue(T, xi, eta, current, strain, units, intercept, slope, T_amb, k_a, 
     A_s⁰ and M_s⁰ of the first classes) repeat along the wires. False, with the arrays
     unfinished, where a wire needs np.power (colder than the air) or np.expm1 (q beyond the
     short series): those NumPy computes in its own way."""
-    period = units.shape[1]
-    bits = np.empty(1)
-    bits = (bits, bits.view(np.int64))
+    period, bits = units.shape[1], _bits()
     for r in range(T.size // period):
         for u in range(period):
             i = r * period + u
-            H, delta = _conductance(T[i], T_amb, intercept, slope, bits, units[3, u], k_a, k_b)
-            q = H * units[0, u]
+            H, delta, q = _conductance(T[i], T_amb, intercept, slope, bits, units[3, u], k_a, k_b, units[0, u])
             if delta < -_COLDER_K or q > _SHORT_SERIES_Q:
                 return False
             den = _inverse_phi(q, False)
@@ -344,14 +349,11 @@ def _driver(T, xi, limit, units, intercept, slope, T_amb, k_a, k_b, response, ho
     """sma._driver_numpy into ``current``; ``units`` rows (dt/(ρ c A), Churchill–Chu's root, A)
     repeat along the wires. False, with ``current`` unfinished, where NumPy's np.power or
     np.expm1 is needed (as in :func:`_prologue`)."""
-    period = units.shape[1]
-    bits = np.empty(1)
-    bits = (bits, bits.view(np.int64))
+    period, bits = units.shape[1], _bits()
     for r in range(T.size // period):
         for u in range(period):
             i = r * period + u
-            H, delta = _conductance(T[i], T_amb, intercept, slope, bits, units[1, u], k_a, k_b)
-            q = H * units[0, u]
+            H, delta, q = _conductance(T[i], T_amb, intercept, slope, bits, units[1, u], k_a, k_b, units[0, u])
             g = q + response
             if delta < -_COLDER_K or q > _SHORT_SERIES_Q or g > _LONG_SERIES_Q:
                 return False
@@ -438,7 +440,7 @@ def step(c, k, T, xi, eta, classes, current_A, strain):
     tension = np.empty(shape)
     _epilogue(xi_new.reshape(-1), eta_new.reshape(-1), sigma.reshape(-1), T_new.reshape(-1),
               *_constants(c, "epilogue", shape, (c.m_s, c.area), (c.E_A, c.dE, c.eps_L, c.sig_s, c.g_sig)),
-              sma.ROOT_STEPS, 1e-12, tension.reshape(-1))
+              sma.ROOT_STEPS, sma.DETWIN_TOLERANCE, tension.reshape(-1))
     return T_new, xi_new, eta_new, classes, tension
 
 

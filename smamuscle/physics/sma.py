@@ -680,7 +680,11 @@ def _oriented(c, sigma):
     return g, np.pi * half_sin * c.g_sig
 
 
-def _detwin_numpy(c, at, xi, eta, sigma, iterations: int = ROOT_STEPS, tolerance: float = 1e-12):
+#: the detwinning step's root: to this |η − ξ g(σ(η))| (docs/physics.md §4)
+DETWIN_TOLERANCE = 1e-12
+
+
+def _detwin_numpy(c, at, xi, eta, sigma, iterations: int = ROOT_STEPS, tolerance: float = DETWIN_TOLERANCE):
     """The implicit orientation step (eq D) of the wires ``at``, in place: the root of
     f(η) = η − ξ g(σ(η)), σ(η) = σ* − E ε_L (η − η*), by safeguarded Newton. f rises with η,
     f(η*) < 0 where the wire must orient, and f ≥ 0 where σ has fallen to σ_s (g = 0),
