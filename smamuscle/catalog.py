@@ -41,11 +41,17 @@ ON_CELL = "on the SMA physics, isometric load cell"
 #: the joint scenarios' joint and controller (docs/design.md, "The joint controller", "The return spring")
 SPRUNG_JOINT = {"joint_spring_N_m_per_rad": 1.5, "co_contraction": 0.1, "control_period_s": 0.2, "preview_steps": 2}
 #: the staircase: one 15° step inside the spring's reach (at ±15° it would take 90 % of a bundle's pull, 0.44 N m),
-#: 10 s a level, on a gentler angle gain (docs/design.md, "The staircase")
+#: 10 s a level, on a gentler angle gain, previewed the refractory model's four heating steps (docs/design.md,
+#: "The staircase")
 STEP_JOINT = {**SPRUNG_JOINT, "y_ref_start": -7.5, "y_ref": 7.5, "staircase_levels": 2, "level_steps": 50,
-              "angle_gain_per_deg": 0.02}
-_ON_SPRUNG = (f"previewed {SPRUNG_JOINT['preview_steps']} steps of {SPRUNG_JOINT['control_period_s']:g} s ahead, "
-              f"on a hinge with a {SPRUNG_JOINT['joint_spring_N_m_per_rad']:g} N m/rad return spring")
+              "angle_gain_per_deg": 0.02, "preview_steps": 4}
+
+
+def _on_sprung(joint: dict) -> str:
+    return (f"previewed {joint['preview_steps']} steps of {joint['control_period_s']:g} s ahead, on a hinge with a "
+            f"{joint['joint_spring_N_m_per_rad']:g} N m/rad return spring")
+
+
 #: name -> Entry
 CATALOG = {
     "paper-two-state": Entry(PAPER, "two-state", CONSTANT, "Odhner & Asada 2009, Sec. V, policy 1: two-state "
@@ -80,10 +86,10 @@ CATALOG = {
     "sma-spring-staircase": Entry(SPRING, "kalman", STAIRCASE, "policy 2 against a bias spring: load-cell force "
                                   "(N) tracks a rising staircase", {"y_ref_start": 28.0}),
     "sma-joint-step": Entry(JOINT, "joint", STAIRCASE, f"{ON_JOINT}; the joint angle (deg) steps from rest to "
-                            f"{STEP_JOINT['y_ref_start']:+g}° then {STEP_JOINT['y_ref']:+g}°, {_ON_SPRUNG}",
+                            f"{STEP_JOINT['y_ref_start']:+g}° then {STEP_JOINT['y_ref']:+g}°, {_on_sprung(STEP_JOINT)}",
                             STEP_JOINT),
     "sma-joint-sine": Entry(JOINT, "joint", ANGLE_SINE, f"{ON_JOINT}; the joint angle (deg) tracks a sine, "
-                            f"amplitude_deg at frequency_Hz, {_ON_SPRUNG}", SPRUNG_JOINT),
+                            f"amplitude_deg at frequency_Hz, {_on_sprung(SPRUNG_JOINT)}", SPRUNG_JOINT),
 }
 
 

@@ -53,6 +53,18 @@ def test_summing_only_the_errors_near_the_set_point_keeps_the_integral_from_wind
     assert np.all(every_error.y_true.min(axis=0) < -12.0)
 
 
+def test_the_previewed_step_heats_before_the_reference_steps_and_settles_within_2_s():
+    """The 15° step (-7.5° to +7.5° at step 50), runs 0 and 1: previewed the refractory
+    model's four heating steps (0.8 s), the link leaves -7.5° ± 0.5° two steps before the
+    reference steps and settles within ±0.5° in at most 10 steps (2 s) after it. With the
+    old two-step preview it left at the step itself."""
+    trace = simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1))
+    left = np.argmax(trace.y_true[LEVEL_STEPS - 10:] > -7.5 + 0.5, axis=0) + LEVEL_STEPS - 10
+    assert np.all(left <= LEVEL_STEPS - 2)
+    settled = trace.step_settling_steps()[1]
+    assert np.all((settled >= 0) & (settled <= 10))
+
+
 def test_the_link_never_reaches_its_limits(first_level):
     assert np.all(np.abs(first_level.y_true) < LIMIT_DEG - 2.0)
 
@@ -222,4 +234,4 @@ def test_the_scenarios_parameters_reach_the_joint_controller():
     assert (step.policy.angle_gain_per_deg, step.policy.angle_integral_band_deg) == (0.02, 3.0)
     assert policy.limb.moment_arm_m == 0.005
     assert policy.limb.level_gravity_torque_N_m == pytest.approx(0.02 * 9.81 * 0.05)         # m g r_c
-    assert policy.n_units == 50 and catalog.load("sma-joint-step").parameters.preview_steps == 2
+    assert policy.n_units == 50 and catalog.load("sma-joint-step").parameters.preview_steps == 4
