@@ -115,6 +115,26 @@ def rms_error(y, y_ref) -> np.ndarray:
     return np.sqrt(np.mean(error(y, y_ref) ** 2, axis=0))
 
 
+def error_split(y, y_ref) -> tuple[float, float]:
+    """The tracking error of ``y (n_steps, n_runs)`` split in two, (common, spread): the RMS
+    over the steps of the error the runs share (their mean at each step: the controller's
+    systematic error, which a deterministic change such as a feed-forward addresses) and of
+    each run's departure from it (from the random draws). common² + spread² is the runs'
+    mean squared error."""
+    e = error(y, y_ref)
+    common = e.mean(axis=1, keepdims=True)
+    return float(np.sqrt(np.mean(common ** 2))), float(np.sqrt(np.mean((e - common) ** 2)))
+
+
+def harmonics(x, period_steps: float, orders=(1, 2, 3, 4, 5)) -> np.ndarray:
+    """Amplitudes of ``x (n_steps,)`` at the ``orders`` harmonics of ``period_steps``: a
+    least-squares fit of a mean and a sine and a cosine at each."""
+    phase = 2 * np.pi * np.arange(len(x)) / period_steps
+    columns = [np.ones_like(phase)] + [f(h * phase) for h in orders for f in (np.sin, np.cos)]
+    coefficients, *_ = np.linalg.lstsq(np.stack(columns, axis=1), np.asarray(x, dtype=float), rcond=None)
+    return np.hypot(coefficients[1::2], coefficients[2::2])
+
+
 def settling_statistics(steps: np.ndarray) -> dict:
     """Median, mean, p90, p99, max over settled runs; count of unsettled; histogram from 0."""
     steps = np.asarray(steps)

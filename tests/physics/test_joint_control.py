@@ -132,15 +132,33 @@ def test_a_model_of_the_users_has_no_built_in_spring(capsys):
     assert "unknown parameter 'joint_spring_N_m_per_rad'" in capsys.readouterr().err
 
 
-def _stiffness_script():
+def _script(name: str):
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).parents[2] / "scenarios" / "joint_stiffness.py"
-    spec = importlib.util.spec_from_file_location("joint_stiffness", path)
+    path = Path(__file__).parents[2] / "scenarios" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
     return script
+
+
+def _stiffness_script():
+    return _script("joint_stiffness")
+
+
+def test_the_sine_error_script_splits_the_runs_mean_squared_error():
+    """scenarios/joint_sine_error.py on one cycle, runs 0-2: common² + spread² is the runs'
+    mean squared error (their RMS errors, squared and averaged), the common part is the
+    runs' mean error (the same runs simulated here), and the spread is not zero: the runs
+    draw their own recruitment."""
+    result = _script("joint_sine_error").split(3, 0, ["sine_cycles=1"])
+    rms = np.array(result["rms_error_deg"])
+    assert result["common_deg"] ** 2 + result["spread_deg"] ** 2 == pytest.approx(np.mean(rms ** 2), rel=1e-12)
+    trace = simulate(catalog.load("sma-joint-sine").with_parameters(sine_cycles=1), seed=0, runs=range(3))
+    mean_error = (trace.true_output - trace.y_ref[:, None]).mean(axis=1)
+    assert result["common_deg"] == pytest.approx(np.sqrt(np.mean(mean_error ** 2)), rel=1e-12)
+    assert result["spread_deg"] > 0.1 and len(result["common_harmonics_deg"]) == 5
 
 
 #: one co-contracted wire, elastic when heated, in place of a cold one: r² (E_A − E_M) A / L
