@@ -66,6 +66,14 @@ def _timed(fn) -> float:
     return time.perf_counter() - started
 
 
+def _timed_warm(sc, setup) -> float:
+    """Seconds of run 0 of seed 0 of ``sc``, after one step that loads the compiled wire
+    kernels (the first call in a process does), so that the row times the run, not the
+    load, whichever rows ran before it."""
+    simulate(sc, seed=0, setup=setup, n_steps=1)
+    return _timed(lambda: simulate(sc, seed=0, setup=setup))
+
+
 def _filterpy_loop(scenario):
     """The same scenario with a per-run filterpy estimator (the plain reference loop)."""
     from dataclasses import replace
@@ -125,7 +133,7 @@ class Bench:
     def sma_kalman_single_run(self) -> Row:
         sc = catalog.load("sma-kalman")
         setup = sc.setup()
-        one = _timed(lambda: simulate(sc, seed=0))
+        one = _timed_warm(sc, setup)
         simulated = setup.n_steps * _period_s(setup.plant)
         return Row("sma_kalman_single_run", f"sma-kalman, one N = 50 run ({simulated:.0f} s simulated)", one, "s",
                    ratio=simulated / one, ratio_text=f"real-time factor {simulated / one:.1f}x")
@@ -133,7 +141,7 @@ class Bench:
     def physics_joint_single_run(self) -> Row:
         sc = catalog.load("sma-joint-step")
         setup = sc.setup()
-        one = _timed(lambda: simulate(sc, seed=0, setup=setup))
+        one = _timed_warm(sc, setup)
         simulated = setup.n_steps * _period_s(setup.plant)
         return Row("physics_joint_single_run", f"sma-joint-step, one run of 2 x {setup.plant.n_units} wires "
                    f"({simulated:.0f} s simulated)", one, "s", ratio=simulated / one,
@@ -349,8 +357,8 @@ def check_row_ids(row_ids) -> None:
 ROW_SECONDS = {
     "markov_per_agent_1e6": 9.9, "markov_aggregate_flat": 2.6, "paper_mc_two_state_10k": 75.0,
     "paper_mc_kalman_10k": 70.0, "paper_mc_both_10k": 145.0, "physics_closed_loop": 12.0,
-    "physics_closed_loop_isotonic": 125.0, "sma_kalman_mc_1000": 4.5, "sma_kalman_single_run": 0.4,
-    "physics_joint_single_run": 45.0, "physics_joint_mc_1000": 2880.0,   # at a 0.10 s probe: 37.5 s, 2,401 s
+    "physics_closed_loop_isotonic": 125.0, "sma_kalman_mc_1000": 4.5, "sma_kalman_single_run": 1.1,
+    "physics_joint_single_run": 7.6, "physics_joint_mc_1000": 670.0,   # stop 36, at a 0.05 s probe: 3.3 s, 294 s
     "recording_overhead": 5.0, "physics_fascicles_1e4": 7.4, "sma_kalman_mc_10000": 38.0, "dask_overhead": 487.0,
     "step_cost_per_agent_50": 1.0, "step_cost_per_agent_500": 2.2, "step_cost_per_agent_5k": 5.5,
     "step_cost_per_agent_50k": 4.8, "step_cost_per_agent_1e6": 5.7, "step_cost_aggregate_50": 1.0,

@@ -116,19 +116,30 @@ def rms_error(y, y_ref) -> np.ndarray:
 
 
 def error_split(y, y_ref) -> tuple[float, float]:
-    """The tracking error of ``y (n_steps, n_runs)`` split in two, (common, spread): the RMS
-    over the steps of the error the runs share (their mean at each step: the controller's
+    """The tracking error of ``y (n_steps, n_runs)``, n_runs ≥ 2, split in two, (shared,
+    spread): the RMS of the error every run shares (their mean at each step: the controller's
     systematic error, which a deterministic change such as a feed-forward addresses) and of
-    each run's departure from it (from the random draws). common² + spread² is the runs'
-    mean squared error."""
+    each run's departure from it (from the random draws). Both are unbiased in the number of
+    runs N: the mean of N runs still carries 1/N of their variance, so shared² is the mean's
+    mean square less spread²/N, and spread² the runs' variance with N − 1 (shared is 0 where
+    that goes below 0). shared² + spread² is the runs' mean squared error."""
     e = error(y, y_ref)
-    common = e.mean(axis=1, keepdims=True)
-    return float(np.sqrt(np.mean(common ** 2))), float(np.sqrt(np.mean((e - common) ** 2)))
+    n_runs = e.shape[1]
+    if n_runs < 2:
+        raise ValueError(f"error_split needs at least 2 runs to tell the shared error from the spread, got {n_runs}")
+    mean = e.mean(axis=1, keepdims=True)
+    spread_squared = np.mean((e - mean) ** 2) * n_runs / (n_runs - 1)
+    shared_squared = np.mean(mean ** 2) - spread_squared / n_runs
+    return float(np.sqrt(max(shared_squared, 0.0))), float(np.sqrt(spread_squared))
 
 
 def harmonics(x, period_steps: float, orders=(1, 2, 3, 4, 5)) -> np.ndarray:
-    """Amplitudes of ``x (n_steps,)`` at the ``orders`` harmonics of ``period_steps``: a
-    least-squares fit of a mean and a sine and a cosine at each."""
+    """Peak amplitudes of ``x (n_steps,)`` at the ``orders`` harmonics of ``period_steps`` (an
+    RMS of amplitude/√2 each): a least-squares fit of a mean and a sine and a cosine at each.
+    An order at or past the Nyquist frequency (h ≥ period_steps / 2) is refused: it aliases."""
+    if any(h >= period_steps / 2 for h in orders):
+        raise ValueError(f"harmonics: orders {list(orders)} of a {period_steps:g}-step period reach the Nyquist "
+                         f"frequency (an order must be below {period_steps / 2:g})")
     phase = 2 * np.pi * np.arange(len(x)) / period_steps
     columns = [np.ones_like(phase)] + [f(h * phase) for h in orders for f in (np.sin, np.cos)]
     coefficients, *_ = np.linalg.lstsq(np.stack(columns, axis=1), np.asarray(x, dtype=float), rcond=None)

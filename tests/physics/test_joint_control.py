@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from smamuscle import catalog, cli
+from smamuscle import catalog, cli, metrics
 from smamuscle.simulate import simulate
 
 pytestmark = pytest.mark.physics
@@ -59,6 +59,7 @@ def test_the_previewed_step_heats_before_the_reference_steps_and_settles_within_
     reference steps and settles within ±0.5° in at most 10 steps (2 s) after it. With the
     old two-step preview it left at the step itself."""
     trace = simulate(catalog.load("sma-joint-step"), seed=0, runs=(0, 1))
+    assert np.all(np.abs(trace.y_true[LEVEL_STEPS - 10:LEVEL_STEPS - 5] + 7.5) <= 0.5)    # held at -7.5°
     left = np.argmax(trace.y_true[LEVEL_STEPS - 10:] > -7.5 + 0.5, axis=0) + LEVEL_STEPS - 10
     assert np.all(left <= LEVEL_STEPS - 2)
     settled = trace.step_settling_steps()[1]
@@ -143,22 +144,20 @@ def _script(name: str):
     return script
 
 
-def _stiffness_script():
-    return _script("joint_stiffness")
-
-
 def test_the_sine_error_script_splits_the_runs_mean_squared_error():
-    """scenarios/joint_sine_error.py on one cycle, runs 0-2: common² + spread² is the runs'
-    mean squared error (their RMS errors, squared and averaged), the common part is the
-    runs' mean error (the same runs simulated here), and the spread is not zero: the runs
-    draw their own recruitment."""
-    result = _script("joint_sine_error").split(3, 0, ["sine_cycles=1"])
+    """scenarios/joint_sine_error.py on one cycle (50 steps), runs 0-2: shared² + spread² is
+    the runs' mean squared error (their RMS errors, squared and averaged); the runs differ
+    (their own recruitment draws); and the mean error's first harmonic is the mean response's
+    miss of the reference phasor, |R − 1| · 10°, with R from metrics.sine_response."""
+    scenario = catalog.load("sma-joint-sine").with_parameters(sine_cycles=1)
+    trace = simulate(scenario, seed=0, runs=range(3))
+    result = _script("joint_sine_error").split(trace, 0.1)
     rms = np.array(result["rms_error_deg"])
-    assert result["common_deg"] ** 2 + result["spread_deg"] ** 2 == pytest.approx(np.mean(rms ** 2), rel=1e-12)
-    trace = simulate(catalog.load("sma-joint-sine").with_parameters(sine_cycles=1), seed=0, runs=range(3))
-    mean_error = (trace.true_output - trace.y_ref[:, None]).mean(axis=1)
-    assert result["common_deg"] == pytest.approx(np.sqrt(np.mean(mean_error ** 2)), rel=1e-12)
-    assert result["spread_deg"] > 0.1 and len(result["common_harmonics_deg"]) == 5
+    assert result["shared_deg"] ** 2 + result["spread_deg"] ** 2 == pytest.approx(np.mean(rms ** 2), rel=1e-12)
+    assert result["spread_deg"] > 0.1 and result["harmonic_orders"] == [1, 2, 3, 4, 5]
+    gain, phase = metrics.sine_response(trace.true_output.mean(axis=1), trace.y_ref, 50.0)
+    miss = abs(gain[0] * np.exp(1j * np.radians(phase[0])) - 1.0) * 10.0
+    assert result["mean_error_harmonics_rms_deg"][0] * np.sqrt(2) == pytest.approx(miss, rel=1e-9)
 
 
 #: one co-contracted wire, elastic when heated, in place of a cold one: r² (E_A − E_M) A / L
@@ -170,7 +169,7 @@ def test_the_relaxed_joint_is_as_stiff_as_its_cold_wires_and_its_spring_by_hand(
     deflects it by Δτ / K one period later, before the controller answers, with K = the cold
     wires' elasticity on both sides of the pulley, r² · 100 wires · E_M A / L = 0.005² · 100 ·
     28 GPa · π (50 µm)² / 0.1 m = 5.50 N m/rad, plus the sine's 1.5 N m/rad return spring."""
-    row = _stiffness_script().stiffness(0.0, 2.0, 0.05, at=15, runs=1, seed=0, settings=[])
+    row = _script("joint_stiffness").stiffness(0.0, 2.0, 0.05, at=15, runs=1, seed=0, settings=[])
     spring = catalog.load("sma-joint-sine").parameters.joint_spring_N_m_per_rad
     by_hand = 0.005 ** 2 * 100 * 28e9 * np.pi * 50e-6 ** 2 / 0.1 + spring
     assert spring == 1.5
@@ -186,7 +185,7 @@ def test_co_contraction_stiffens_the_joint_only_where_its_heated_wires_are_elast
     and is elastic: the joint stiffens by more than 0.8 N m/rad, and by less than the bound of
     30 fully elastic wires in place of cold ones, 30 r² (E_A − E_M) A / L = 2.77 N m/rad (the
     remaining few percent of martensite soften it)."""
-    script = _stiffness_script()
+    script = _script("joint_stiffness")
     rise = {}
     for pre in (2.0, 0.5):
         relaxed, co_contracted = (script.stiffness(c, pre, 0.05, at=15, runs=1, seed=0, settings=[])

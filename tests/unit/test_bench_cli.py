@@ -75,3 +75,13 @@ def test_a_terminal_shows_a_progress_bar_naming_the_row():
     text = shown.decode(errors="replace")
     assert text.startswith("smamuscle bench: 1 row, about ")
     assert "bench:" in text and "0/1 [" in text and CHEAP_ROW in text and "rows" in text
+
+
+def test_the_single_run_rows_time_a_warm_run(monkeypatch):
+    """physics_joint_single_run and sma_kalman_single_run step once before the timed run: the
+    first call in a process loads the compiled wire kernels, which a row that runs first
+    would otherwise time (docs/benchmarks.md, "Stop 36")."""
+    calls = []
+    monkeypatch.setattr(bench, "simulate", lambda sc, seed, setup=None, n_steps=None: calls.append((sc, n_steps)))
+    bench._timed_warm("scenario", "setup")
+    assert calls == [("scenario", 1), ("scenario", None)]

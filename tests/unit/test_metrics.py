@@ -31,16 +31,32 @@ def test_statistics_and_histogram():
 
 
 def test_the_error_split_by_hand():
-    """Two runs, errors (1, 3) and (3, 1) about a zero reference: the mean error is 2 at both
-    steps (common 2), each run departs from it by ±1 (spread 1), and 2² + 1² = 5 is the
-    runs' mean squared error (1 + 9) / 2."""
-    y = np.array([[1.0, 3.0], [3.0, 1.0]])
-    common, spread = metrics.error_split(y, np.zeros(2))
-    assert (common, spread) == pytest.approx((2.0, 1.0), rel=1e-15)
-    assert common ** 2 + spread ** 2 == pytest.approx(np.mean(y ** 2), rel=1e-15)
+    """Three steps of two runs, errors (1, 3), (2, 2), (0, 4) about a zero reference: the
+    runs' mean is 2 at every step and they depart from it by ±1, 0, ±2, so spread² = (1 + 0 +
+    4) / 3 · 2 / (2 − 1) = 10/3 and shared² = 2² − spread² / 2 = 7/3, which sum to the runs'
+    mean squared error 34/6. (Averaging over the steps instead of the runs gives other values.)"""
+    y = np.array([[1.0, 3.0], [2.0, 2.0], [0.0, 4.0]])
+    shared, spread = metrics.error_split(y, np.zeros(3))
+    assert (shared, spread) == pytest.approx((np.sqrt(7 / 3), np.sqrt(10 / 3)), rel=1e-15)
+    assert shared ** 2 + spread ** 2 == pytest.approx(np.mean(y ** 2), rel=1e-15)
+    with pytest.raises(ValueError, match="at least 2 runs"):
+        metrics.error_split(y[:, :1], np.zeros(3))
+
+
+def test_the_error_split_is_unbiased_in_the_number_of_runs():
+    """A shared error of RMS 1 (a sine) plus independent noise of sd 1 in each of 4 runs, over
+    2,000 seeded steps: the plain mean of 4 runs would read √(1 + 1/4) = 1.118 shared and
+    √(3/4) = 0.866 spread; the split reads 1 and 1, within 5 % (a standard error of about
+    2 %)."""
+    t = np.arange(2000)
+    shared = np.sqrt(2) * np.sin(2 * np.pi * t / 50)
+    y = shared[:, None] + np.random.default_rng(0).standard_normal((2000, 4))
+    assert metrics.error_split(y, np.zeros(2000)) == pytest.approx((1.0, 1.0), rel=0.05)
 
 
 def test_harmonics_recover_the_amplitudes_of_a_sum_of_sines():
     t = np.arange(200)
     x = 0.5 + 2.0 * np.sin(2 * np.pi * t / 50 + 0.3) + 0.4 * np.cos(2 * np.pi * 3 * t / 50)
     assert metrics.harmonics(x, 50.0) == pytest.approx([2.0, 0.0, 0.4, 0.0, 0.0], abs=1e-12)
+    with pytest.raises(ValueError, match="Nyquist"):
+        metrics.harmonics(x, 8.0)               # the 4th and 5th harmonics of an 8-step period alias
