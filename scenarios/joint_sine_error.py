@@ -6,11 +6,12 @@ differs from run to run.
 Runs 0..runs-1 of `sma-joint-sine` (with any --set) and splits their angle error
 (smamuscle.metrics.error_split, unbiased in the number of runs): the shared part, the
 controller's systematic error, and the spread, each run's departure from it, from the
-random recruitment; shared² + spread² is the runs' mean squared error. The runs' mean error
-is then taken apart by frequency (smamuscle.metrics.harmonics): its offset, its RMS at the
-sine's first five harmonics (odd ones come from a response that is odd-symmetric in the
-angle, such as the wires' hysteresis loop), and the rest (other frequencies, the start-up,
-and the 1/N of the spread the mean of N runs still carries). Writes out/joint_sine_error.json.
+random recruitment; shared² + spread² is the runs' mean squared error (unless the shared part
+comes out 0). The runs' mean error is then taken apart by frequency
+(smamuscle.metrics.harmonics): its offset, its RMS at the sine's first five harmonics (odd
+ones come from a response that is odd-symmetric in the angle, such as the wires' hysteresis
+loop), and the RMS of the rest (other frequencies, the start-up, and the 1/N of the spread
+that the mean of N runs still carries). Writes out/joint_sine_error.json.
 """
 import argparse
 import json
@@ -31,13 +32,11 @@ def split(trace, frequency_Hz: float) -> dict:
     period_steps = 1.0 / (frequency_Hz * trace.metadata["control_period_s"])
     mean_error = metrics.error(trace.true_output, trace.y_ref).mean(axis=1)
     orders = [h for h in ORDERS if h < period_steps / 2]
-    harmonic_rms = metrics.harmonics(mean_error, period_steps, orders) / np.sqrt(2)
-    offset = float(mean_error.mean())
-    rest = np.mean(mean_error ** 2) - offset ** 2 - np.sum(harmonic_rms ** 2)
+    offset, amplitudes, rest = metrics.harmonics(mean_error, period_steps, orders)
     return {"rms_error_deg": trace.rms_error().tolist(), "mean_rms_error_deg": float(trace.rms_error().mean()),
             "shared_deg": shared, "spread_deg": spread, "harmonic_orders": orders,
-            "mean_error_offset_deg": offset, "mean_error_harmonics_rms_deg": harmonic_rms.tolist(),
-            "mean_error_rest_rms_deg": float(np.sqrt(max(rest, 0.0)))}
+            "mean_error_offset_deg": offset, "mean_error_harmonics_rms_deg": (amplitudes / np.sqrt(2)).tolist(),
+            "mean_error_rest_rms_deg": rest}
 
 
 def run(runs: int, seed: int, settings) -> dict:

@@ -351,14 +351,16 @@ def check_row_ids(row_ids) -> None:
         raise ValueError(f"unknown benchmark row {unknown[0]!r}; rows: {', '.join(ROWS)}")
 
 
-#: wall seconds of each row on this 2-core machine, in one full ``smamuscle bench``
-#: (``wall_seconds`` of its ``--json``; 926 s in all) after a probe of :data:`PROBE_SECONDS`;
-#: the rows that reuse another's measurement (:class:`Bench`) as if alone
+#: wall seconds of each row on this 2-core machine (``wall_seconds`` of a ``smamuscle bench
+#: --json``), scaled to a probe of :data:`PROBE_SECONDS` (a row measured at a probe of p s
+#: counts its seconds × PROBE_SECONDS / p); the rows that reuse another's measurement
+#: (:class:`Bench`) as if alone
 ROW_SECONDS = {
     "markov_per_agent_1e6": 9.9, "markov_aggregate_flat": 2.6, "paper_mc_two_state_10k": 75.0,
     "paper_mc_kalman_10k": 70.0, "paper_mc_both_10k": 145.0, "physics_closed_loop": 12.0,
-    "physics_closed_loop_isotonic": 125.0, "sma_kalman_mc_1000": 4.5, "sma_kalman_single_run": 1.1,
-    "physics_joint_single_run": 7.6, "physics_joint_mc_1000": 670.0,   # stop 36, at a 0.05 s probe: 3.3 s, 294 s
+    "physics_closed_loop_isotonic": 125.0, "sma_kalman_mc_1000": 4.5,
+    # these three at stop 36, at a 0.052 s probe: 0.49 s, 3.3 s and 294 s
+    "sma_kalman_single_run": 1.1, "physics_joint_single_run": 7.6, "physics_joint_mc_1000": 670.0,
     "recording_overhead": 5.0, "physics_fascicles_1e4": 7.4, "sma_kalman_mc_10000": 38.0, "dask_overhead": 487.0,
     "step_cost_per_agent_50": 1.0, "step_cost_per_agent_500": 2.2, "step_cost_per_agent_5k": 5.5,
     "step_cost_per_agent_50k": 4.8, "step_cost_per_agent_1e6": 5.7, "step_cost_aggregate_50": 1.0,

@@ -119,31 +119,36 @@ def error_split(y, y_ref) -> tuple[float, float]:
     """The tracking error of ``y (n_steps, n_runs)``, n_runs ≥ 2, split in two, (shared,
     spread): the RMS of the error every run shares (their mean at each step: the controller's
     systematic error, which a deterministic change such as a feed-forward addresses) and of
-    each run's departure from it (from the random draws). Both are unbiased in the number of
-    runs N: the mean of N runs still carries 1/N of their variance, so shared² is the mean's
-    mean square less spread²/N, and spread² the runs' variance with N − 1 (shared is 0 where
-    that goes below 0). shared² + spread² is the runs' mean squared error."""
+    each run's departure from it (from the random draws). Their squares are unbiased in the
+    number of runs N: the mean of N runs still carries 1/N of their variance, so shared² is
+    the mean's mean square less spread²/N, and spread² the runs' variance with N − 1.
+    shared² + spread² is the runs' mean squared error, unless shared² comes out below 0
+    (runs that share nothing, by chance): shared is then 0 and spread² exceeds it."""
     e = error(y, y_ref)
-    n_runs = e.shape[1]
+    n_runs = e.shape[1] if e.ndim == 2 else 1
     if n_runs < 2:
-        raise ValueError(f"error_split needs at least 2 runs to tell the shared error from the spread, got {n_runs}")
+        raise ValueError(f"error_split needs (n_steps, n_runs) with at least 2 runs to tell the shared error "
+                         f"from the spread, got shape {e.shape}")
     mean = e.mean(axis=1, keepdims=True)
     spread_squared = np.mean((e - mean) ** 2) * n_runs / (n_runs - 1)
     shared_squared = np.mean(mean ** 2) - spread_squared / n_runs
     return float(np.sqrt(max(shared_squared, 0.0))), float(np.sqrt(spread_squared))
 
 
-def harmonics(x, period_steps: float, orders=(1, 2, 3, 4, 5)) -> np.ndarray:
-    """Peak amplitudes of ``x (n_steps,)`` at the ``orders`` harmonics of ``period_steps`` (an
-    RMS of amplitude/√2 each): a least-squares fit of a mean and a sine and a cosine at each.
-    An order at or past the Nyquist frequency (h ≥ period_steps / 2) is refused: it aliases."""
+def harmonics(x, period_steps: float, orders=(1, 2, 3, 4, 5)) -> tuple[float, np.ndarray, float]:
+    """``x (n_steps,)`` taken apart at the ``orders`` harmonics of ``period_steps``, by a least-
+    squares fit of a mean and a sine and a cosine at each: (the mean, the peak amplitude at
+    each order (an RMS of amplitude/√2), the RMS of what the fit leaves). An order at or past
+    the Nyquist frequency (h ≥ period_steps / 2) is refused: it aliases."""
     if any(h >= period_steps / 2 for h in orders):
         raise ValueError(f"harmonics: orders {list(orders)} of a {period_steps:g}-step period reach the Nyquist "
                          f"frequency (an order must be below {period_steps / 2:g})")
+    x = np.asarray(x, dtype=float)
     phase = 2 * np.pi * np.arange(len(x)) / period_steps
-    columns = [np.ones_like(phase)] + [f(h * phase) for h in orders for f in (np.sin, np.cos)]
-    coefficients, *_ = np.linalg.lstsq(np.stack(columns, axis=1), np.asarray(x, dtype=float), rcond=None)
-    return np.hypot(coefficients[1::2], coefficients[2::2])
+    basis = np.stack([np.ones_like(phase)] + [f(h * phase) for h in orders for f in (np.sin, np.cos)], axis=1)
+    coefficients, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    rest = x - basis @ coefficients
+    return float(coefficients[0]), np.hypot(coefficients[1::2], coefficients[2::2]), float(np.sqrt(np.mean(rest ** 2)))
 
 
 def settling_statistics(steps: np.ndarray) -> dict:

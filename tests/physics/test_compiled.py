@@ -183,3 +183,19 @@ def test_numba_off_is_numpy_and_a_monte_carlo_is_the_same_either_way(monkeypatch
     compiled_root, compiled_result = result("1")
     assert numpy_root is sma._step_numpy and compiled_root is compiled.step
     assert numpy_result == compiled_result
+
+
+def test_one_control_step_loads_every_compiled_kernel():
+    """The single-run benchmarks warm up with one control step (smamuscle.bench._timed_warm):
+    in a fresh interpreter, it loads every kernel, the phase step's included, whether or not
+    a wire transforms in that step (numba compiles a kernel's callees with it)."""
+    import subprocess
+    import sys
+
+    probe = ("from smamuscle import catalog; from smamuscle.simulate import simulate; "
+             "from smamuscle.physics import compiled; "
+             "simulate(catalog.load('sma-kalman'), seed=0, n_steps=1); "
+             "print([len(getattr(compiled, k).signatures) "
+             "for k in ('_prologue', '_transform', '_epilogue', '_driver')])")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "[1, 1, 1, 1]"
