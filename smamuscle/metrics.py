@@ -73,6 +73,13 @@ def step_settling_steps(y, y_ref, tolerance: float = TOLERANCE, absolute: float 
                      for a, b in zip(starts, ends)])
 
 
+def _fourier_basis(n_steps: int, period_steps: float, orders, first_step: int = 0) -> np.ndarray:
+    """``(n_steps, 1 + 2 · len(orders))``: a constant, then a sine and a cosine at each harmonic
+    order of ``period_steps``, from step ``first_step``."""
+    phase = 2 * np.pi * (np.arange(n_steps) + first_step) / period_steps
+    return np.stack([np.ones_like(phase)] + [f(h * phase) for h in orders for f in (np.sin, np.cos)], axis=1)
+
+
 def sine_response(y, y_ref, period_steps: float, skip_steps: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Gain |Y|/|Y_ref| and phase ∠Y − ∠Y_ref (deg) of ``y (n_steps, n_runs)`` at the frequency
     of a sine ``y_ref`` of ``period_steps``, from steps ``skip_steps`` on: the least-squares fit
@@ -80,8 +87,7 @@ def sine_response(y, y_ref, period_steps: float, skip_steps: int = 0) -> tuple[n
     Shapes ``(n_runs,)``; a phase of −90° is a lag of a quarter period."""
     y = np.asarray(y, dtype=float)[skip_steps:]
     y_ref = np.asarray(y_ref, dtype=float)[skip_steps:]
-    phase = 2 * np.pi * (np.arange(len(y_ref)) + skip_steps) / period_steps
-    basis = np.stack([np.ones_like(phase), np.sin(phase), np.cos(phase)], axis=1)
+    basis = _fourier_basis(len(y_ref), period_steps, (1,), skip_steps)
     (_, s_ref, c_ref), *_ = np.linalg.lstsq(basis, y_ref, rcond=None)
     (_, s, c), *_ = np.linalg.lstsq(basis, y.reshape(len(y), -1), rcond=None)
     reference, response = complex(s_ref, c_ref), s + 1j * c
@@ -144,8 +150,7 @@ def harmonics(x, period_steps: float, orders=(1, 2, 3, 4, 5)) -> tuple[float, np
         raise ValueError(f"harmonics: orders {list(orders)} of a {period_steps:g}-step period reach the Nyquist "
                          f"frequency (an order must be below {period_steps / 2:g})")
     x = np.asarray(x, dtype=float)
-    phase = 2 * np.pi * np.arange(len(x)) / period_steps
-    basis = np.stack([np.ones_like(phase)] + [f(h * phase) for h in orders for f in (np.sin, np.cos)], axis=1)
+    basis = _fourier_basis(len(x), period_steps, orders)
     coefficients, *_ = np.linalg.lstsq(basis, x, rcond=None)
     rest = x - basis @ coefficients
     return float(coefficients[0]), np.hypot(coefficients[1::2], coefficients[2::2]), float(np.sqrt(np.mean(rest ** 2)))
